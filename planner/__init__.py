@@ -1,0 +1,17 @@
+"""PivotFeed planner: stable poses, exact pivot grasps and transition plans.
+
+Pure numpy/scipy/trimesh/manifold3d; never imports Qt or a renderer.
+"""
+from .tolerances import TOL, Tolerances
+from .types import (Cancelled, CancelToken, Cell, Grasp, GripperOptions, Interval, Pose,
+                    RowCallback)
+from .part import Part
+from .poses import marginal_poses, stable_poses
+from .pivot import pivot_cell, pivot_cells
+from .transitions import Plan, TransitionMatrix, transition_matrix
+
+__all__ = [
+    "TOL", "Tolerances", "Cancelled", "CancelToken", "Cell", "Grasp", "GripperOptions",
+    "Interval", "Pose", "RowCallback", "Part", "stable_poses", "marginal_poses",
+    "pivot_cell", "pivot_cells", "Plan", "TransitionMatrix", "transition_matrix",
+]

@@ -1,0 +1,327 @@
+"""Exact pivot grasps (paper, Sec. 5), many cells at a time.
+
+For a cell s -> f the axis is a = s x f / |s x f| and the grasp axes are the
+lines {c - lambda f + t a}, lambda > 0, of the grasp half-plane. In plane
+coordinates (t, lambda) every triangle the plane cuts leaves a segment, and the
+finger coming from +inf stops on the segment with the largest t at its height
+(the right envelope), the other on the smallest (left envelope).
+
+The segments are boundary pieces of a planar cross-section of a closed
+manifold, so they never cross. Between consecutive segment end heights (the
+*elementary intervals*) the order of the segments alive is therefore fixed, and
+the envelope is the top segment at the interval's midpoint: the paper's Fig. 4
+midpoint test, done for all intervals of all cells of a batch at once. This
+needs no polygon assembly and no special cases for vertices or edges lying in
+the plane: two triangles meeting at an edge in the plane give the same segment
+twice, and the tie goes to the face that needs less friction (contract).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .caching import CACHE
+from .friction import required_mu
+from .part import Part
+from .slicing import PlaneIndex
+from .types import Cell, Grasp, GripperOptions, Interval, Pose, readonly
+from .margins import allowed_by_margin
+
+__all__ = ["pivot_cell", "pivot_cells"]
+
+_BATCH_CELLS = 1024  # bounds the temporaries of one batch
+
+
+@dataclass(frozen=True, eq=False)
+class _Geometry:
+    """Per-part arrays, triangles in the plane index's (Morton) order."""
+
+    vertices: np.ndarray  # (n_vertices, 3) relative to the COG
+    triangles: np.ndarray  # (n, 3) vertex ids, original order
+    face_ids: np.ndarray  # (n,) original order
+    face_normals: np.ndarray
+    index: PlaneIndex
+    corner_columns: tuple  # [v][j] -> (n,) coordinate j of corner v, index order
+    corner_ids: np.ndarray  # (n, 3) index order
+    sorted_face: np.ndarray  # (n,) index order
+    eps: float  # absolute length tolerance
+
+
+def geometry(part: Part) -> _Geometry:
+    def build():
+        vertices = np.asarray(part.vertices) - part.com
+        triangles = np.asarray(part.triangles)
+        index = PlaneIndex(vertices[triangles])
+        ids = triangles[index.order]
+        corners = vertices[ids]
+        columns = tuple(tuple(np.ascontiguousarray(corners[:, v, j]) for j in range(3))
+                        for v in range(3))
+        return _Geometry(vertices, triangles, np.asarray(part.face_ids),
+                         np.asarray(part.face_normals), index, columns, ids,
+                         np.asarray(part.face_ids)[index.order], part.tol.planar * part.scale)
+    return CACHE.get_or_compute(("geometry", part.key), build)
+
+
+def pivot_cell(part: Part, source: Pose, target: Pose,
+               options: GripperOptions = GripperOptions()) -> Cell:
+    """All exact pivot grasps from ``source`` to ``target``."""
+    return pivot_cells(part, [(source, target)], options)[0]
+
+
+def pivot_cells(part: Part, pairs, options: GripperOptions = GripperOptions()) -> list[Cell]:
+    """Cells for a list of ``(source, target)`` pose pairs, computed together."""
+    geo = geometry(part)
+    cells: list[Cell | None] = [None] * len(pairs)
+    if not pairs:
+        return []
+    s = np.array([src.normal for src, _ in pairs], dtype=float).reshape(-1, 3)
+    f = np.array([dst.normal for _, dst in pairs], dtype=float).reshape(-1, 3)
+    a = np.cross(s, f)
+    norm = np.linalg.norm(a, axis=1)
+    parallel = norm < part.tol.zero
+    a[~parallel] /= norm[~parallel, None]
+    todo = np.flatnonzero(~parallel)
+    for k in np.flatnonzero(parallel):
+        cells[k] = Cell(pairs[k][0].id, pairs[k][1].id, parallel=True)
+    height = np.array([pairs[k][0].distance for k in todo])
+    for chunk in range(0, len(todo), _BATCH_CELLS):
+        ks = todo[chunk:chunk + _BATCH_CELLS]
+        hs = height[chunk:chunk + _BATCH_CELLS]
+        results = _solve(geo, s[ks], f[ks], a[ks], hs, options)
+        for k, (intervals, grasp) in zip(ks, results):
+            axis = readonly(a[k])
+            if grasp is not None:
+                grasp = Grasp(axis=axis, lam=grasp[0], p1=readonly(grasp[1] + part.com),
+                              p2=readonly(grasp[2] + part.com), mu=grasp[3])
+            cells[k] = Cell(pairs[k][0].id, pairs[k][1].id, parallel=False,
+                            intervals=tuple(intervals), grasp=grasp, axis=axis)
+    return cells
+
+
+def _solve(geo: _Geometry, s, f, a, height, options):
+    """Intervals and recommended grasp of each cell (rows of s, f, a)."""
+    b = np.cross(a, f)  # unit normal of the grasp plane
+    q, tri = geo.index.query(b, f)
+    seg = _segments(geo, q, tri, a, f, b)
+    return _envelopes(geo, seg, s, f, a, height, options)
+
+
+def _segments(geo, q, tri, a, f, b):
+    """Cross-section segments in plane coordinates (t, lambda), lambda >= 0.
+
+    Works on 1-D arrays (structure of arrays): on millions of candidates,
+    column gathers and plain ufuncs are several times faster than einsum over
+    (k, 3, 3) blocks.
+    """
+    eps = geo.eps
+    X = geo.corner_columns  # X[v][j]: coordinate j of corner v, index order
+    bj = [b[:, j][q] for j in range(3)]
+    w = [X[v][0][tri] * bj[0] + X[v][1][tri] * bj[1] + X[v][2][tri] * bj[2] for v in range(3)]
+    for wv in w:
+        wv[np.abs(wv) <= eps] = 0.0
+    pos = (w[0] > 0).astype(np.int8) + (w[1] > 0) + (w[2] > 0)
+    neg = (w[0] < 0).astype(np.int8) + (w[1] < 0) + (w[2] < 0)
+    cut = np.flatnonzero(((pos > 0) & (neg > 0)) | (pos + neg == 1))  # crossing, or an edge in the plane
+    q, tri = q[cut], tri[cut]
+    w = [wv[cut] for wv in w]
+    aj = [a[:, j][q] for j in range(3)]
+    fj = [f[:, j][q] for j in range(3)]
+    t_c, l_c = [], []
+    for v in range(3):
+        x = [X[v][j][tri] for j in range(3)]
+        t_c.append(x[0] * aj[0] + x[1] * aj[1] + x[2] * aj[2])
+        l_c.append(-(x[0] * fj[0] + x[1] * fj[1] + x[2] * fj[2]))
+    ids = geo.corner_ids[tri]
+    # Candidate end points: corners on the plane, then crossing edges. A
+    # crossing is interpolated from the edge's lower-numbered vertex so both
+    # triangles of the edge get the bit-identical point.
+    cand_t, cand_l, valid = list(t_c), list(l_c), [wv == 0 for wv in w]
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        swap = ids[:, i] > ids[:, j]
+        w_lo, w_hi = np.where(swap, w[j], w[i]), np.where(swap, w[i], w[j])
+        crossing = w_lo * w_hi < 0
+        r = np.where(crossing, w_lo / np.where(crossing, w_lo - w_hi, 1.0), 0.0)
+        for cand, coord in ((cand_t, t_c), (cand_l, l_c)):
+            lo, hi = np.where(swap, coord[j], coord[i]), np.where(swap, coord[i], coord[j])
+            cand.append(lo + r * (hi - lo))
+        valid.append(crossing)
+    cand_t, cand_l, valid = np.stack(cand_t, 1), np.stack(cand_l, 1), np.stack(valid, 1)
+    rows = np.arange(len(q))
+    first = valid.argmax(axis=1)  # exactly two candidates are valid per triangle
+    valid[rows, first] = False
+    second = valid.argmax(axis=1)
+    t = np.stack([cand_t[rows, first], cand_t[rows, second]], 1)
+    lam = np.stack([cand_l[rows, first], cand_l[rows, second]], 1)
+    # Orient by lambda and clip to the half-plane lambda >= 0.
+    flip = lam[:, 0] > lam[:, 1]
+    t[flip] = t[flip, ::-1]
+    lam[flip] = lam[flip, ::-1]
+    keep = lam[:, 1] > eps
+    t, lam, q, tri = t[keep], lam[keep], q[keep], tri[keep]
+    below = lam[:, 0] < 0
+    if below.any():
+        r = -lam[below, 0] / (lam[below, 1] - lam[below, 0])
+        t[below, 0] += r * (t[below, 1] - t[below, 0])
+        lam[below, 0] = 0.0
+    return {"cell": q, "tri": geo.index.order[tri], "t": t, "lam": lam,
+            "face": geo.sorted_face[tri]}
+
+
+def _envelopes(geo, seg, s, f, a, height, options):
+    n_cells = len(s)
+    eps = geo.eps
+    cell, t, lam = seg["cell"], seg["t"], seg["lam"]
+    results = [([], None) for _ in range(n_cells)]
+    if not len(cell):
+        return results
+    # Breakpoints: end heights of every cell, sorted and fused within eps.
+    end_cell = np.repeat(cell, 2)
+    end_lam = lam.reshape(-1)
+    # One float sort instead of a lexsort: cell + lambda / (just over its max);
+    # float64 leaves ~1e-12 relative resolution, far below eps.
+    end_scale = end_lam.max() * (1 + 1e-9) + 1e-300
+    order = np.argsort(end_cell + end_lam / end_scale, kind="stable")
+    sc, sl = end_cell[order], end_lam[order]
+    new = np.ones(len(sl), bool)
+    new[1:] = (sc[1:] != sc[:-1]) | (sl[1:] - sl[:-1] > eps)
+    cluster = np.cumsum(new) - 1
+    beta = sl[new]  # breakpoint heights, sorted by (cell, lambda)
+    beta_cell = sc[new]
+    end_cluster = np.empty(len(order), np.int64)
+    end_cluster[order] = cluster
+    k0, k1 = end_cluster[0::2], end_cluster[1::2]
+    span = k1 - k0
+    live = span > 0
+    seg_ids = np.flatnonzero(live)
+    # (segment, elementary interval) pairs; interval i spans beta[i]..beta[i+1].
+    counts = span[seg_ids]
+    rep = np.repeat(seg_ids, counts)
+    offset = np.arange(len(rep)) - np.repeat(np.cumsum(counts) - counts, counts)
+    iv = k0[rep] + offset
+    mid = 0.5 * (beta[iv] + beta[iv + 1])
+    slope = (t[:, 1] - t[:, 0]) / np.where(span > 0, lam[:, 1] - lam[:, 0], 1.0)
+    base = t[:, 0] - slope * lam[:, 0]
+    tm = base[rep] + slope[rep] * mid
+    # Friction each segment's face needs, for either finger.
+    cos = np.einsum("ij,ij->i", geo.face_normals[seg["face"]], a[cell])
+    mu_p1, mu_p2 = required_mu(cos), required_mu(-cos)
+    n_iv = len(beta)
+    top1 = _pick(iv, tm, mu_p1, rep, n_iv, eps, largest=True)
+    top2 = _pick(iv, tm, mu_p2, rep, n_iv, eps, largest=False)
+    alive = np.flatnonzero(top1 >= 0)
+    s1, s2 = top1[alive], top2[alive]
+    c_iv = beta_cell[alive]
+    lo, hi = beta[alive], beta[alive + 1]
+    mu = np.maximum(mu_p1[s1], mu_p2[s2])
+    ok = np.isfinite(mu)
+    alive, s1, s2, c_iv, lo, hi, mu = (x[ok] for x in (alive, s1, s2, c_iv, lo, hi, mu))
+    if options.active:
+        alive, s1, s2, c_iv, lo, hi, mu = _apply_options(
+            geo, seg, alive, s1, s2, c_iv, lo, hi, mu, s, f, a, height, options)
+    if not len(alive):
+        return results
+    face1, face2 = seg["face"][s1], seg["face"][s2]
+    # Maximal intervals: runs of touching pieces with the same pair of faces.
+    start = np.ones(len(alive), bool)
+    start[1:] = ((c_iv[1:] != c_iv[:-1]) | (face1[1:] != face1[:-1]) | (face2[1:] != face2[:-1])
+                 | (lo[1:] - hi[:-1] > eps))
+    run = np.cumsum(start) - 1
+    first = np.flatnonzero(start)
+    last = np.append(first[1:], len(alive)) - 1
+    r_lo, r_hi, r_mu, r_cell = lo[first], hi[last], mu[first], c_iv[first]
+    r_f1, r_f2 = face1[first], face2[first]
+    # Best run per cell: least friction, then the widest.
+    rank = np.lexsort((-(r_hi - r_lo), r_mu, r_cell))
+    best_first = np.ones(len(rank), bool)
+    best_first[1:] = r_cell[rank[1:]] != r_cell[rank[:-1]]
+    best = rank[best_first]
+    lam_star = 0.5 * (r_lo[best] + r_hi[best])
+    # The piece of the best run that holds its midpoint, and the contacts there.
+    piece = first[best] + np.array([
+        np.searchsorted(lo[first[r]:last[r] + 1], ls, side="right") - 1
+        for r, ls in zip(best, lam_star)], dtype=np.int64)
+    cb = r_cell[best]
+    p1 = _point(seg, s1[piece], lam_star, a[cb], f[cb])
+    p2 = _point(seg, s2[piece], lam_star, a[cb], f[cb])
+    grasp_of = {int(c): (float(lam_star[k]), p1[k], p2[k], float(r_mu[best[k]]))
+                for k, c in enumerate(cb)}
+    bounds = np.searchsorted(r_cell, np.arange(n_cells + 1)).tolist()
+    every = list(map(Interval._make, zip(r_lo.tolist(), r_hi.tolist(), r_mu.tolist(),
+                                         r_f1.tolist(), r_f2.tolist())))
+    for c in range(n_cells):
+        results[c] = (every[bounds[c]:bounds[c + 1]], grasp_of.get(c))
+    return results
+
+
+def _pick(iv, tm, mu, seg, n_iv, eps, *, largest):
+    """Per elementary interval, the segment a finger from one side meets first.
+
+    Ties (an edge lying in the grasp plane shows up as the same segment from
+    both of its triangles) go to the one needing less friction, then to the
+    lower segment index so results do not depend on numpy's scatter order.
+    """
+    key = tm if largest else -tm
+    extreme = np.full(n_iv, -np.inf)
+    np.maximum.at(extreme, iv, key)
+    first = np.flatnonzero(key >= extreme[iv] - eps)  # ~one per interval
+    iv, mu, seg = iv[first], mu[seg[first]], seg[first]
+    best_mu = np.full(n_iv, np.inf)
+    np.minimum.at(best_mu, iv, mu)
+    chosen = mu <= best_mu[iv]
+    out = np.full(n_iv, np.iinfo(np.int64).max)
+    np.minimum.at(out, iv[chosen], seg[chosen])
+    out[out == np.iinfo(np.int64).max] = -1
+    return out
+
+
+def _point(seg, ids, lam_star, a, f):
+    """3D contact (relative to the COG) on segments ``ids`` at heights ``lam_star``."""
+    t, lam = seg["t"][ids], seg["lam"][ids]
+    r = (lam_star - lam[:, 0]) / (lam[:, 1] - lam[:, 0])
+    tt = t[:, 0] + r * (t[:, 1] - t[:, 0])
+    return tt[:, None] * a - lam_star[:, None] * f
+
+
+def _line(seg, ids):
+    """t = t0 + slope * lambda for segments ``ids``."""
+    t, lam = seg["t"][ids], seg["lam"][ids]
+    slope = (t[:, 1] - t[:, 0]) / (lam[:, 1] - lam[:, 0])
+    return t[:, 0] - slope * lam[:, 0], slope
+
+
+def _apply_options(geo, seg, alive, s1, s2, c_iv, lo, hi, mu, s, f, a, height, options):
+    """Clip each elementary piece to what the gripper's limits allow."""
+    lo, hi = lo.copy(), hi.copy()
+    if options.min_height is not None:
+        # Contact height above the table in pose s: d_s + lambda (s.f), the
+        # same for both contacts since the axis is horizontal.
+        sf = np.einsum("ij,ij->i", s, f)[c_iv]
+        d = height[c_iv]
+        need = options.min_height - d
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = need / sf
+        up = sf > 0
+        down = sf < 0
+        lo = np.where(up, np.maximum(lo, bound), lo)
+        hi = np.where(down, np.minimum(hi, bound), hi)
+        flat = sf == 0
+        hi = np.where(flat & (need > 0), -np.inf, hi)
+    if options.max_opening is not None:
+        # Opening t1 - t2 is linear in lambda on a piece.
+        b1, m1 = _line(seg, s1)
+        b2, m2 = _line(seg, s2)
+        w0, wm = b1 - b2, m1 - m2
+        limit = options.max_opening
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cross = (limit - w0) / wm
+        lo = np.where(wm < 0, np.maximum(lo, cross), lo)
+        hi = np.where(wm > 0, np.minimum(hi, cross), hi)
+        const = wm == 0
+        hi = np.where(const & (w0 > limit), -np.inf, hi)
+    keep = hi - lo > geo.eps
+    alive, s1, s2, c_iv, lo, hi, mu = (x[keep] for x in (alive, s1, s2, c_iv, lo, hi, mu))
+    if options.edge_margin:
+        alive, s1, s2, c_iv, lo, hi, mu = allowed_by_margin(
+            geo, seg, alive, s1, s2, c_iv, lo, hi, mu, a, f, options.edge_margin)
+    return alive, s1, s2, c_iv, lo, hi, mu

@@ -1,0 +1,102 @@
+"""Stable resting poses: the faces of the convex hull the COG projects into."""
+from __future__ import annotations
+
+import numpy as np
+
+from .caching import CACHE
+from .part import Part, merge_coplanar
+from .types import Pose, readonly
+
+__all__ = ["stable_poses", "marginal_poses", "hull_faces"]
+
+
+def hull_faces(part: Part) -> dict:
+    """Merged faces of the convex hull, each with its stability margin.
+
+    Returns
+    -------
+    dict with
+      normals : (k, 3) outward unit normals (area weighted over the merged triangles)
+      distance : (k,) COG height above the table when resting on the face
+      margin : (k,) signed distance of the COG's projection from the face's
+        boundary (positive inside)
+      area : (k,)
+    """
+    return CACHE.get_or_compute(("hull", part.key), lambda: _hull_faces(part))
+
+
+def _hull_faces(part: Part) -> dict:
+    hull = part.mesh.convex_hull
+    tol = part.tol
+    planar = tol.planar * part.scale
+    labels = merge_coplanar(hull, angle=tol.angle, planar=planar)
+    k = labels.max() + 1
+    normals_t = np.asarray(hull.face_normals)
+    area_t = np.asarray(hull.area_faces)
+    normals = np.zeros((k, 3))
+    np.add.at(normals, labels, normals_t * area_t[:, None])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    area = np.bincount(labels, weights=area_t, minlength=k)
+    vertices = np.asarray(hull.vertices) - part.com
+    faces = np.asarray(hull.faces)
+    # The plane sits at the face's mean vertex height (float noise averages out).
+    corner_height = np.einsum("tij,tj->ti", vertices[faces], normals[labels])
+    distance = (np.bincount(labels, weights=corner_height.sum(1), minlength=k)
+                / (3 * np.bincount(labels, minlength=k)))
+    # Boundary edges of each merged face: directed edges whose reverse is not
+    # in the same face. Interior is to the left seen from outside: n x (q - p).
+    e_from = faces.reshape(-1)
+    e_to = np.roll(faces, -1, axis=1).reshape(-1)
+    e_face = np.repeat(labels, 3)
+    key = np.stack([e_face, np.minimum(e_from, e_to), np.maximum(e_from, e_to)], axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    boundary = counts[inverse.reshape(-1)] == 1
+    p, q, g = vertices[e_from[boundary]], vertices[e_to[boundary]], e_face[boundary]
+    inward = np.cross(normals[g], q - p)
+    inward /= np.linalg.norm(inward, axis=1, keepdims=True).clip(1e-300)
+    foot = normals[g] * distance[g, None]  # projection of the COG onto the face plane
+    edge_margin = np.einsum("ij,ij->i", foot - p, inward)
+    margin = np.full(k, np.inf)
+    np.minimum.at(margin, g, edge_margin)
+    return {"normals": readonly(normals), "distance": readonly(distance),
+            "margin": readonly(margin), "area": readonly(area), "planar": planar}
+
+
+def _poses(part: Part, marginal: bool) -> tuple[Pose, ...]:
+    faces = hull_faces(part)
+    planar = faces["planar"]
+    margin, distance, normals = faces["margin"], faces["distance"], faces["normals"]
+    if marginal:
+        chosen = np.flatnonzero(np.abs(margin) <= planar)
+    else:
+        chosen = np.flatnonzero((margin > planar) & (distance > planar))
+    # Lowest COG first (usually the most stable), ties by normal, all rounded
+    # at the tolerance so that float noise cannot reorder them.
+    q = lambda x: np.round(x / planar).astype(np.int64)  # noqa: E731
+    qn = np.round(normals[chosen] / 1e-9).astype(np.int64)
+    order = np.lexsort((-qn[:, 0], -qn[:, 1], -qn[:, 2], q(distance[chosen])))
+    chosen = chosen[order]
+    return tuple(
+        Pose(id=i + 1, normal=readonly(normals[j]), distance=float(distance[j]),
+             tip_angle=float(np.arctan2(max(margin[j], 0.0), distance[j])),
+             area=float(faces["area"][j]), marginal=marginal)
+        for i, j in enumerate(chosen))
+
+
+def stable_poses(part: Part) -> tuple[Pose, ...]:
+    """The stable poses of ``part``, numbered 1..m.
+
+    A hull face is stable when the COG's projection along its normal falls
+    inside the merged face by more than ``tol.planar * scale``. Boxes, whose
+    projection falls exactly on the diagonal between two hull triangles, are
+    stable because coplanar hull triangles are merged first.
+    """
+    return CACHE.get_or_compute(("poses", part.key), lambda: _poses(part, False))
+
+
+def marginal_poses(part: Part) -> tuple[Pose, ...]:
+    """Hull faces whose COG projection lies on their boundary (within tolerance).
+
+    They are not planned: a part set down on one rolls off under any error.
+    """
+    return CACHE.get_or_compute(("marginal", part.key), lambda: _poses(part, True))

@@ -1,0 +1,175 @@
+"""Plain immutable result types and the small protocols the planner accepts.
+
+Nothing here imports Qt: the GUI passes its own objects that satisfy
+:class:`CancelToken` and :class:`RowCallback`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, NamedTuple, Protocol, Sequence
+
+import numpy as np
+
+__all__ = [
+    "CancelToken", "RowCallback", "Cancelled", "GripperOptions", "Pose",
+    "Interval", "Grasp", "Cell", "readonly",
+]
+
+
+class CancelToken(Protocol):
+    """Anything with ``is_set()``; ``threading.Event`` is one."""
+
+    def is_set(self) -> bool: ...
+
+
+RowCallback = Callable[[int, Sequence["Cell"]], None]
+"""``on_row(done_rows, cells_of_that_row)``, called as rows complete."""
+
+
+class Cancelled(Exception):
+    """Raised by a long computation whose cancel token was set."""
+
+
+def readonly(array, dtype=None) -> np.ndarray:
+    """A C-contiguous copy that cannot be written, safe to share between threads."""
+    out = np.array(array, dtype=dtype, copy=True, order="C")
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True)
+class GripperOptions:
+    """Practical limits of a real gripper; all off by default (paper semantics).
+
+    Attributes
+    ----------
+    max_opening : float or None
+        Widest jaw opening; grasps with the contacts further apart are dropped.
+    min_height : float or None
+        Lowest contact height above the table in the start pose (finger clearance).
+    edge_margin : float or None
+        Contacts closer than this to an edge of their face are dropped (the
+        paper's epsilon: faces shrunk by the margin).
+    """
+
+    max_opening: float | None = None
+    min_height: float | None = None
+    edge_margin: float | None = None
+
+    def __post_init__(self):
+        for name in ("max_opening", "min_height", "edge_margin"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a non-negative number, got {value!r}")
+
+    @property
+    def active(self) -> bool:
+        return any(v is not None for v in (self.max_opening, self.min_height, self.edge_margin))
+
+    def as_dict(self) -> dict:
+        return {"max_opening": self.max_opening, "min_height": self.min_height,
+                "edge_margin": self.edge_margin}
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A stable resting pose: a stable face of the convex hull.
+
+    ``normal`` is the face's outward unit normal, i.e. the direction of gravity
+    in the part frame while resting on it; ``distance`` is the COG's height above
+    the table; ``tip_angle`` (radians) is how far the part must tilt before it
+    tips off the face (small: fragile set-down).
+    """
+
+    id: int
+    normal: np.ndarray
+    distance: float
+    tip_angle: float
+    area: float
+    marginal: bool = False
+    probability: float | None = None
+
+    def as_dict(self) -> dict:
+        out = {"id": self.id, "normal": [float(x) for x in self.normal],
+               "distance": float(self.distance), "probability": self.probability,
+               "tip_angle_deg": math.degrees(self.tip_angle), "area": float(self.area)}
+        if self.marginal:
+            out["marginal"] = True
+        return out
+
+
+class Interval(NamedTuple):
+    """A maximal lambda interval with one pair of contact faces.
+
+    ``face_p1`` is touched by the finger coming from +inf along the axis,
+    ``face_p2`` by the one from -inf; ``mu`` is the friction the pair needs.
+    (A named tuple: a big part has tens of thousands of these.)
+    """
+
+    lo: float
+    hi: float
+    mu: float
+    face_p1: int
+    face_p2: int
+
+    @property
+    def width(self) -> float:
+        return self.hi - self.lo
+
+    def as_dict(self) -> dict:
+        return {"lambda": [self.lo, self.hi], "mu_required": self.mu,
+                "faces": [self.face_p1, self.face_p2]}
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """A concrete exact pivot grasp, in the part file's frame."""
+
+    axis: np.ndarray
+    lam: float
+    p1: np.ndarray
+    p2: np.ndarray
+    mu: float
+
+    @property
+    def opening(self) -> float:
+        return float(np.linalg.norm(self.p1 - self.p2))
+
+    def as_dict(self) -> dict:
+        return {"axis": [float(x) for x in self.axis], "lambda": float(self.lam),
+                "p1": [float(x) for x in self.p1], "p2": [float(x) for x in self.p2],
+                "mu_required": float(self.mu), "opening": self.opening}
+
+
+@dataclass(frozen=True)
+class Cell:
+    """Exact pivot grasps from pose ``source`` to pose ``target`` (1-based ids)."""
+
+    source: int
+    target: int
+    parallel: bool
+    intervals: tuple[Interval, ...] = ()
+    grasp: Grasp | None = None
+    axis: np.ndarray | None = None
+
+    @property
+    def accessible(self) -> bool:
+        return bool(self.intervals)
+
+    @property
+    def min_mu(self) -> float | None:
+        return min(iv.mu for iv in self.intervals) if self.intervals else None
+
+    def feasible(self, mu: float | None) -> bool:
+        """``mu=None`` means infinite friction."""
+        if not self.intervals:
+            return False
+        return mu is None or self.min_mu <= mu
+
+    def as_dict(self, mu: float | None) -> dict:
+        return {"from": self.source, "to": self.target,
+                "accessible": self.accessible, "min_mu": self.min_mu,
+                "feasible": self.feasible(mu),
+                "grasp": self.grasp.as_dict() if self.grasp else None,
+                "intervals": [iv.as_dict() for iv in self.intervals]}
