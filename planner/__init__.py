@@ -6,12 +6,13 @@ from .tolerances import TOL, Tolerances
 from .types import (Cancelled, CancelToken, Cell, Grasp, GripperOptions, Interval, Pose,
                     RowCallback)
 from .part import Part
+from .loading import MESH_FORMATS, PartError, load_part, make_part
 from .poses import marginal_poses, stable_poses
 from .pivot import pivot_cell, pivot_cells
 from .transitions import Plan, TransitionMatrix, transition_matrix
 
 __all__ = [
     "TOL", "Tolerances", "Cancelled", "CancelToken", "Cell", "Grasp", "GripperOptions",
-    "Interval", "Pose", "RowCallback", "Part", "stable_poses", "marginal_poses",
+    "Interval", "Pose", "RowCallback", "Part", "MESH_FORMATS", "PartError", "load_part", "make_part", "stable_poses", "marginal_poses",
     "pivot_cell", "pivot_cells", "Plan", "TransitionMatrix", "transition_matrix",
 ]

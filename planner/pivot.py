@@ -168,16 +168,17 @@ def _segments(geo, q, tri, a, f, b):
             "face": geo.sorted_face[tri]}
 
 
-def _envelopes(geo, seg, s, f, a, height, options):
-    n_cells = len(s)
-    eps = geo.eps
-    cell, t, lam = seg["cell"], seg["t"], seg["lam"]
-    results = [([], None) for _ in range(n_cells)]
-    if not len(cell):
-        return results
-    # Breakpoints: end heights of every cell, sorted and fused within eps.
-    end_cell = np.repeat(cell, 2)
-    end_lam = lam.reshape(-1)
+def _breakpoints(cell, lam, ids, eps):
+    """Fuse the end heights of segments ``ids`` into sorted breakpoints per cell.
+
+    Returns
+    -------
+    beta, beta_cell : (n_iv,) breakpoint heights and their cells, sorted by
+        (cell, lambda); elementary interval i spans beta[i]..beta[i+1].
+    k0, k1 : (len(ids),) breakpoint index of each segment's ends.
+    """
+    end_cell = np.repeat(cell[ids], 2)
+    end_lam = lam[ids].reshape(-1)
     # One float sort instead of a lexsort: cell + lambda / (just over its max);
     # float64 leaves ~1e-12 relative resolution, far below eps.
     end_scale = end_lam.max() * (1 + 1e-9) + 1e-300
@@ -185,30 +186,49 @@ def _envelopes(geo, seg, s, f, a, height, options):
     sc, sl = end_cell[order], end_lam[order]
     new = np.ones(len(sl), bool)
     new[1:] = (sc[1:] != sc[:-1]) | (sl[1:] - sl[:-1] > eps)
-    cluster = np.cumsum(new) - 1
-    beta = sl[new]  # breakpoint heights, sorted by (cell, lambda)
-    beta_cell = sc[new]
     end_cluster = np.empty(len(order), np.int64)
-    end_cluster[order] = cluster
-    k0, k1 = end_cluster[0::2], end_cluster[1::2]
+    end_cluster[order] = np.cumsum(new) - 1
+    return sl[new], sc[new], end_cluster[0::2], end_cluster[1::2]
+
+
+def _tops(ids, k0, k1, beta, line, mu_p1, mu_p2, eps):
+    """Per elementary interval, the segments each finger meets first.
+
+    Evaluates every segment of ``ids`` at the midpoint of every elementary
+    interval it spans: between breakpoints the live segments do not cross.
+    Returns two (len(beta),) arrays of segment ids, -1 where none is live.
+    """
     span = k1 - k0
     live = span > 0
-    seg_ids = np.flatnonzero(live)
-    # (segment, elementary interval) pairs; interval i spans beta[i]..beta[i+1].
-    counts = span[seg_ids]
-    rep = np.repeat(seg_ids, counts)
+    ids, k0, counts = ids[live], k0[live], span[live]
+    rep = np.repeat(np.arange(len(ids)), counts)
     offset = np.arange(len(rep)) - np.repeat(np.cumsum(counts) - counts, counts)
     iv = k0[rep] + offset
     mid = 0.5 * (beta[iv] + beta[iv + 1])
-    slope = (t[:, 1] - t[:, 0]) / np.where(span > 0, lam[:, 1] - lam[:, 0], 1.0)
-    base = t[:, 0] - slope * lam[:, 0]
-    tm = base[rep] + slope[rep] * mid
+    seg = ids[rep]
+    base, slope = line
+    tm = base[seg] + slope[seg] * mid
+    n_iv = len(beta)
+    return (_pick(iv, tm, mu_p1, seg, n_iv, eps, largest=True),
+            _pick(iv, tm, mu_p2, seg, n_iv, eps, largest=False))
+
+
+def _envelopes(geo, seg, s, f, a, height, options):
+    n_cells = len(s)
+    eps = geo.eps
+    cell, t, lam = seg["cell"], seg["t"], seg["lam"]
+    results = [([], None) for _ in range(n_cells)]
+    if not len(cell):
+        return results
+    d_lam = lam[:, 1] - lam[:, 0]
+    slope = (t[:, 1] - t[:, 0]) / np.where(d_lam > 0, d_lam, 1.0)
+    line = (t[:, 0] - slope * lam[:, 0], slope)  # t = base + slope * lambda
     # Friction each segment's face needs, for either finger.
     cos = np.einsum("ij,ij->i", geo.face_normals[seg["face"]], a[cell])
     mu_p1, mu_p2 = required_mu(cos), required_mu(-cos)
-    n_iv = len(beta)
-    top1 = _pick(iv, tm, mu_p1, rep, n_iv, eps, largest=True)
-    top2 = _pick(iv, tm, mu_p2, rep, n_iv, eps, largest=False)
+    ids = np.arange(len(cell))
+    beta, beta_cell, k0, k1 = _breakpoints(cell, lam, ids, eps)
+    top1, top2 = _tops(ids, k0, k1, beta, line, mu_p1, mu_p2, eps)
     alive = np.flatnonzero(top1 >= 0)
     s1, s2 = top1[alive], top2[alive]
     c_iv = beta_cell[alive]

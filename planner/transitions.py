@@ -147,15 +147,11 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
                 cells[(c.source, c.target)] = c
         else:
             todo_rows.append(i)
-    chunks, current, size = [], [], 0
-    for i in todo_rows:
-        current.append(i)
-        size += m - 1
-        if size >= _CELLS_PER_CHUNK:
-            chunks.append(current)
-            current, size = [], 0
-    if current:
-        chunks.append(current)
+    # Enough chunks to keep every worker busy, none so big that its
+    # temporaries grow past a few hundred MB.
+    n_chunks = max(min(len(todo_rows), 2 * max(1, workers)),
+                   -(-len(todo_rows) * (m - 1) // _CELLS_PER_CHUNK))
+    chunks = [list(c) for c in np.array_split(np.array(todo_rows, int), n_chunks) if len(c)]
 
     def run(rows):
         if cancel is not None and cancel.is_set():

@@ -1,0 +1,480 @@
+"""Loading, validation and repair of user meshes into a :class:`~planner.part.Part`.
+
+Every failure becomes a :class:`PartError` written for a designer, never a
+traceback from trimesh or manifold3d. Repairs that do not change the solid
+(merging an STL soup, dropping zero-area triangles) are silent; repairs that do
+(turning an inside-out mesh, uniting overlapping shells) leave a note on the part.
+"""
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import manifold3d
+import numpy as np
+import scipy.sparse
+import scipy.sparse.csgraph
+import trimesh
+from scipy.spatial import cKDTree
+
+from .part import Part
+from .tolerances import TOL, Tolerances
+
+__all__ = ["PartError", "load_part", "make_part", "MESH_FORMATS"]
+
+MESH_FORMATS = (".stl", ".obj", ".ply", ".off", ".3mf", ".glb", ".gltf")
+"""File suffixes :func:`load_part` reads (through trimesh)."""
+
+_CAD_FORMATS = {".step": "STEP", ".stp": "STEP", ".iges": "IGES", ".igs": "IGES",
+                ".sldprt": "SolidWorks", ".x_t": "Parasolid"}
+# Files users pick by mistake, recognised by their first bytes to name them.
+_SIGNATURES = ((b"ISO-10303-21", "a STEP file (STEP is not supported yet)"),
+               (b"\x89PNG", "a PNG image"), (b"\xff\xd8\xff", "a JPEG image"),
+               (b"%PDF", "a PDF document"), (b"GIF8", "a GIF image"))
+_READER_NEEDS = {".3mf": "lxml"}  # optional packages of trimesh's readers
+_EXPORT_STL = "Export the part from your CAD program as STL and load that file."
+_REPAIR = ("PivotFeed needs one closed solid: repair the mesh (for example with your CAD "
+           "program's mesh export, PrusaSlicer or Meshmixer) and export it again.")
+
+
+class PartError(ValueError):
+    """A part that cannot be planned: what is wrong and what to do.
+
+    Attributes
+    ----------
+    message : str
+        What is wrong, one sentence.
+    hint : str
+        What the user can do about it.
+    """
+
+    def __init__(self, message: str, hint: str):
+        super().__init__(f"{message} {hint}")
+        self.message = message
+        self.hint = hint
+
+
+def load_part(path, com=None, *, tol: Tolerances = TOL) -> Part:
+    """Load a mesh file, validate and repair it, and build a :class:`Part`.
+
+    Parameters
+    ----------
+    path : str or Path
+        STL, OBJ, PLY, OFF, 3MF or GLB/GLTF; the meshes of a scene are placed
+        by their transforms and joined.
+    com : (3,) float, optional
+        Centre of gravity in file coordinates; default: uniform density.
+    tol : Tolerances
+
+    Returns
+    -------
+    Part
+        ``source`` is the file's base name.
+
+    Raises
+    ------
+    PartError
+        If the file cannot be read or does not hold exactly one closed solid.
+    """
+    path = Path(path)
+    name, suffix = path.name, path.suffix.lower()
+    if not path.is_file():
+        what = "is a folder, not a file" if path.is_dir() else "does not exist"
+        raise PartError(f"{path} {what}.", "Check the path and choose the part file again.")
+    if suffix in _CAD_FORMATS:
+        raise PartError(f"{_CAD_FORMATS[suffix]} files ({name}) are not supported yet.",
+                        _EXPORT_STL)
+    if suffix not in MESH_FORMATS:
+        raise PartError(f"{name} is not a mesh file PivotFeed can read.",
+                        "Use STL, OBJ, PLY, OFF, 3MF or GLB. " + _EXPORT_STL)
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as f:
+            head = f.read(512)
+    except OSError as err:
+        raise PartError(f"{name} could not be read ({err.strerror or err}).",
+                        "Check that the file exists and that you may read it.") from None
+    if size == 0:
+        raise PartError(f"{name} is empty (0 bytes).", "Export the part again.")
+    for signature, what in _SIGNATURES:
+        if head.lstrip().startswith(signature):
+            raise PartError(f"{name} is {what}, not a mesh.", _EXPORT_STL)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            # process=False: merging and cleaning are ours, with our tolerance.
+            vertices, triangles = _geometry(trimesh.load(str(path), process=False), name)
+    except Exception as err:  # any reader failure means a bad file, not a bug of ours
+        if isinstance(err, PartError):
+            raise
+        # trimesh imports some readers lazily (3MF needs lxml), but random bytes
+        # raise ModuleNotFoundError too, from its guess of a text encoding.
+        needs = _READER_NEEDS.get(suffix)
+        if isinstance(err, ImportError) and needs and needs in str(err):
+            raise PartError(f"Reading {suffix[1:].upper()} files needs the Python package "
+                            f"{needs}, which is not installed.", _EXPORT_STL) from err
+        raise PartError(f"{name} could not be read: it is not a valid {suffix[1:].upper()} "
+                        "file.", "The file may be damaged or in another format. "
+                        + _EXPORT_STL) from err
+    if len(triangles) == 0 and suffix == ".stl" and not _looks_like_stl(head, size):
+        raise PartError(f"{name} is not an STL file (neither binary nor ASCII STL).",
+                        _EXPORT_STL)
+    return make_part(vertices, triangles, com, source=name, tol=tol)
+
+
+def make_part(vertices, triangles, com=None, *, source: str = "",
+              tol: Tolerances = TOL) -> Part:
+    """Validate and repair an in-memory triangle mesh and build a :class:`Part`.
+
+    Used by :func:`load_part` and after boolean edits: manifold3d's float32
+    output is re-merged within ``tol.merge * scale``.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    triangles : (m, 3) int
+        Vertex indices; a triangle soup is fine.
+    com : (3,) float, optional
+        User centre of gravity; it may lie outside the part (U-shapes).
+    source : str
+        Name shown to the user.
+    tol : Tolerances
+
+    Raises
+    ------
+    PartError
+    """
+    given = _check_com(com)
+    v, t = _as_arrays(vertices, triangles)
+    try:
+        v, t, notes = _repair(v, t, tol, unite=True)
+    except PartError:
+        raise
+    except MemoryError as err:
+        raise PartError("The mesh is too large to check in memory.",
+                        "Export it with fewer triangles and load it again.") from err
+    except Exception as err:  # a bug of ours must still reach the user as a message
+        raise PartError("The mesh could not be checked (an internal error of PivotFeed).",
+                        "Please report the file; meanwhile try repairing or re-exporting "
+                        "it.") from err
+    com = given if given is not None else _center_mass(v, t)
+    return Part(v, t, com, source=source, com_given=given is not None,
+                notes=tuple(notes), tol=tol)
+
+
+def _looks_like_stl(head: bytes, size: int) -> bool:
+    """Whether the start of a file reads as ASCII or binary STL."""
+    return (head.lstrip()[:5].lower() == b"solid"
+            or size >= 84 and 84 + 50 * int.from_bytes(head[80:84], "little") == size)
+
+
+def _geometry(loaded, name: str):
+    """Vertices and triangles of all meshes trimesh read, transforms applied."""
+    if isinstance(loaded, trimesh.Scene):
+        geometries = loaded.dump(concatenate=False) if loaded.geometry else []
+    else:
+        geometries = [loaded]
+    meshes = [g for g in geometries if isinstance(g, trimesh.Trimesh) and len(g.faces)]
+    if not meshes:
+        if {type(g).__name__ for g in geometries} & {"PointCloud", "Path2D", "Path3D"}:
+            raise PartError(f"{name} holds only points or lines (a point cloud or a drawing), "
+                            "no surface.", "Export the part as a closed triangle mesh of the "
+                            "solid body, e.g. STL.")
+        return np.empty((0, 3)), np.empty((0, 3), np.int64)
+    offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+    return (np.concatenate([np.asarray(m.vertices, float) for m in meshes]),
+            np.concatenate([np.asarray(m.faces, np.int64) + o for m, o in zip(meshes, offsets)]))
+
+
+def _check_com(com):
+    """The user's COG as a (3,) array, or None."""
+    if com is None:
+        return None
+    try:
+        value = np.asarray(com, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        value = np.empty(0)
+    if value.shape != (3,) or not np.isfinite(value).all():
+        raise PartError(f"The centre of gravity must be three finite numbers (x, y, z), "
+                        f"not {repr(com)[:60]}.",
+                        "Enter the COG in the part file's coordinates, or leave it empty "
+                        "to assume uniform density.")
+    return value
+
+
+def _as_arrays(vertices, triangles):
+    """Checked float vertices and int triangles, unused vertices dropped."""
+    try:
+        v = np.asarray(vertices, dtype=np.float64)
+        t = np.asarray(triangles)
+    except (TypeError, ValueError):
+        v = t = np.empty(0)
+    if v.ndim == 2 and t.size == 0:
+        raise PartError("The mesh holds no triangles.", "The file may be empty or hold only "
+                        "points or lines; export the part again as a solid body.")
+    if not (v.ndim == t.ndim == 2 and v.shape[1] == t.shape[1] == 3 and t.dtype.kind in "ui"):
+        raise PartError("The mesh data is not a list of 3D points and triangles.",
+                        "Pass vertices as an (n, 3) float array and triangles as an (m, 3) "
+                        "integer array of vertex indices.")
+    t = t.astype(np.int64)
+    if t.min() < 0 or t.max() >= len(v):
+        raise PartError("Some triangles refer to vertices that do not exist.", _REPAIR)
+    v, t = _compact(v, t)
+    bad = int((~np.isfinite(v).all(axis=1)).sum())
+    if bad:
+        raise PartError(f"{_plural(bad, 'vertex', 'vertices')} of the mesh "
+                        f"{'has' if bad == 1 else 'have'} NaN or infinite coordinates.",
+                        "The export is broken; export the part again from your CAD program.")
+    return v, t
+
+
+def _compact(v, t):
+    """Drop vertices no triangle uses (a mask: cheaper than np.unique)."""
+    used = np.zeros(len(v), bool)
+    used[t.ravel()] = True
+    return v[used], (np.cumsum(used) - 1)[t]
+
+
+def _repair(v, t, tol: Tolerances, unite: bool):
+    """Merge, clean, check and orient a mesh, and unite overlapping shells.
+
+    Returns the repaired ``(vertices, triangles, notes)``.
+    """
+    notes = []
+    scale = float(np.linalg.norm(np.ptp(v, axis=0)))
+    if not scale > 0:
+        raise _flat()
+    v, t = _merge_vertices(v, t, tol.merge * scale)
+    t = _drop_degenerate(v, t, tol.merge * scale)
+    if not len(t):
+        raise _flat()
+    labels, n_shells = _shells(v, t, tol)
+
+    origin = 0.5 * (v.min(axis=0) + v.max(axis=0))  # near the part: less cancellation
+    volume = np.bincount(labels, _tet_volumes(v - origin, t), n_shells)
+    if volume.sum() < 0:  # inside out as a whole, as mirrored exports are
+        t, volume = np.ascontiguousarray(t[:, ::-1]), -volume
+        notes.append("normals were inverted; fixed")
+    area = np.bincount(labels, _areas(v, t), n_shells)
+    # A shell thinner than about planar * its size is a sheet, not a solid.
+    flat = np.abs(volume) <= tol.planar * area ** 1.5
+    if flat.all():
+        raise _flat()
+    if flat.any():
+        notes.append(f"{_plural(int(flat.sum()), 'flat shell')} without volume removed")
+
+    cavities = {i: [] for i in np.flatnonzero((volume > 0) & ~flat)}
+    positive, turned = list(cavities), 0
+    for j in np.flatnonzero((volume < 0) & ~flat):
+        point = v[t[np.argmax(labels == j), 0]]
+        owners = [i for i in positive if _winding_number(point, v[t[labels == i]]) > 0.5]
+        if owners:  # a cavity belongs to the smallest shell around it
+            cavities[min(owners, key=lambda i: volume[i])].append(j)
+        else:  # an inverted shell in the open is an inside-out body
+            t[labels == j] = t[labels == j][:, ::-1]
+            cavities[j], turned = [], turned + 1
+    if turned:
+        notes.append(f"{_plural(turned, 'inside-out shell')} turned right side out")
+    keep = ~flat[labels]
+    t, labels = t[keep], labels[keep]
+    if len(cavities) > 1:
+        if not unite:  # manifold3d's output is one solid; this would be our bug
+            raise PartError("Uniting the shells of the mesh did not give one solid.", _REPAIR)
+        v, t, more = _repair(*_unite(v, t, labels, cavities), tol, unite=False)
+        notes += [f"{len(cavities)} overlapping shells were united into one solid"] + more
+        return v, t, notes
+    return (*_compact(v, t), notes)
+
+
+def _merge_vertices(v, t, radius: float):
+    """Fuse vertices closer than ``radius``, keeping one of their positions."""
+    # Exact duplicates first (all of an STL soup's): a sort is far cheaper than
+    # a KD-tree over every corner.
+    order, new = _sorted_rows(v)
+    group = np.empty(len(v), np.int64)
+    group[order] = np.cumsum(new) - 1
+    unique = v[order[new]]
+    pairs = cKDTree(unique).query_pairs(radius, output_type="ndarray") if radius > 0 else []
+    if len(pairs):
+        n = len(unique)
+        graph = scipy.sparse.coo_matrix((np.ones(len(pairs)), pairs.T), shape=(n, n))
+        _, cluster = scipy.sparse.csgraph.connected_components(graph, directed=False)
+        _, first = np.unique(cluster, return_index=True)
+        unique, group = unique[first], cluster[group]
+    return unique, group[t]
+
+
+def _sorted_rows(a):
+    """Lexicographic order of the rows of ``a``, and which differ from the one before."""
+    order = np.lexsort(a.T[::-1])
+    differ = a[order][1:] != a[order][:-1]
+    return order, np.r_[True, differ[:, 0] | differ[:, 1] | differ[:, 2]]
+
+
+def _drop_degenerate(v, t, radius: float):
+    """Remove zero-area and repeated triangles; slivers only if the mesh stays as closed."""
+    t = t[(t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 2] != t[:, 0])]
+    # A triangle listed twice the same way round (a body exported twice) goes;
+    # rotating the lowest index first keeps each triangle's winding.
+    rotated = t[np.arange(len(t))[:, None], (np.argmin(t, axis=1)[:, None] + [0, 1, 2]) % 3]
+    order, new = _sorted_rows(rotated)
+    t = t[np.sort(order[new])]
+    sides = (v[t[:, [1, 2, 0]]] - v[t]).transpose(1, 0, 2)
+    longest = np.sqrt(np.maximum.reduce([np.einsum("ij,ij->i", s, s) for s in sides]))
+    # Height below the merge radius: a vertex on the line of the opposite side,
+    # e.g. a sliver that fills a T-junction; removing that one would open a gap.
+    thin = 2 * _areas(v, t) <= radius * longest
+    bad = lambda tris: int((_edge_runs(tris)[2] != 2).sum()) if len(tris) else 0  # noqa: E731
+    return t[~thin] if thin.any() and bad(t[~thin]) <= bad(t) else t
+
+
+def _edge_runs(t):
+    """Directed edges grouped by undirected edge.
+
+    Returns ``(order, start, counts, balance)``: the order that sorts the
+    ``3 m`` edges (edge ``k`` is side ``k % 3`` of triangle ``k // 3``), where
+    each undirected edge's run starts, its number of triangles and the sum of
+    their directions (0 when consistently wound).
+    """
+    e = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = np.minimum(e[:, 0], e[:, 1]) * (int(t.max()) + 1) + np.maximum(e[:, 0], e[:, 1])
+    order = np.argsort(key, kind="stable")
+    start = np.flatnonzero(np.r_[True, key[order][1:] != key[order][:-1]])
+    counts = np.diff(np.r_[start, len(order)])
+    balance = np.add.reduceat(np.where(e[order, 0] < e[order, 1], 1, -1), start)
+    return order, start, counts, balance
+
+
+def _shells(v, t, tol: Tolerances):
+    """Check that the mesh is closed and consistently wound; label its shells.
+
+    Where shells touch along an edge (2k triangles on it), its triangles are
+    paired by angle around the edge: one running b->a opens a wedge of solid,
+    the next one round closes it.
+    """
+    order, start, counts, balance = _edge_runs(t)
+    two = counts == 2
+    pairs = [np.c_[order[start[two]], order[start[two] + 1]] // 3]
+    n_shared = 0
+    for s, c in zip(start[counts > 2], counts[counts > 2]):
+        paired = _pair_around_edge(v, t, order[s:s + c], tol)
+        n_shared += paired is None
+        pairs.append(paired if paired is not None else np.empty((0, 2), np.int64))
+    n_open = int((counts == 1).sum())
+    problems = [_plural(n_open, "open edge") + " (holes in its surface)"] if n_open else []
+    if n_shared:
+        problems.append(f"{_plural(n_shared, 'edge')} shared by more than two triangles")
+    if problems:
+        raise PartError("The mesh has " + " and ".join(problems) + ".", _REPAIR)
+    n_flipped = int((two & (balance != 0)).sum())
+    if n_flipped:
+        raise PartError(f"The mesh is inconsistently wound: {_plural(n_flipped, 'edge')} "
+                        "join triangles that face opposite ways.", _REPAIR)
+    pairs = np.concatenate(pairs)
+    graph = scipy.sparse.coo_matrix((np.ones(len(pairs)), pairs.T), shape=(len(t), len(t)))
+    n_shells, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    for s, c in zip(start[counts > 2], counts[counts > 2]):
+        if len(set(labels[order[s:s + c] // 3])) < c // 2:  # a shell pinched onto itself
+            raise PartError("The mesh has edges shared by more than two triangles of one "
+                            "shell.", _REPAIR)
+    return labels, n_shells
+
+
+def _pair_around_edge(v, t, edges, tol: Tolerances):
+    """Pairs of triangles bounding the solid wedges at one edge, or None."""
+    tri, side = edges // 3, edges % 3
+    a, b = t[tri[0], side[0]], t[tri[0], (side[0] + 1) % 3]
+    forward = t[tri, side] == a  # runs a->b: its solid lies just before it (right hand)
+    axis = (v[b] - v[a]) / np.linalg.norm(v[b] - v[a])
+    w = v[t[tri, (side + 2) % 3]] - v[a]
+    w -= np.outer(w @ axis, axis)
+    u = w[0] / np.linalg.norm(w[0])
+    angle = np.arctan2(w @ np.cross(axis, u), w @ u)
+    # Wrap into [-tol.angle, 2 pi - tol.angle) so the first triangle's twins stay near
+    # 0, and put a closing triangle before an opening one in the same plane (faces
+    # that touch).
+    angle = np.mod(angle + tol.angle, 2 * np.pi) - tol.angle - np.where(forward, tol.angle, 0)
+    o = np.argsort(angle, kind="stable")
+    fwd = forward[o]
+    if len(o) % 2 or (fwd == np.roll(fwd, -1)).any():
+        return None
+    opening = np.flatnonzero(~fwd)
+    return np.c_[tri[o[opening]], tri[o[(opening + 1) % len(o)]]]
+
+
+def _areas(v, t):
+    return 0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1)
+
+
+def _tet_volumes(v, t):
+    """Signed volume of each triangle's tetrahedron with the origin."""
+    return np.einsum("ij,ij->i", v[t[:, 0]], np.cross(v[t[:, 1]], v[t[:, 2]])) / 6.0
+
+
+def _center_mass(v, t):
+    """Centroid of the enclosed solid at uniform density."""
+    origin = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    volumes = _tet_volumes(v - origin, t)
+    centroids = (v - origin)[t].sum(axis=1) / 4.0  # the fourth corner is the origin
+    return origin + volumes @ centroids / volumes.sum()
+
+
+def _winding_number(point, corners):
+    """Generalised winding number of a closed surface around ``point``."""
+    a, b, c = (corners - point).transpose(1, 0, 2)
+    la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
+    det = np.einsum("ij,ij->i", a, np.cross(b, c))
+    dot = (la * lb * lc + np.einsum("ij,ij->i", a, b) * lc
+           + np.einsum("ij,ij->i", b, c) * la + np.einsum("ij,ij->i", c, a) * lb)
+    return float(np.arctan2(det, dot).sum() / (2 * np.pi))
+
+
+def _unite(v, t, labels, cavities):
+    """Union of the solids (each shell minus its cavities), with manifold3d."""
+    try:
+        solids = []
+        for shell, holes in cavities.items():
+            solid = _manifold(v, t[labels == shell])
+            if holes:  # batch Subtract: the first minus all the others
+                solid = manifold3d.Manifold.batch_boolean(
+                    [solid] + [_manifold(v, t[labels == j][:, ::-1]) for j in holes],
+                    manifold3d.OpType.Subtract)
+            solids.append(solid)
+        union = manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add)
+        # Each cavity is a component of its own, with negative volume.
+        bodies = sum(1 for piece in union.decompose() if piece.volume() > 0)
+        out = union.to_mesh64()
+    except PartError:
+        raise
+    except Exception as err:
+        raise PartError("The overlapping shells of the mesh could not be united.",
+                        _REPAIR) from err
+    if bodies > 1:
+        raise PartError(f"The file holds {bodies} separate bodies, and PivotFeed plans one "
+                        "part at a time.", "Export one body, or join the bodies in your CAD "
+                        "program, and load the file again.")
+    if bodies == 0:
+        raise _flat()
+    return np.asarray(out.vert_properties, float)[:, :3], np.asarray(out.tri_verts, np.int64)
+
+
+def _manifold(v, tris):
+    """A manifold3d solid of one closed shell (Mesh64: no float32 rounding)."""
+    v, tris = _compact(v, tris)
+    solid = manifold3d.Manifold(manifold3d.Mesh64(
+        vert_properties=np.ascontiguousarray(v, np.float64),
+        tri_verts=np.ascontiguousarray(tris, np.uint64)))
+    if solid.status() != manifold3d.Error.NoError:
+        raise PartError(f"A shell of the mesh is not a valid solid ({solid.status().name}).",
+                        _REPAIR)
+    return solid
+
+
+def _flat() -> PartError:
+    return PartError("The mesh encloses no volume: it is flat or degenerate.",
+                     "PivotFeed needs a solid part; export the 3D body, not a surface "
+                     "or a sketch.")
+
+
+def _plural(n: int, word: str, plural: str | None = None) -> str:
+    return f"{n} {word if n == 1 else plural or word + 's'}"

@@ -1,0 +1,153 @@
+"""Plan reports: the JSON contract (``pivotfeed.plan/1``), CSV, and text tables."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+
+import numpy as np
+
+from .transitions import TransitionMatrix
+
+__all__ = ["plan_report", "write_json", "write_csv", "format_table", "format_mu"]
+
+FORMAT = "pivotfeed.plan/1"
+
+
+def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
+    """The report of ``CONTRACT-plan-json.md``, plus a few extra fields.
+
+    Extra fields: ``marginal_poses``, ``options``, ``components`` (strongly
+    connected components at ``mu``), ``plans`` (shortest plans of the pairs
+    that need more than one grasp), ``generator``.
+    """
+    part = matrix.part
+    plans = matrix.plans(mu)
+    labels = matrix.components(mu)
+    report = {
+        "format": FORMAT,
+        "part": part.summary(),
+        "mu": mu,
+        "stable_poses": [p.as_dict() for p in matrix.poses],
+        "cells": [matrix.cells[(s.id, f.id)].as_dict(mu)
+                  for s in matrix.poses for f in matrix.poses if s is not f],
+        "tolerances": part.tol.as_dict(),
+        "marginal_poses": [p.as_dict() for p in matrix.marginal],
+        "options": matrix.options.as_dict(),
+        "components": [[matrix.poses[i].id for i in np.flatnonzero(labels == k)]
+                       for k in np.unique(labels)],
+        "plans": [p.as_dict() for key, p in sorted(plans.items()) if len(p.steps) > 1],
+        "generator": "pivotfeed",
+    }
+    report["part"]["com_given"] = part.com_given
+    report["part"]["notes"] = list(part.notes)
+    return report
+
+
+def _atomic_write(path, text: str) -> None:
+    """Write via a temporary file and rename, so a crash never leaves half a file."""
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".pivotfeed-", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(matrix: TransitionMatrix, mu: float | None, path) -> None:
+    # json writes floats with repr: full double precision, as the contract asks.
+    _atomic_write(path, json.dumps(plan_report(matrix, mu), indent=1, allow_nan=False) + "\n")
+
+
+def matrix_csv(matrix: TransitionMatrix) -> str:
+    """The m x m minimum friction numbers; empty where no grasp exists."""
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    ids = [p.id for p in matrix.poses]
+    writer.writerow(["from\\to"] + ids)
+    for i, pid in enumerate(ids):
+        row = []
+        for j in range(len(ids)):
+            value = matrix.min_mu[i, j]
+            row.append("" if i == j or not math.isfinite(value) else repr(float(value)))
+        writer.writerow([pid] + row)
+    return out.getvalue()
+
+
+def write_csv(matrix: TransitionMatrix, path) -> None:
+    _atomic_write(path, matrix_csv(matrix))
+
+
+def format_mu(mu: float | None) -> str:
+    return "infinite" if mu is None else f"{mu:g}"
+
+
+def format_table(matrix: TransitionMatrix, mu: float | None) -> str:
+    """Poses and the matrix as plain text, for the terminal."""
+    part = matrix.part
+    lines = []
+    summary = part.summary()
+    lines.append(f"part      {summary['source'] or '(in memory)'}: {summary['triangles']} triangles, "
+                 f"{summary['faces']} faces, volume {summary['volume']:.6g}")
+    com = ", ".join(f"{x:.6g}" for x in part.com)
+    lines.append(f"COG       ({com}){' (given)' if part.com_given else ''}")
+    for note in part.notes:
+        lines.append(f"note      {note}")
+    lines.append(f"friction  mu = {format_mu(mu)}")
+    lines.append("")
+    lines.append(f"{len(matrix.poses)} stable poses (normal = direction of gravity in the part frame)")
+    lines.append("  pose  normal                          COG height   tip angle")
+    for p in matrix.poses:
+        n = " ".join(f"{x:+.4f}" for x in p.normal)
+        lines.append(f"  {p.id:4d}  {n:30s}  {p.distance:10.5g}   {math.degrees(p.tip_angle):6.2f} deg")
+    for p in matrix.marginal:
+        n = " ".join(f"{x:+.4f}" for x in p.normal)
+        lines.append(f"  (marginal, not planned: normal {n}, COG projection on the face's edge)")
+    lines.append("")
+    m = len(matrix.poses)
+    if not m:
+        lines.append("no stable poses: the COG does not project inside any face of the convex hull")
+        return "\n".join(lines) + "\n"
+    width = 7
+    lines.append("minimum friction to pivot from pose (row) to pose (column)")
+    lines.append("  '-' no exact pivot grasp; '*' needs more friction than mu")
+    header = " from\\to " + "".join(f"{p.id:>{width}d}" for p in matrix.poses)
+    lines.append(header)
+    feasible = matrix.feasible(mu)
+    for i, p in enumerate(matrix.poses):
+        cells = []
+        for j in range(m):
+            value = matrix.min_mu[i, j]
+            if i == j:
+                text = "."
+            elif not math.isfinite(value):
+                text = "-"
+            else:
+                text = f"{value:.3f}" + ("" if feasible[i, j] else "*")
+            cells.append(f"{text:>{width}s}")
+        lines.append(f" {p.id:7d} " + "".join(cells))
+    n_ok = int(feasible.sum())
+    lines.append("")
+    lines.append(f"{n_ok} of {m * (m - 1)} transitions possible in one grasp at mu = {format_mu(mu)}")
+    labels = matrix.components(mu)
+    n_comp = len(np.unique(labels))
+    if n_comp == 1:
+        lines.append("every pose can reach every other (one strongly connected component)")
+    else:
+        groups = [[matrix.poses[i].id for i in np.flatnonzero(labels == k)] for k in np.unique(labels)]
+        lines.append(f"{n_comp} strongly connected components: "
+                     + "  ".join("{" + ",".join(map(str, g)) + "}" for g in groups))
+    multi = [p for p in matrix.plans(mu).values() if len(p.steps) > 1]
+    if multi:
+        lines.append(f"{len(multi)} pairs need several grasps, e.g.:")
+        for p in sorted(multi, key=lambda p: (p.start, p.goal))[:8]:
+            lines.append(f"  {p.start} -> {p.goal}: via {' -> '.join(map(str, p.poses))}"
+                         f" (mu {p.mu:.3f})")
+    return "\n".join(lines) + "\n"
