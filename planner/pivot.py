@@ -224,8 +224,10 @@ def _envelopes(geo, seg, s, f, a, height, options):
     slope = (t[:, 1] - t[:, 0]) / np.where(d_lam > 0, d_lam, 1.0)
     line = (t[:, 0] - slope * lam[:, 0], slope)  # t = base + slope * lambda
     # Friction each segment's face needs, for either finger.
-    cos = np.einsum("ij,ij->i", geo.face_normals[seg["face"]], a[cell])
-    mu_p1, mu_p2 = required_mu(cos), required_mu(-cos)
+    normals, axes = geo.face_normals[seg["face"]], a[cell]
+    cos = np.einsum("ij,ij->i", normals, axes)
+    sin = np.linalg.norm(np.cross(normals, axes), axis=1)
+    mu_p1, mu_p2 = required_mu(cos, sin), required_mu(-cos, sin)
     ids = np.arange(len(cell))
     beta, beta_cell, k0, k1 = _breakpoints(cell, lam, ids, eps)
     top1, top2 = _tops(ids, k0, k1, beta, line, mu_p1, mu_p2, eps)
@@ -252,7 +254,8 @@ def _envelopes(geo, seg, s, f, a, height, options):
     r_lo, r_hi, r_mu, r_cell = lo[first], hi[last], mu[first], c_iv[first]
     r_f1, r_f2 = face1[first], face2[first]
     # Best run per cell: least friction, then the widest.
-    rank = np.lexsort((-(r_hi - r_lo), r_mu, r_cell))
+    # Friction ties are judged at 1e-9: rounding noise must not beat width.
+    rank = np.lexsort((-(r_hi - r_lo), np.round(r_mu, 9), r_cell))
     best_first = np.ones(len(rank), bool)
     best_first[1:] = r_cell[rank[1:]] != r_cell[rank[:-1]]
     best = rank[best_first]

@@ -151,7 +151,8 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
     # temporaries grow past a few hundred MB.
     n_chunks = max(min(len(todo_rows), 2 * max(1, workers)),
                    -(-len(todo_rows) * (m - 1) // _CELLS_PER_CHUNK))
-    chunks = [list(c) for c in np.array_split(np.array(todo_rows, int), n_chunks) if len(c)]
+    chunks = ([list(c) for c in np.array_split(np.array(todo_rows, int), n_chunks) if len(c)]
+              if todo_rows else [])
 
     def run(rows):
         if cancel is not None and cancel.is_set():

@@ -1,0 +1,136 @@
+"""The command line and the JSON/CSV reports (plan-report contract)."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+ROOT = Path(__file__).resolve().parents[2]
+SAMPLE = ROOT / "resources" / "parts" / "featuretype.STL"
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "planner.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=ROOT)
+
+
+@pytest.fixture(scope="module")
+def wedge_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("parts") / "wedge.stl"
+    mesh = trimesh.creation.extrude_triangulation(
+        np.array([[0, 0], [2, 0], [0, 1]], float), np.array([[0, 1, 2]]), height=1.0)
+    mesh.apply_translation((10.0, 20.0, 30.0))  # file frame far from the COG
+    mesh.export(path)
+    return path, mesh
+
+
+def test_plan_prints_poses_and_matrix_of_the_sample():
+    proc = _run("plan")
+    assert proc.returncode == 0, proc.stderr
+    assert "featuretype.STL" in proc.stdout
+    assert "6 stable poses" in proc.stdout
+    assert "from\\to" in proc.stdout
+
+
+def test_json_report_follows_the_contract(wedge_file, tmp_path):
+    path, mesh = wedge_file
+    out, table = tmp_path / "r.json", tmp_path / "m.csv"
+    proc = _run("plan", path, "--mu", "0.3", "--json", out, "--csv", table)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(out.read_text())
+    assert report["format"] == "pivotfeed.plan/1"
+    assert report["mu"] == 0.3
+    part = report["part"]
+    assert part["source"] == "wedge.stl" and part["triangles"] == len(mesh.faces)
+    assert part["volume"] == pytest.approx(mesh.volume)
+    np.testing.assert_allclose(part["com"], mesh.center_mass, atol=1e-9)
+    m = len(report["stable_poses"])
+    assert [p["id"] for p in report["stable_poses"]] == list(range(1, m + 1))
+    assert len(report["cells"]) == m * (m - 1)
+    poses = {p["id"]: np.array(p["normal"]) for p in report["stable_poses"]}
+    for p in report["stable_poses"]:
+        assert np.linalg.norm(p["normal"]) == pytest.approx(1.0)
+        assert "probability" in p and p["distance"] > 0
+    com = np.array(part["com"])
+    for cell in report["cells"]:
+        s, f = poses[cell["from"]], poses[cell["to"]]
+        if np.linalg.norm(np.cross(s, f)) < 1e-9:
+            assert not cell["accessible"] and cell["min_mu"] is None
+            assert cell["grasp"] is None and cell["intervals"] == []
+            continue
+        assert cell["accessible"] == bool(cell["intervals"])
+        if not cell["accessible"]:
+            assert cell["min_mu"] is None and cell["grasp"] is None
+            continue
+        assert cell["min_mu"] == min(iv["mu_required"] for iv in cell["intervals"])
+        assert cell["feasible"] == (cell["min_mu"] <= 0.3)
+        g = cell["grasp"]
+        a = np.cross(s, f) / np.linalg.norm(np.cross(s, f))
+        np.testing.assert_allclose(g["axis"], a, atol=1e-12)
+        assert g["mu_required"] == cell["min_mu"]
+        # Contacts lie on the axis line com - lambda f + t a, in the file's frame,
+        # p1 on the +a side.
+        for p in (g["p1"], g["p2"]):
+            r = np.array(p) - com + g["lambda"] * f
+            np.testing.assert_allclose(r - (r @ a) * a, 0.0, atol=1e-9)
+        assert (np.array(g["p1"]) - np.array(g["p2"])) @ a > 0
+        assert mesh.nearest.signed_distance([g["p1"], g["p2"]]) == pytest.approx([0, 0], abs=1e-9)
+        best = [iv for iv in cell["intervals"] if iv["mu_required"] == cell["min_mu"]]
+        assert any(iv["lambda"][0] <= g["lambda"] <= iv["lambda"][1] for iv in best)
+    rows = list(csv.reader(table.open()))
+    assert rows[0][1:] == [str(i) for i in range(1, m + 1)]
+    for cell in report["cells"]:
+        text = rows[cell["from"]][cell["to"]]
+        assert (text == "") == (cell["min_mu"] is None)
+        if text:
+            assert float(text) == cell["min_mu"]
+
+
+def test_user_com_outside_the_part(tmp_path):
+    box = trimesh.creation.box((3.0, 1.0, 1.0)).difference(
+        trimesh.creation.box((2.0, 1.2, 0.6)).apply_translation((0, 0, 0.3)), engine="manifold")
+    path = tmp_path / "u.stl"
+    box.export(path)
+    out = tmp_path / "u.json"
+    proc = _run("plan", path, "--com", "0,0,0.2", "--json", out)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(out.read_text())
+    assert report["part"]["com"] == [0.0, 0.0, 0.2] and report["part"]["com_given"]
+    assert report["stable_poses"]
+
+
+@pytest.mark.parametrize("content,expect", [
+    (b"solid nothing\nendsolid nothing\n", "empty"),
+    (b"hello, this is not a mesh at all", "not an stl file"),
+])
+def test_bad_files_give_a_message_not_a_traceback(tmp_path, content, expect):
+    path = tmp_path / "bad.stl"
+    path.write_bytes(content)
+    proc = _run("plan", path)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and expect in proc.stderr.lower()
+    assert proc.stderr.count("\n") >= 2  # the message, then what to do
+
+
+def test_missing_file_and_bad_arguments(tmp_path):
+    proc = _run("plan", tmp_path / "nope.stl")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    proc = _run("plan", SAMPLE, "--com", "1,2")
+    assert proc.returncode == 2 and "--com" in proc.stderr and "Traceback" not in proc.stderr
+    proc = _run("plan", SAMPLE, "--mu", "-1")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+def test_infinite_mu_is_null_in_json(tmp_path):
+    out = tmp_path / "r.json"
+    assert _run("plan", SAMPLE, "--json", out).returncode == 0
+    report = json.loads(out.read_text())
+    assert report["mu"] is None
+    assert all(c["feasible"] == c["accessible"] for c in report["cells"])
