@@ -13,6 +13,7 @@ import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -27,18 +28,22 @@ SHARED_PARTS = REPO.parent / "shared" / "parts"
 
 
 def plate_with_holes(n_triangles: int):
-    """A 16-sided plate with 16 round holes, tessellated to about ``n_triangles``.
+    """A 16-sided plate with 16 round holes, meshed to about ``n_triangles``.
 
-    18 stable poses (306 cells) at every size, so the cost per cell can be read
-    against n. Built with manifold3d.
+    Up to ~8k triangles the holes get more sides; beyond, every triangle is
+    subdivided (``Manifold.refine``), the way a fine CAD export meshes flat
+    faces. The 18 stable poses (306 cells) are the same at every size, so the
+    cost per cell can be read against n. Built with manifold3d.
     """
     import manifold3d as m3d
 
     n_holes = 16
-    segments = max(8, int(n_triangles / (n_holes * 4.2)))
     plate = m3d.Manifold.cylinder(10.0, 60.0, 60.0, 16).translate((0, 0, -5.0))
     holes = []
     rng = np.random.default_rng(7)
+    # Small sizes: the holes' sides set the count; big ones: subdivide k x k.
+    split = max(1, int(np.sqrt(n_triangles / 4000)))
+    segments = max(6, int((n_triangles / split**2 - 100) / (4 * n_holes)))
     for k in range(n_holes):
         angle = 2 * np.pi * k / n_holes + 0.1
         radius = 22.0 + 12.0 * (k % 3)
@@ -46,7 +51,9 @@ def plate_with_holes(n_triangles: int):
                                            segments).translate(
             (radius * np.cos(angle), radius * np.sin(angle), -15.0)))
     solid = plate - m3d.Manifold.batch_boolean(holes, m3d.OpType.Add)
-    mesh = solid.to_mesh()
+    if split > 1:
+        solid = solid.refine(split)
+    mesh = solid.to_mesh64()
     return np.asarray(mesh.vert_properties[:, :3], float), np.asarray(mesh.tri_verts, np.int64)
 
 
@@ -57,11 +64,13 @@ def _measure(spec: dict) -> dict:
     from .loading import load_part, make_part
     from .pivot import geometry
 
-    t0 = time.perf_counter()
     if spec["kind"] == "file":
+        t0 = time.perf_counter()
         part = load_part(spec["path"])
     else:
-        v, t = plate_with_holes(spec["triangles"])
+        with np.load(spec["path"]) as data:
+            v, t = data["vertices"], data["triangles"]
+        t0 = time.perf_counter()
         part = make_part(v, t, source=f"plate-{spec['triangles']}")
     load_s = time.perf_counter() - t0
     out = {"name": spec["name"], "triangles": part.n_triangles, "load_s": load_s}
@@ -90,28 +99,36 @@ def _measure(spec: dict) -> dict:
     return out
 
 
-def _reference_ratio(part, poses, matrix, n_samples: int) -> dict:
+def _reference_ratio(part, poses, matrix, n_min: int) -> dict:
     """Time the brute-force reference (tests/reference.py) on a subset of cells.
 
-    Same lambda resolution: the reference casts rays at ``n_samples`` heights per
-    cell, which resolves intervals down to 1/n_samples of the part; the planner
-    is exact at any resolution, so the ratio is a lower bound on its advantage.
+    Same lambda resolution: for each cell the reference casts rays at enough
+    heights to land once in the narrowest interval the planner reports
+    (lambda range / narrowest width, between ``n_min`` and 20,000). The time
+    is extrapolated from at most ~100 cells to the whole matrix.
     """
     sys.path.insert(0, str(REPO))
     try:
-        from tests.reference import reference_cell, reference_lambdas
+        from tests.reference import reference_cell
     except ImportError:
         return {"reference": "tests/reference.py not found"}
     pairs = [(s, f) for s in poses for f in poses if s is not f
              and np.linalg.norm(np.cross(s.normal, f.normal)) > 1e-9]
-    step = max(1, len(pairs) // 200)  # at most ~200 cells, extrapolated
+    step = max(1, len(pairs) // 100)
     subset = pairs[::step]
+    rel = np.asarray(part.vertices) - part.com
+    samples = 0
     t0 = time.perf_counter()
     for s, f in subset:
-        lambdas = reference_lambdas(part.mesh, part.com, f.normal, n_samples)
+        lam_max = float((-(rel @ f.normal)).max())
+        widths = [iv.width for iv in matrix.cell(s.id, f.id).intervals]
+        n = n_min if not widths else int(np.clip(np.ceil(lam_max / max(min(widths), 1e-12)),
+                                                 n_min, 20_000))
+        lambdas = lam_max * (np.arange(n) + 0.5) / n
         reference_cell(part.mesh, part.com, s.normal, f.normal, lambdas)
+        samples += n
     ref_s = (time.perf_counter() - t0) * len(pairs) / len(subset)
-    return {"reference_s": ref_s, "reference_cells_timed": len(subset),
+    return {"reference_s": ref_s, "reference_samples_per_cell": samples / len(subset),
             "speedup": ref_s / matrix.seconds if matrix.seconds > 0 else float("inf")}
 
 
@@ -149,7 +166,13 @@ def run_bench(args) -> int:
               f"{'peak MB':>8s} {'ref s':>8s} {'speedup':>8s}")
     print(header)
     rows = []
+    scratch = tempfile.TemporaryDirectory(prefix="pivotfeed-bench-")
     for spec in specs:
+        if spec["kind"] == "plate":
+            # Generated here, so the child's peak memory is the planner's alone.
+            v, t = plate_with_holes(spec["triangles"])
+            spec["path"] = os.path.join(scratch.name, f"plate-{spec['triangles']}.npz")
+            np.savez(spec["path"], vertices=v, triangles=t)
         cmd = [sys.executable, "-c",
                "import sys; from planner.bench import _measure; import json; "
                "print(json.dumps(_measure(json.loads(sys.argv[1]))))", json.dumps(spec)]
@@ -165,7 +188,7 @@ def run_bench(args) -> int:
         print(f"{r['name']:24s} {r['triangles']:8d} {r['poses']:5d} {r['cells']:5d} "
               f"{r['load_s']:7.3f} {r['poses_s']:8.4f} {r['prep_s']:7.3f} {r['matrix_s']:8.3f} "
               f"{r['cells_per_s']:8.0f} {us:8.1f} {r['peak_mb']:8.0f} {ref} {spd}", flush=True)
-    plates = [r for r in rows if r["name"].startswith("plate") and r["cells"]]
+    plates = [r for r in rows if r["name"].startswith("plate ") and r["cells"]]
     if len(plates) >= 2:
         n = np.array([r["triangles"] for r in plates], float)
         per_cell = np.array([r["matrix_s"] / r["cells"] for r in plates])

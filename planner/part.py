@@ -175,7 +175,9 @@ class Part:
     @cached_property
     def face_ids(self) -> np.ndarray:
         """(n_triangles,) int: the planar face each triangle belongs to."""
-        return readonly(merge_coplanar(self.mesh, angle=self.tol.angle,
+        # A throwaway mesh: its adjacency caches are ~150 MB at 1M triangles.
+        scratch = trimesh.Trimesh(self.vertices, self.triangles, process=False, validate=False)
+        return readonly(merge_coplanar(scratch, angle=self.tol.angle,
                                        planar=self.tol.planar * self.scale))
 
     @property

@@ -30,7 +30,9 @@ from .margins import allowed_by_margin
 
 __all__ = ["pivot_cell", "pivot_cells"]
 
-_BATCH_CELLS = 1024  # bounds the temporaries of one batch
+_BATCH_CELLS = 1024  # cells queried together
+_MAX_CANDIDATES = 1_000_000  # candidate triangles processed together
+_QUERY_WORK = 40_000_000  # cells x triangles queried together
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,9 +87,11 @@ def pivot_cells(part: Part, pairs, options: GripperOptions = GripperOptions()) -
     for k in np.flatnonzero(parallel):
         cells[k] = Cell(pairs[k][0].id, pairs[k][1].id, parallel=True)
     height = np.array([pairs[k][0].distance for k in todo])
-    for chunk in range(0, len(todo), _BATCH_CELLS):
-        ks = todo[chunk:chunk + _BATCH_CELLS]
-        hs = height[chunk:chunk + _BATCH_CELLS]
+    # A plane cuts ~sqrt(n) to n triangles: fewer cells per query on big meshes.
+    batch = int(np.clip(_QUERY_WORK // max(len(geo.triangles), 1), 16, _BATCH_CELLS))
+    for chunk in range(0, len(todo), batch):
+        ks = todo[chunk:chunk + batch]
+        hs = height[chunk:chunk + batch]
         results = _solve(geo, s[ks], f[ks], a[ks], hs, options)
         for k, (intervals, grasp) in zip(ks, results):
             axis = readonly(a[k])
@@ -102,9 +106,20 @@ def pivot_cells(part: Part, pairs, options: GripperOptions = GripperOptions()) -
 def _solve(geo: _Geometry, s, f, a, height, options):
     """Intervals and recommended grasp of each cell (rows of s, f, a)."""
     b = np.cross(a, f)  # unit normal of the grasp plane
-    q, tri = geo.index.query(b, f)
-    seg = _segments(geo, q, tri, a, f, b)
-    return _envelopes(geo, seg, s, f, a, height, options)
+    q, tri = geo.index.query(b, f)  # q comes out sorted
+    # Bound the temporaries (~200 bytes a candidate): consecutive groups of
+    # cells with at most _MAX_CANDIDATES candidates between them.
+    ends = np.searchsorted(q, np.arange(1, len(s) + 1))
+    results, start, first = [], 0, 0
+    while first < len(s):
+        last = max(first + 1, int(np.searchsorted(ends, start + _MAX_CANDIDATES, side="right")))
+        last = min(last, len(s))
+        stop = int(ends[last - 1])
+        group = slice(first, last)
+        seg = _segments(geo, q[start:stop] - first, tri[start:stop], a[group], f[group], b[group])
+        results += _envelopes(geo, seg, s[group], f[group], a[group], height[group], options)
+        first, start = last, stop
+    return results
 
 
 def _segments(geo, q, tri, a, f, b):

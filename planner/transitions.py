@@ -19,6 +19,7 @@ from .types import Cancelled, CancelToken, Cell, GripperOptions, Pose, RowCallba
 __all__ = ["TransitionMatrix", "Plan", "transition_matrix"]
 
 _CELLS_PER_CHUNK = 512  # big enough to amortise numpy's per-call cost
+_INLINE_WORK = 200_000  # triangles x rows below which threads do not pay
 
 
 @dataclass(frozen=True)
@@ -172,6 +173,16 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
             emitted += 1
 
     emit_ready()
+    if chunks and part.n_triangles * len(todo_rows) < _INLINE_WORK:
+        # Small jobs: a thread pool would cost more than it saves.
+        for rows in chunks:
+            for c in run(rows):
+                cells[(c.source, c.target)] = c
+                CACHE.put(_cell_key(part, poses[c.source - 1], poses[c.target - 1], options), c)
+            emit_ready()
+            if cancel is not None and cancel.is_set():
+                raise Cancelled()
+        chunks = []
     if chunks:
         with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
             futures = [pool.submit(run, rows) for rows in chunks]
