@@ -191,6 +191,16 @@ class Part:
         np.add.at(normals, self.face_ids, self.triangle_normals * self.triangle_areas[:, None])
         return readonly(normals / np.linalg.norm(normals, axis=1, keepdims=True).clip(1e-300))
 
+    @cached_property
+    def face_offsets(self) -> np.ndarray:
+        """(n_faces,): plane offset d of each face, n.x = d, in the file's frame."""
+        corners = self.vertices[self.triangles].mean(axis=1)
+        along = np.einsum("ij,ij->i", corners, self.face_normals[self.face_ids])
+        weights = self.triangle_areas
+        total = np.bincount(self.face_ids, weights=weights, minlength=self.n_faces)
+        d = np.bincount(self.face_ids, weights=along * weights, minlength=self.n_faces)
+        return readonly(d / np.where(total > 0, total, 1.0))
+
     def summary(self) -> dict:
         return {"source": self.source, "triangles": self.n_triangles, "faces": self.n_faces,
                 "volume": self.volume, "com": [float(x) for x in self.com]}

@@ -28,7 +28,7 @@ from .slicing import PlaneIndex
 from .types import Cell, Grasp, GripperOptions, Interval, Pose, readonly
 from .margins import allowed_by_margin
 
-__all__ = ["pivot_cell", "pivot_cells"]
+__all__ = ["pivot_cell", "pivot_cells", "contact_points", "envelope_segments"]
 
 _BATCH_CELLS = 1024  # cells queried together
 _MAX_CANDIDATES = 1_000_000  # candidate triangles processed together
@@ -363,3 +363,53 @@ def _apply_options(geo, seg, alive, s1, s2, c_iv, lo, hi, mu, s, f, a, height, o
         alive, s1, s2, c_iv, lo, hi, mu = allowed_by_margin(
             geo, seg, alive, s1, s2, c_iv, lo, hi, mu, a, f, options.edge_margin)
     return alive, s1, s2, c_iv, lo, hi, mu
+
+
+def contact_points(part: Part, cell: Cell, lambdas, faces) -> np.ndarray:
+    """Where the grasp axis at height ``lambdas`` meets the planes of ``faces``.
+
+    The paper's Eq. (3), in the file's frame: on a planar face the contact moves
+    along a straight line as lambda changes.
+
+    Returns
+    -------
+    points : (n, 3) float
+    """
+    lambdas = np.asarray(lambdas, float)
+    faces = np.asarray(faces, int)
+    if cell.axis is None:
+        return np.zeros((0, 3))
+    poses = {p.id: p for p in _poses_of(part)}
+    f = poses[cell.target].normal
+    a = cell.axis
+    n = part.face_normals[faces]
+    d = part.face_offsets[faces] - n @ part.com
+    t = (d + lambdas * (n @ f)) / (n @ a)
+    return part.com + t[:, None] * a - lambdas[:, None] * f
+
+
+def envelope_segments(part: Part, cell: Cell) -> np.ndarray:
+    """The accessible envelopes of a cell as straight pieces on the part.
+
+    Returns
+    -------
+    segments : (n_intervals, 2, 2, 3) float
+        For each interval, the path of the p1 contact then of the p2 contact,
+        each from lambda = lo to lambda = hi, in the file's frame (the thick
+        lines of the paper's Figs. 6-9).
+    """
+    if not cell.intervals:
+        return np.zeros((0, 2, 2, 3))
+    lo = np.array([iv.lo for iv in cell.intervals])
+    hi = np.array([iv.hi for iv in cell.intervals])
+    out = np.empty((len(lo), 2, 2, 3))
+    for finger, attr in enumerate(("face_p1", "face_p2")):
+        faces = np.array([getattr(iv, attr) for iv in cell.intervals])
+        out[:, finger, 0] = contact_points(part, cell, lo, faces)
+        out[:, finger, 1] = contact_points(part, cell, hi, faces)
+    return out
+
+
+def _poses_of(part: Part):
+    from .poses import stable_poses
+    return stable_poses(part)

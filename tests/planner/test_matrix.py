@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -180,3 +181,21 @@ def test_results_are_immutable():
         cell.intervals[0].lo = 3.0
     with pytest.raises(ValueError):
         part.vertices[0, 0] = 1.0
+
+
+def test_envelope_segments_pass_through_the_recommended_contacts():
+    part = planner.load_part(Path(__file__).resolve().parents[2] / "resources" / "parts"
+                             / "angle_block.STL")
+    matrix = transition_matrix(part)
+    for cell in matrix.cells.values():
+        if not cell.accessible:
+            continue
+        seg = planner.envelope_segments(part, cell)
+        assert seg.shape == (len(cell.intervals), 2, 2, 3)
+        g = cell.grasp
+        (k,) = [i for i, iv in enumerate(cell.intervals)
+                if iv.lo <= g.lam <= iv.hi and iv.mu == g.mu][:1]
+        iv = cell.intervals[k]
+        r = (g.lam - iv.lo) / iv.width
+        np.testing.assert_allclose(seg[k, 0, 0] + r * (seg[k, 0, 1] - seg[k, 0, 0]), g.p1, atol=1e-6)
+        np.testing.assert_allclose(seg[k, 1, 0] + r * (seg[k, 1, 1] - seg[k, 1, 0]), g.p2, atol=1e-6)
