@@ -106,7 +106,7 @@ def pivot_cells(part: Part, pairs, options: GripperOptions = GripperOptions()) -
 def _solve(geo: _Geometry, s, f, a, height, options):
     """Intervals and recommended grasp of each cell (rows of s, f, a)."""
     b = np.cross(a, f)  # unit normal of the grasp plane
-    q, tri = geo.index.query(b, f)  # q comes out sorted
+    q, tri = geo.index.query(b, f, 2 * geo.eps)  # q comes out sorted
     # Bound the temporaries (~200 bytes a candidate): consecutive groups of
     # cells with at most _MAX_CANDIDATES candidates between them.
     ends = np.searchsorted(q, np.arange(1, len(s) + 1))

@@ -70,11 +70,13 @@ class PlaneIndex:
                 levels.append(_columns(lo, hi))
         self.levels = levels[::-1]  # root level first
 
-    def query(self, normals, downs):
+    def query(self, normals, downs, margin=0.0):
         """Triangles that may meet each half-plane.
 
         The half-plane of query ``i`` is ``{x : normals[i].x = 0, downs[i].x < 0}``
-        (a grasp plane through the COG, on the side ``-f`` of it).
+        (a grasp plane through the COG, on the side ``-f`` of it), thickened by
+        ``margin``: the exact test snaps points within it onto the plane, so a
+        box lying just off the plane must not be culled.
 
         Returns
         -------
@@ -106,7 +108,7 @@ class PlaneIndex:
             reach = h[0] * anj[0][q] + h[1] * anj[1][q] + h[2] * anj[2][q]
             down = c[0] * d_q[0] + c[1] * d_q[1] + c[2] * d_q[2]
             reach_d = h[0] * adj[0][q] + h[1] * adj[1][q] + h[2] * adj[2][q]
-            hit = (np.abs(dist) <= reach) & (down < reach_d)
+            hit = (np.abs(dist) <= reach + margin) & (down < reach_d + margin)
             q, node = q[hit], node[hit]
         tri = (node[:, None] * _LEAF + np.arange(_LEAF)).reshape(-1)
         q = np.repeat(q, _LEAF)
