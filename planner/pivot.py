@@ -263,7 +263,6 @@ def _envelopes(geo, seg, s, f, a, height, options):
     start = np.ones(len(alive), bool)
     start[1:] = ((c_iv[1:] != c_iv[:-1]) | (face1[1:] != face1[:-1]) | (face2[1:] != face2[:-1])
                  | (lo[1:] - hi[:-1] > eps))
-    run = np.cumsum(start) - 1
     first = np.flatnonzero(start)
     last = np.append(first[1:], len(alive)) - 1
     r_lo, r_hi, r_mu, r_cell = lo[first], hi[last], mu[first], c_iv[first]

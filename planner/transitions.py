@@ -1,10 +1,10 @@
 """The transition matrix of exact pivot grasps, its graph, and shortest plans."""
 from __future__ import annotations
 
-import math
 import time
+import types
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse
@@ -56,7 +56,7 @@ class TransitionMatrix:
     poses: tuple[Pose, ...]
     marginal: tuple[Pose, ...]
     options: GripperOptions
-    cells: dict
+    cells: types.MappingProxyType  # (source id, target id) -> Cell, read-only
     min_mu: np.ndarray
     seconds: float = 0.0
 
@@ -204,8 +204,9 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
     for (i, j), c in cells.items():
         if c.min_mu is not None:
             min_mu[i - 1, j - 1] = c.min_mu
-    return TransitionMatrix(part, poses, marginal_poses(part), options, cells,
-                            readonly(min_mu), time.perf_counter() - start_time)
+    return TransitionMatrix(part, poses, marginal_poses(part), options,
+                            types.MappingProxyType(cells), readonly(min_mu),
+                            time.perf_counter() - start_time)
 
 
 def _cell_key(part: Part, src: Pose, dst: Pose, options: GripperOptions):

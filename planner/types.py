@@ -6,7 +6,7 @@ Nothing here imports Qt: the GUI passes its own objects that satisfy
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, NamedTuple, Protocol, Sequence
 
 import numpy as np

@@ -205,7 +205,6 @@ def reference_cell(mesh, com, s, f, lambdas, *, face_ids=None):
     g = np.cross(a, f)
     g /= np.linalg.norm(g)
     lam = np.atleast_1d(np.asarray(lambdas, float))
-    n = len(lam)
     base = -lam[:, None] * f                                       # (n, 3)
     far = 1.05 * ref.radius + 0.01 * ref.scale
     sign = np.array([1.0, -1.0])  # side 0 comes from +inf along -a, side 1 from -inf
