@@ -17,11 +17,36 @@ import trimesh
 from .tolerances import TOL, Tolerances
 from .types import readonly
 
-__all__ = ["Part", "merge_coplanar"]
+__all__ = ["Part", "merge_coplanar", "edge_adjacency"]
 
 
-def merge_coplanar(mesh, *, angle, planar):
-    """Group adjacent triangles of ``mesh`` into planar faces.
+def edge_adjacency(triangles, n_vertices):
+    """Pairs of triangles sharing an edge, and each one's vertex off that edge.
+
+    Leaner than trimesh's face adjacency (one int64 key per edge, one sort):
+    at 1M triangles it needs about half the memory and time.
+
+    Returns
+    -------
+    pairs : (k, 2) int
+    far : (k, 2) int
+        The vertex of ``pairs[:, i]`` not on the shared edge.
+    """
+    tri = np.asarray(triangles, np.int64)
+    nxt = np.roll(tri, -1, axis=1)
+    key = (np.minimum(tri, nxt) * np.int64(n_vertices) + np.maximum(tri, nxt)).ravel()
+    order = np.argsort(key, kind="stable")
+    same = key[order[1:]] == key[order[:-1]]
+    e0, e1 = order[:-1][same], order[1:][same]
+    # Edge e of triangle t = e // 3 runs from corner e % 3 to the next; the far
+    # corner is the one after that.
+    pairs = np.stack([e0 // 3, e1 // 3], axis=1)
+    far = np.stack([tri[e0 // 3, (e0 % 3 + 2) % 3], tri[e1 // 3, (e1 % 3 + 2) % 3]], axis=1)
+    return pairs, far
+
+
+def merge_coplanar(vertices, triangles, *, angle, planar):
+    """Group adjacent triangles into planar faces.
 
     Two adjacent triangles join when the smaller one's far vertex lies within
     ``planar`` of the larger one's plane *and* their normals are within
@@ -32,7 +57,9 @@ def merge_coplanar(mesh, *, angle, planar):
 
     Parameters
     ----------
-    mesh : trimesh.Trimesh
+    vertices : (n_vertices, 3) float
+    triangles : (n, 3) int
+        Closed, consistently wound.
     angle : float
         Radians.
     planar : float
@@ -40,25 +67,29 @@ def merge_coplanar(mesh, *, angle, planar):
 
     Returns
     -------
-    labels : (n_triangles,) int
+    labels : (n,) int
         Face id of each triangle, numbered in order of first triangle.
     """
-    n = len(mesh.faces)
-    normals = np.asarray(mesh.face_normals)
+    vertices = np.asarray(vertices, float)
+    triangles = np.asarray(triangles, np.int64)
+    n = len(triangles)
+    corners = vertices[triangles]
+    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    double_area = np.linalg.norm(cross, axis=1)
+    normals = cross / np.where(double_area > 0, double_area, 1.0)[:, None]
     # Smallest altitude of each triangle: how well its normal is defined.
-    tri = np.asarray(mesh.triangles)
-    edge_len = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2)
-    height = 2.0 * np.asarray(mesh.area_faces) / edge_len.max(axis=1).clip(1e-300)
+    longest = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max(axis=1)
+    height = double_area / longest.clip(1e-300)
+    del corners, cross
     slack = np.maximum(angle, np.arctan(planar / height.clip(1e-300)))
-    adjacency = np.asarray(mesh.face_adjacency).reshape(-1, 2)
+    adjacency, far_corner = edge_adjacency(triangles, len(vertices))
     if len(adjacency):
-        area = np.asarray(mesh.area_faces)
-        big_side = (area[adjacency[:, 1]] > area[adjacency[:, 0]]).astype(int)
+        big_side = (double_area[adjacency[:, 1]] > double_area[adjacency[:, 0]]).astype(int)
         rows = np.arange(len(adjacency))
         big = adjacency[rows, big_side]
-        far = np.asarray(mesh.face_adjacency_unshared)[rows, 1 - big_side]
-        origin = mesh.vertices[mesh.faces[big, 0]]
-        distance = np.abs(np.einsum("ij,ij->i", mesh.vertices[far] - origin, normals[big]))
+        far = far_corner[rows, 1 - big_side]
+        origin = vertices[triangles[big, 0]]
+        distance = np.abs(np.einsum("ij,ij->i", vertices[far] - origin, normals[big]))
         cos = np.einsum("ij,ij->i", normals[adjacency[:, 0]], normals[adjacency[:, 1]])
         limit = np.minimum(np.maximum(slack[adjacency[:, 0]], slack[adjacency[:, 1]]), np.pi / 2)
         join = (distance <= planar) & (cos >= np.cos(limit))
@@ -175,9 +206,7 @@ class Part:
     @cached_property
     def face_ids(self) -> np.ndarray:
         """(n_triangles,) int: the planar face each triangle belongs to."""
-        # A throwaway mesh: its adjacency caches are ~150 MB at 1M triangles.
-        scratch = trimesh.Trimesh(self.vertices, self.triangles, process=False, validate=False)
-        return readonly(merge_coplanar(scratch, angle=self.tol.angle,
+        return readonly(merge_coplanar(self.vertices, self.triangles, angle=self.tol.angle,
                                        planar=self.tol.planar * self.scale))
 
     @property
@@ -187,8 +216,9 @@ class Part:
     @cached_property
     def face_normals(self) -> np.ndarray:
         """(n_faces, 3): area-weighted unit normal of each merged face."""
-        normals = np.zeros((self.n_faces, 3))
-        np.add.at(normals, self.face_ids, self.triangle_normals * self.triangle_areas[:, None])
+        weighted = self.triangle_normals * self.triangle_areas[:, None]
+        normals = np.stack([np.bincount(self.face_ids, weights=weighted[:, j],
+                                        minlength=self.n_faces) for j in range(3)], axis=1)
         return readonly(normals / np.linalg.norm(normals, axis=1, keepdims=True).clip(1e-300))
 
     @cached_property

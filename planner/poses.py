@@ -29,7 +29,7 @@ def _hull_faces(part: Part) -> dict:
     hull = part.mesh.convex_hull
     tol = part.tol
     planar = tol.planar * part.scale
-    labels = merge_coplanar(hull, angle=tol.angle, planar=planar)
+    labels = merge_coplanar(hull.vertices, hull.faces, angle=tol.angle, planar=planar)
     k = labels.max() + 1
     normals_t = np.asarray(hull.face_normals)
     area_t = np.asarray(hull.area_faces)
