@@ -58,8 +58,57 @@ def _hull_faces(part: Part) -> dict:
     edge_margin = np.einsum("ij,ij->i", foot - p, inward)
     margin = np.full(k, np.inf)
     np.minimum.at(margin, g, edge_margin)
+    stable = (margin > planar) & (distance > planar)
+    # Quasi-static pose statistics (Goldberg, Mirtich et al. 1999): a part
+    # dropped with a random orientation first lands on the hull face its
+    # gravity ray from the COG meets (probability: the face's solid angle / 4
+    # pi), then rolls, without inertia, over the edge the COG's projection is
+    # nearest to beyond, until it rests on a stable face.
+    solid = _solid_angles(vertices[faces])
+    omega = np.bincount(labels, weights=solid, minlength=k)
+    rev_face = _across(e_from[boundary], e_to[boundary], e_from, e_to, e_face)
+    seg = q - p
+    u = np.clip(np.einsum("ij,ij->i", foot - p, seg)
+                / np.einsum("ij,ij->i", seg, seg).clip(1e-300), 0.0, 1.0)
+    gap = np.linalg.norm(foot - (p + u[:, None] * seg), axis=1)
+    gap = np.where(edge_margin <= planar, gap, np.inf)
+    order = np.lexsort((gap, g))
+    first = np.ones(len(order), bool)
+    first[1:] = g[order[1:]] != g[order[:-1]]
+    roll = np.arange(k)
+    unstable_edges = order[first]
+    roll[g[unstable_edges]] = np.where(stable[g[unstable_edges]], g[unstable_edges],
+                                       rev_face[unstable_edges])
+    roll[stable] = np.flatnonzero(stable)
+    dest = roll.copy()
+    for _ in range(int(np.ceil(np.log2(k + 1))) + 1):  # pointer jumping
+        dest = dest[dest]
+    probability = np.bincount(dest[stable[dest]], weights=omega[stable[dest]], minlength=k)
+    probability /= 4 * np.pi
     return {"normals": readonly(normals), "distance": readonly(distance),
-            "margin": readonly(margin), "area": readonly(area), "planar": planar}
+            "margin": readonly(margin), "area": readonly(area), "planar": planar,
+            "probability": readonly(probability)}
+
+
+def _solid_angles(triangles):
+    """Solid angle of each triangle (n, 3, 3) seen from the origin (Van Oosterom-Strackee)."""
+    a, b, c = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+    la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
+    num = np.abs(np.einsum("ij,ij->i", a, np.cross(b, c)))
+    den = (la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", a, c) * lb
+           + np.einsum("ij,ij->i", b, c) * la)
+    return 2.0 * np.arctan2(num, den)
+
+
+def _across(src, dst, e_from, e_to, e_face):
+    """Face owning the reverse of each directed edge src -> dst."""
+    n = int(max(e_from.max(), e_to.max())) + 1
+    keys = e_from.astype(np.int64) * n + e_to
+    order = np.argsort(keys)
+    want = dst.astype(np.int64) * n + src
+    pos = np.clip(np.searchsorted(keys[order], want), 0, len(order) - 1)
+    found = keys[order][pos] == want
+    return np.where(found, e_face[order][pos], -1)
 
 
 def _poses(part: Part, marginal: bool) -> tuple[Pose, ...]:
@@ -79,7 +128,8 @@ def _poses(part: Part, marginal: bool) -> tuple[Pose, ...]:
     return tuple(
         Pose(id=i + 1, normal=readonly(normals[j]), distance=float(distance[j]),
              tip_angle=float(np.arctan2(max(margin[j], 0.0), distance[j])),
-             area=float(faces["area"][j]), marginal=marginal)
+             area=float(faces["area"][j]), marginal=marginal,
+             probability=None if marginal else float(faces["probability"][j]))
         for i, j in enumerate(chosen))
 
 

@@ -199,3 +199,20 @@ def test_envelope_segments_pass_through_the_recommended_contacts():
         r = (g.lam - iv.lo) / iv.width
         np.testing.assert_allclose(seg[k, 0, 0] + r * (seg[k, 0, 1] - seg[k, 0, 0]), g.p1, atol=1e-6)
         np.testing.assert_allclose(seg[k, 1, 0] + r * (seg[k, 1, 1] - seg[k, 1, 0]), g.p2, atol=1e-6)
+
+
+def test_quasi_static_pose_probabilities():
+    # Box from its centre: a face of half-sides a, b at distance d subtends
+    # 4 atan(ab / (d sqrt(a^2 + b^2 + d^2))); nothing rolls.
+    part = _box((1.0, 2.0, 3.0))
+    expect = {}
+    for axis, (d, a, b) in enumerate([(0.5, 1.0, 1.5), (1.0, 0.5, 1.5), (1.5, 0.5, 1.0)]):
+        expect[axis] = 4 * np.arctan(a * b / (d * np.sqrt(a * a + b * b + d * d))) / (4 * np.pi)
+    for pose in stable_poses(part):
+        assert pose.probability == pytest.approx(expect[int(np.argmax(np.abs(pose.normal)))])
+    # Unstable hull faces roll onto stable ones: the probabilities still sum to one.
+    for name in ("featuretype.STL", "angle_block.STL", "idler_riser.STL"):
+        p = planner.load_part(Path(__file__).resolve().parents[2] / "resources" / "parts" / name)
+        probs = [q.probability for q in stable_poses(p)]
+        assert sum(probs) == pytest.approx(1.0, abs=1e-9)
+        assert all(0 < x < 1 for x in probs)
