@@ -22,7 +22,9 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
 
     Extra fields: ``marginal_poses``, ``options``, ``components`` (strongly
     connected components at ``mu``), ``plans`` (shortest plans of the pairs
-    that need more than one grasp), ``generator``.
+    that need more than one grasp), ``feeding`` (per target pose, the share of
+    dropped parts that can be brought to it and the mean number of grasps),
+    ``generator``.
     """
     part = matrix.part
     plans = matrix.plans(mu)
@@ -40,6 +42,7 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
         "components": [[matrix.poses[i].id for i in np.flatnonzero(labels == k)]
                        for k in np.unique(labels)],
         "plans": [p.as_dict() for key, p in sorted(plans.items()) if len(p.steps) > 1],
+        "feeding": matrix.feeding(mu),
         "generator": "pivotfeed",
     }
     report["part"]["com_given"] = part.com_given
@@ -103,10 +106,13 @@ def format_table(matrix: TransitionMatrix, mu: float | None) -> str:
     lines.append(f"friction  mu = {format_mu(mu)}")
     lines.append("")
     lines.append(f"{len(matrix.poses)} stable poses (normal = direction of gravity in the part frame)")
-    lines.append("  pose  normal                          COG height   tip angle")
+    lines.append("  pose  normal                          COG height   tip angle   probability")
     for p in matrix.poses:
         n = " ".join(f"{x:+.4f}" for x in p.normal)
-        lines.append(f"  {p.id:4d}  {n:30s}  {p.distance:10.5g}   {math.degrees(p.tip_angle):6.2f} deg")
+        prob = "" if p.probability is None else f"{100 * p.probability:10.1f} %"
+        lines.append(f"  {p.id:4d}  {n:30s}  {p.distance:10.5g}   {math.degrees(p.tip_angle):6.2f} deg"
+                     f"  {prob}")
+    lines.append("  (probability: quasi-static estimate of how often a dropped part lands in the pose)")
     for p in matrix.marginal:
         n = " ".join(f"{x:+.4f}" for x in p.normal)
         lines.append(f"  (marginal, not planned: normal {n}, COG projection on the face's edge)")
@@ -144,6 +150,9 @@ def format_table(matrix: TransitionMatrix, mu: float | None) -> str:
         groups = [[matrix.poses[i].id for i in np.flatnonzero(labels == k)] for k in np.unique(labels)]
         lines.append(f"{n_comp} strongly connected components: "
                      + "  ".join("{" + ",".join(map(str, g)) + "}" for g in groups))
+    best = matrix.feeding(mu)[0]
+    lines.append(f"best feeding target: pose {best['target']} — {100 * best['reachable']:.1f} % of "
+                 f"dropped parts can be brought to it, {best['expected_grasps']:.2f} grasps on average")
     multi = [p for p in matrix.plans(mu).values() if len(p.steps) > 1]
     if multi:
         lines.append(f"{len(multi)} pairs need several grasps, e.g.:")

@@ -1,6 +1,7 @@
 """The transition matrix of exact pivot grasps, its graph, and shortest plans."""
 from __future__ import annotations
 
+import math
 import time
 import types
 from concurrent.futures import ThreadPoolExecutor
@@ -123,6 +124,33 @@ class TransitionMatrix:
 
     def plan(self, start: int, goal: int, mu: float | None) -> Plan | None:
         return self.plans(mu).get((start, goal))
+
+    def feeding(self, mu: float | None) -> list[dict]:
+        """For each target pose: how well a feeder can deliver parts in it.
+
+        Parts arrive in each pose with its (quasi-static) probability; a part
+        in pose p needs the shortest plan p -> target. Returns one dict per
+        target pose, best first: ``target``, ``reachable`` (probability that an
+        arriving part can be brought to the target), ``expected_grasps``
+        (mean plan length over the reachable ones), ``worst_mu`` (the friction
+        the plans need).
+        """
+        plans = self.plans(mu)
+        out = []
+        for goal in self.poses:
+            reach, grasps, worst = 0.0, 0.0, 0.0
+            for start in self.poses:
+                plan = plans.get((start.id, goal.id))
+                weight = start.probability if start.probability is not None else 1 / self.n_poses
+                if plan is not None:
+                    reach += weight
+                    grasps += weight * len(plan.steps)
+                    worst = max(worst, plan.mu)
+            out.append({"target": goal.id, "reachable": reach,
+                        "expected_grasps": grasps / reach if reach else math.inf,
+                        "worst_mu": worst})
+        out.sort(key=lambda d: (-round(d["reachable"], 9), d["expected_grasps"], d["target"]))
+        return out
 
 
 def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,

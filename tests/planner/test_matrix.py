@@ -216,3 +216,16 @@ def test_quasi_static_pose_probabilities():
         probs = [q.probability for q in stable_poses(p)]
         assert sum(probs) == pytest.approx(1.0, abs=1e-9)
         assert all(0 < x < 1 for x in probs)
+
+
+def test_feeding_summary_weights_plans_by_pose_probability():
+    part = _box((1.0, 2.0, 3.0))
+    feeding = transition_matrix(part).feeding(0.0)
+    poses = {p.id: p for p in stable_poses(part)}
+    for entry in feeding:
+        assert entry["reachable"] == pytest.approx(1.0)
+        target = poses[entry["target"]]
+        anti = [p for p in poses.values() if np.allclose(p.normal, -target.normal)][0]
+        # Every other pose needs one grasp, the anti-parallel one two, the target none.
+        expect = 1.0 - target.probability + anti.probability
+        assert entry["expected_grasps"] == pytest.approx(expect)
