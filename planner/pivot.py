@@ -45,7 +45,6 @@ class _Geometry:
     face_normals: np.ndarray
     index: PlaneIndex
     corner_columns: tuple  # [v][j] -> (n,) coordinate j of corner v, index order
-    corner_ids: np.ndarray  # (n, 3) index order
     sorted_face: np.ndarray  # (n,) index order
     eps: float  # absolute length tolerance
 
@@ -60,7 +59,7 @@ def geometry(part: Part) -> _Geometry:
         columns = tuple(tuple(np.ascontiguousarray(corners[:, v, j]) for j in range(3))
                         for v in range(3))
         return _Geometry(vertices, triangles, np.asarray(part.face_ids),
-                         np.asarray(part.face_normals), index, columns, ids,
+                         np.asarray(part.face_normals), index, columns,
                          np.asarray(part.face_ids)[index.order], part.tol.planar * part.scale)
     return CACHE.get_or_compute(("geometry", part.key), build)
 
@@ -147,19 +146,15 @@ def _segments(geo, q, tri, a, f, b):
         x = [X[v][j][tri] for j in range(3)]
         t_c.append(x[0] * aj[0] + x[1] * aj[1] + x[2] * aj[2])
         l_c.append(-(x[0] * fj[0] + x[1] * fj[1] + x[2] * fj[2]))
-    ids = geo.corner_ids[tri]
-    # Candidate end points: corners on the plane, then crossing edges. A
-    # crossing is interpolated from the edge's lower-numbered vertex so both
-    # triangles of the edge get the bit-identical point.
+    # Candidate end points: corners on the plane, then crossing edges. (The two
+    # triangles of an edge may round its crossing differently in the last bit;
+    # breakpoints are fused within eps, so that is harmless.)
     cand_t, cand_l, valid = list(t_c), list(l_c), [wv == 0 for wv in w]
     for i, j in ((0, 1), (1, 2), (2, 0)):
-        swap = ids[:, i] > ids[:, j]
-        w_lo, w_hi = np.where(swap, w[j], w[i]), np.where(swap, w[i], w[j])
-        crossing = w_lo * w_hi < 0
-        r = np.where(crossing, w_lo / np.where(crossing, w_lo - w_hi, 1.0), 0.0)
-        for cand, coord in ((cand_t, t_c), (cand_l, l_c)):
-            lo, hi = np.where(swap, coord[j], coord[i]), np.where(swap, coord[i], coord[j])
-            cand.append(lo + r * (hi - lo))
+        crossing = w[i] * w[j] < 0
+        r = np.where(crossing, w[i] / np.where(crossing, w[i] - w[j], 1.0), 0.0)
+        cand_t.append(t_c[i] + r * (t_c[j] - t_c[i]))
+        cand_l.append(l_c[i] + r * (l_c[j] - l_c[i]))
         valid.append(crossing)
     cand_t, cand_l, valid = np.stack(cand_t, 1), np.stack(cand_l, 1), np.stack(valid, 1)
     rows = np.arange(len(q))
