@@ -1,10 +1,12 @@
 """The ``pivotfeed`` command: ``gui`` and ``report`` here, ``plan`` and ``bench`` in the planner.
 
-``pivotfeed`` with no arguments opens the window on the bundled sample part.
+``pivotfeed`` with no arguments opens the window on the bundled sample part, or,
+where there is no display, writes the sample's PDF report.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -21,10 +23,23 @@ def _gui_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _has_display() -> bool:
+    if sys.platform in ("win32", "darwin"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv:
-        argv = ["gui"]
+        if _has_display():
+            argv = ["gui"]
+        else:
+            # No screen (a server, CI, ssh): do the headless main job instead.
+            out = Path("pivotfeed-sample-report.pdf")
+            print(f"pivotfeed: no display to open a window on; writing the grasp report of the "
+                  f"bundled sample to {out} instead (pivotfeed report --help for more)")
+            argv = ["report", str(planner_cli.sample_part()), "-o", str(out)]
     command = argv[0]
     if command == "gui":
         args = _gui_parser().parse_args(argv[1:])

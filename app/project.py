@@ -21,8 +21,6 @@ import hashlib
 import io
 import json
 import math
-import os
-import tempfile
 import warnings
 import zipfile
 from dataclasses import dataclass, field
@@ -33,6 +31,7 @@ import numpy as np
 import trimesh
 
 from planner import GripperOptions, Part, PartError, make_part
+from planner.fileio import atomic_write
 
 from .editing import EditError, apply_edit, validate_edit
 
@@ -156,47 +155,6 @@ class Project:
 
 
 # --------------------------------------------------------------------------- writing
-
-def atomic_write(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that a crash leaves either the old or the new file.
-
-    A temporary file in the same folder is written and fsynced, then moved over
-    ``path`` with :func:`os.replace`.
-
-    Raises
-    ------
-    OSError
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    _fsync_folder(path.parent)
-
-
-def _fsync_folder(folder: Path) -> None:
-    """Make the rename itself durable (POSIX; a no-op where folders cannot be opened)."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
 
 def _project_json(project: Project) -> dict:
     edits = [validate_edit(e) for e in project.edits]

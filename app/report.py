@@ -18,7 +18,6 @@ import io
 import math
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -28,6 +27,8 @@ if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
 import numpy as np
+
+from planner.fileio import atomic_path
 
 from . import scene
 from .report_data import FRAGILE_TIP_DEG, MARGIN, chosen_interval, summarize
@@ -212,11 +213,7 @@ def build_report(matrix, mu, path, paper: str = "a4", progress=None, *,
     finally:
         builder.close()
 
-    path = Path(path)
-    directory = path.resolve().parent
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".pivotfeed-report-", suffix=".pdf.tmp")
-    os.close(fd)
-    try:
+    with atomic_path(path, suffix=".pdf.tmp") as tmp:
         margin = 14 * _MM
         doc = SimpleDocTemplate(
             tmp, pagesize=pagesize, leftMargin=margin, rightMargin=margin,
@@ -227,11 +224,6 @@ def build_report(matrix, mu, path, paper: str = "a4", progress=None, *,
                                        builder.date)
         builder.step("laying out pages")
         doc.build(story, canvasmaker=canvasmaker)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return {"pages": canvasmaker.pages, "seconds": time.perf_counter() - start,
             "pictures": builder.rendered, "picture_poses": builder.picture_poses,
             "path": str(path)}

@@ -5,11 +5,10 @@ import csv
 import io
 import json
 import math
-import os
-import tempfile
 
 import numpy as np
 
+from .fileio import atomic_write
 from .transitions import TransitionMatrix
 
 __all__ = ["plan_report", "write_json", "write_csv", "format_table", "format_mu"]
@@ -50,23 +49,9 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
     return report
 
 
-def _atomic_write(path, text: str) -> None:
-    """Write via a temporary file and rename, so a crash never leaves half a file."""
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".pivotfeed-", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def write_json(matrix: TransitionMatrix, mu: float | None, path) -> None:
     # json writes floats with repr: full double precision, as the contract asks.
-    _atomic_write(path, json.dumps(plan_report(matrix, mu), indent=1, allow_nan=False) + "\n")
+    atomic_write(path, json.dumps(plan_report(matrix, mu), indent=1, allow_nan=False) + "\n")
 
 
 def matrix_csv(matrix: TransitionMatrix) -> str:
@@ -85,7 +70,7 @@ def matrix_csv(matrix: TransitionMatrix) -> str:
 
 
 def write_csv(matrix: TransitionMatrix, path) -> None:
-    _atomic_write(path, matrix_csv(matrix))
+    atomic_write(path, matrix_csv(matrix))
 
 
 def format_mu(mu: float | None) -> str:
