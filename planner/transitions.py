@@ -182,6 +182,11 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
                    -(-len(todo_rows) * (m - 1) // _CELLS_PER_CHUNK))
     chunks = ([list(c) for c in np.array_split(np.array(todo_rows, int), n_chunks) if len(c)]
               if todo_rows else [])
+    if len(chunks) > 1 and len(chunks[0]) > 1:
+        # The first row on its own: rows are reported in order, so this is
+        # what puts a first answer on the designer's screen soonest.
+        head = chunks[0]
+        chunks = [[head[0]], head[1:]] + chunks[1:]
 
     def run(rows):
         if cancel is not None and cancel.is_set():

@@ -1,0 +1,118 @@
+"""The edited part: current part, planner options, revision and undo stack."""
+from __future__ import annotations
+
+from collections import OrderedDict
+from pathlib import Path
+
+from PySide6.QtCore import QObject, Signal
+from PySide6.QtGui import QUndoStack
+
+from planner import GripperOptions, Part, TransitionMatrix
+
+__all__ = ["PartDocument"]
+
+_MAX_MATRICES = 64
+
+
+class PartDocument(QObject):
+    """What the window shows, owned by the GUI thread.
+
+    Every change of part or options bumps :attr:`revision` and emits
+    ``part_changed(revision)``; planning results carry the revision they were
+    computed for, and stale ones are dropped. Matrices computed so far are kept
+    by ``(part.key, options)`` so undo/redo show them without replanning.
+    """
+
+    part_changed = Signal(int)
+    """The part or the options changed; argument: the new revision."""
+    path_changed = Signal(object)
+    """The file the document came from (Path or None)."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.undo_stack = QUndoStack(self)
+        self._part: Part | None = None
+        self._options = GripperOptions()
+        self._revision = 0
+        self._path: Path | None = None
+        self.base_part: Part | None = None
+        self._matrices: OrderedDict = OrderedDict()
+
+    # -- state --------------------------------------------------------------
+    @property
+    def part(self) -> Part | None:
+        return self._part
+
+    @property
+    def options(self) -> GripperOptions:
+        return self._options
+
+    @property
+    def revision(self) -> int:
+        return self._revision
+
+    @property
+    def path(self) -> Path | None:
+        return self._path
+
+    def set_path(self, path) -> None:
+        self._path = Path(path) if path is not None else None
+        self.path_changed.emit(self._path)
+
+    # -- changes (called by commands and by opening files) -------------------
+    def set_part(self, part: Part) -> None:
+        self._part = part
+        self._bump()
+
+    def set_options(self, options: GripperOptions) -> None:
+        self._options = options
+        self._bump()
+
+    def set_state(self, part: Part, options: GripperOptions) -> None:
+        self._part, self._options = part, options
+        self._bump()
+
+    def load(self, part: Part, path=None, options: GripperOptions | None = None) -> None:
+        """A new base part: the history starts again."""
+        self.undo_stack.clear()
+        self.base_part = part
+        self._path = Path(path) if path is not None else None
+        self._part = part
+        if options is not None:
+            self._options = options
+        self.path_changed.emit(self._path)
+        self._bump()
+
+    def _bump(self) -> None:
+        self._revision += 1
+        self.part_changed.emit(self._revision)
+
+    # -- history ------------------------------------------------------------
+    def edits(self) -> list[dict]:
+        """Edit dicts of the commands that are applied now, oldest first."""
+        out = []
+        for k in range(self.undo_stack.index()):
+            edit = getattr(self.undo_stack.command(k), "edit", None)
+            if edit is not None:
+                out.append(edit)
+        return out
+
+    # -- matrices -----------------------------------------------------------
+    def matrix_key(self, part: Part | None = None, options: GripperOptions | None = None):
+        part = self._part if part is None else part
+        options = self._options if options is None else options
+        return (part.key, options) if part is not None else None
+
+    def cached_matrix(self) -> TransitionMatrix | None:
+        key = self.matrix_key()
+        matrix = self._matrices.get(key)
+        if matrix is not None:
+            self._matrices.move_to_end(key)
+        return matrix
+
+    def store_matrix(self, matrix: TransitionMatrix) -> None:
+        key = self.matrix_key(matrix.part, matrix.options)
+        self._matrices[key] = matrix
+        self._matrices.move_to_end(key)
+        while len(self._matrices) > _MAX_MATRICES:
+            self._matrices.popitem(last=False)

@@ -1,0 +1,82 @@
+"""Fixtures for the window tests (pytest-qt under Xvfb via pytest-xvfb).
+
+The interactor needs a real GL context: never set QT_QPA_PLATFORM=offscreen.
+"""
+from __future__ import annotations
+
+import gc
+
+import pytest
+from PySide6.QtCore import QSettings
+from PySide6.QtWidgets import QApplication
+
+from planner.cli import sample_part
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _temporary_qsettings(tmp_path_factory):
+    """No test reads or writes the user's settings."""
+    folder = tmp_path_factory.mktemp("qsettings")
+    for fmt in (QSettings.NativeFormat, QSettings.IniFormat):
+        QSettings.setPath(fmt, QSettings.UserScope, str(folder))
+        QSettings.setPath(fmt, QSettings.SystemScope, str(folder))
+    yield folder
+
+
+@pytest.fixture
+def settings(tmp_path):
+    from app.settings import Settings
+    return Settings(QSettings(str(tmp_path / "settings.ini"), QSettings.IniFormat))
+
+
+def _visible_top_levels():
+    return {w for w in QApplication.topLevelWidgets() if w.isVisible()}
+
+
+@pytest.fixture
+def make_window(qtbot, settings, tmp_path):
+    """Factory of main windows; all are closed after the test, and nothing may leak."""
+    from app.main_window import MainWindow
+
+    before = _visible_top_levels()
+    windows = []
+
+    def make(**kwargs):
+        kwargs.setdefault("settings", settings)
+        kwargs.setdefault("autosave_dir", tmp_path / "autosave")
+        kwargs.setdefault("debounce_ms", 0)
+        kwargs.setdefault("thumbnails", False)
+        window = MainWindow(**kwargs)
+        window.resize(1500, 940)
+        window.show()
+        qtbot.waitExposed(window)
+        windows.append(window)
+        return window
+
+    yield make
+    for window in windows:
+        window.close()
+        window.deleteLater()
+    qtbot.wait(10)
+    QApplication.processEvents()
+    gc.collect()
+    leaked = _visible_top_levels() - before
+    assert not leaked, f"top-level widgets left open: {leaked}"
+
+
+@pytest.fixture
+def main_window(make_window):
+    return make_window()
+
+
+def open_and_wait(qtbot, window, path=None, timeout=15000):
+    """Open a part (default: the sample) and wait until its grid is complete."""
+    with qtbot.waitSignal(window.grid_completed, timeout=timeout):
+        assert window.open_part(path or sample_part())
+    qtbot.waitUntil(window.is_idle, timeout=timeout)
+    return window
+
+
+@pytest.fixture
+def sample_window(qtbot, main_window):
+    return open_and_wait(qtbot, main_window)

@@ -1,0 +1,345 @@
+"""The real window, driven like a user would, checked against the planner."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PySide6.QtCore import Qt
+from PySide6.QtGui import QColor
+
+import planner
+from planner.cli import sample_part
+
+from app.editing import apply_edit
+from app.models.transition_model import InfeasibleRole, StateRole
+from app.scene import NO_GRASP_COLOR
+from app.widgets.viewport import OVERLAY_NAMES
+
+from .conftest import open_and_wait
+
+# A through-hole across the sample block: changes poses and cells.
+EDIT = {"op": "difference", "tool": {"kind": "cylinder", "radius": 0.12, "height": 3.0,
+                                     "center": [0.0, 0.0, 0.55], "rotation": [90, 0, 0]}}
+
+
+# Slopes the top face: a new stable pose whose cells need 0.21, 0.65 and 1.0.
+SLOPE = {"op": "difference", "tool": {"kind": "box", "size": [8.0, 4.0, 2.0],
+                                      "center": [0.0, 0.0, 2.1], "rotation": [0, 12, 0]}}
+
+
+def planner_matrix(part, options=planner.GripperOptions()):
+    return planner.transition_matrix(part, options)
+
+
+def assert_grid_matches(window, part, options=planner.GripperOptions()):
+    expected = planner_matrix(part, options).min_mu
+    np.testing.assert_allclose(window.model.min_mu_by_id(), expected, rtol=0, atol=0)
+    assert window.model.is_complete()
+
+
+def apply_and_wait(qtbot, window, edit, timeout=15000):
+    revision = window.document.revision
+    window.edit_panel.set_edit(edit)
+    with qtbot.waitSignal(window.grid_completed, timeout=timeout):
+        qtbot.mouseClick(window.edit_panel.apply_button, Qt.LeftButton)
+    qtbot.waitUntil(window.is_idle, timeout=timeout)
+    assert window.document.revision > revision
+
+
+def test_opens_sample_and_grid_matches_planner(sample_window):
+    w = sample_window
+    part = planner.load_part(sample_part())
+    assert w.document.part.key == part.key
+    assert_grid_matches(w, part)
+    m = w.model
+    # The numbers are printed, the diagonal is blank, "no grasp" is grey with a dash.
+    states = {m.index(r, c).data(StateRole) for r in range(m.rowCount()) for c in range(m.rowCount())}
+    assert "diagonal" in states and "none" in states
+    assert m.index(0, 0).data(Qt.DisplayRole) == ""
+    r, c = next((r, c) for r in range(m.rowCount()) for c in range(m.rowCount())
+                if m.index(r, c).data(StateRole) == "none")
+    assert m.index(r, c).data(Qt.DisplayRole) == "–"
+    assert m.index(r, c).data(Qt.BackgroundRole).color() == QColor.fromRgbF(*NO_GRASP_COLOR)
+    assert "planned in" in w.timing_label.text()
+    assert w.viewport.actor_names >= {"part", "table", "cog", "edges"}
+
+
+def test_friction_only_re_evaluates(qtbot, sample_window):
+    w = sample_window
+    jobs = w.scheduler.jobs_started
+    w.grid.friction.infinite.setChecked(False)
+    w.grid.friction.spin.setValue(0.0)
+    m = w.model
+    mu = w.matrix.min_mu
+    for r in range(m.rowCount()):
+        for c in range(m.rowCount()):
+            i, j = m.pose_at(r).id - 1, m.pose_at(c).id - 1
+            expected = bool(np.isfinite(mu[i, j]) and mu[i, j] > 0.0)
+            assert m.index(r, c).data(InfeasibleRole) == expected
+    w.grid.friction.infinite.setChecked(True)
+    assert not any(m.index(r, c).data(InfeasibleRole) for r in range(m.rowCount())
+                   for c in range(m.rowCount()))
+    assert w.scheduler.jobs_started == jobs
+
+
+def test_edit_replans_then_undo_restores_without_recompute(qtbot, sample_window):
+    w = sample_window
+    before = w.document.part
+    before_grid = w.model.min_mu_by_id().copy()
+    rows, done = [], []
+    w.scheduler.row_ready.connect(lambda rev, i, cells: rows.append((len(done), i)))
+    w.grid_completed.connect(lambda rev: done.append(rev))
+    apply_and_wait(qtbot, w, EDIT)
+    # The rows streamed in before the grid was complete.
+    assert len(rows) >= w.model.rowCount() and all(n == 0 for n, _ in rows)
+    edited = apply_edit(before, EDIT)
+    assert w.document.part.key == edited.key
+    assert_grid_matches(w, edited)
+    assert w.document.undo_stack.count() == 1
+    assert w.history.model().rowCount() == 2  # <opened part> + the edit
+    jobs = w.scheduler.jobs_started
+    with qtbot.waitSignal(w.grid_completed, timeout=2000):
+        w.undo_action.trigger()
+    assert w.document.part is before
+    np.testing.assert_array_equal(w.model.min_mu_by_id(), before_grid)
+    assert w.scheduler.jobs_started == jobs, "undo must not replan"
+    assert "cache" in w.timing_label.text()
+    with qtbot.waitSignal(w.grid_completed, timeout=2000):
+        w.redo_action.trigger()
+    assert w.document.part.key == edited.key
+    assert w.scheduler.jobs_started == jobs
+
+
+def test_pose_numbers_survive_edit(qtbot, sample_window):
+    w = sample_window
+    old = {n: w.model.pose_at(r).normal.copy() for r, n in enumerate(w.model.labels)}
+    apply_and_wait(qtbot, w, EDIT)
+    for r, n in enumerate(w.model.labels):
+        if n in old:
+            np.testing.assert_allclose(w.model.pose_at(r).normal, old[n], atol=1e-6)
+
+
+def test_select_cell_shows_overlay(qtbot, sample_window):
+    w = sample_window
+    m = w.model
+    r, c = next((r, c) for r in range(m.rowCount()) for c in range(m.rowCount())
+                if m.index(r, c).data(StateRole) == "ok")
+    rect = w.grid.view.visualRect(m.index(r, c))
+    qtbot.mouseClick(w.grid.view.viewport(), Qt.LeftButton, pos=rect.center())
+    names = w.viewport.actor_names
+    assert set(OVERLAY_NAMES) | {"mu_text", "part", "table", "cog"} <= names
+    assert w.viewport.play_button.isEnabled()
+    # Selecting a pose drops the overlay and shows that pose.
+    w.poses.setCurrentRow(1)
+    assert not (set(OVERLAY_NAMES) & w.viewport.actor_names)
+    # Play animates and ends.
+    w.grid.select(r, c)
+    assert "plane" in w.viewport.actor_names
+    w.viewport.animation_frames = 6
+    with qtbot.waitSignal(w.viewport.animation_finished, timeout=10000):
+        w.viewport.play()
+
+
+def test_bad_file_keeps_part_and_history(qtbot, sample_window, tmp_path):
+    w = sample_window
+    apply_and_wait(qtbot, w, EDIT)
+    part, count, index = w.document.part, w.document.undo_stack.count(), w.document.undo_stack.index()
+    bad = tmp_path / "notes.stl"
+    bad.write_text("this is not a mesh\n")
+    assert not w.open_part(bad)
+    message, hint = w.last_error
+    assert message and hint
+    assert message in w.status_label.text()
+    assert w.message_boxes and not w.message_boxes[-1].isModal()
+    assert w.document.part is part
+    assert (w.document.undo_stack.count(), w.document.undo_stack.index()) == (count, index)
+    assert w.is_idle()
+
+
+def test_failed_edit_changes_nothing(qtbot, sample_window):
+    w = sample_window
+    part = w.document.part
+    far = {"op": "intersection", "tool": {"kind": "box", "size": [1, 1, 1],
+                                          "center": [100, 100, 100]}}
+    w.edit_panel.set_edit(far)
+    with qtbot.waitSignal(w.error_shown, timeout=10000):
+        w.edit_panel.apply_button.click()
+    assert w.document.part is part
+    assert w.document.undo_stack.count() == 0
+    assert w.last_error[0]
+
+
+def test_options_replan(qtbot, sample_window):
+    w = sample_window
+    panel = w.part_panel
+    panel.spins["min_height"].setValue(0.3)
+    with qtbot.waitSignal(w.grid_completed, timeout=15000):
+        panel.checks["min_height"].setChecked(True)
+    qtbot.waitUntil(w.is_idle)
+    assert w.document.options.min_height == pytest.approx(0.3)
+    assert_grid_matches(w, w.document.part, w.document.options)
+
+
+def test_plan_panel(qtbot, sample_window):
+    w = sample_window
+    w.grid.friction.infinite.setChecked(True)
+    plans = w.matrix.plans(None)
+    pp = w.plan_panel
+    for gi in range(pp.goal.count()):
+        pp.goal.setCurrentIndex(gi)
+        a, b = pp.start.currentData(), pp.goal.currentData()
+        if a != b and (a, b) in plans:
+            assert pp.steps.count() == len(plans[(a, b)].steps)
+            pp.steps.setCurrentRow(0)
+            step = plans[(a, b)].steps[0]
+            assert w.grid.current_cell() is w.matrix.cell(step.source, step.target)
+            assert "plane" in w.viewport.actor_names
+            return
+    pytest.fail("the sample has no plan")
+
+
+def test_project_save_and_reopen(qtbot, make_window, tmp_path):
+    w = open_and_wait(qtbot, make_window())
+    apply_and_wait(qtbot, w, EDIT)
+    w.grid.friction.infinite.setChecked(False)
+    w.grid.friction.spin.setValue(0.3)
+    path = tmp_path / "bracket.pivotfeed"
+    assert w.save_project(path)
+    assert path.is_file()
+    key = w.document.part.key
+    grid = w.model.min_mu_by_id().copy()
+    other = make_window()
+    with qtbot.waitSignal(other.grid_completed, timeout=15000):
+        assert other.open_project(path)
+    qtbot.waitUntil(other.is_idle, timeout=15000)
+    assert other.document.part.key == key
+    assert other.document.undo_stack.count() == 1
+    assert other.mu == pytest.approx(0.3)
+    np.testing.assert_array_equal(other.model.min_mu_by_id(), grid)
+    # Undo in the reopened project goes back to the base part.
+    with qtbot.waitSignal(other.grid_completed, timeout=15000):
+        other.undo_action.trigger()
+    assert other.document.part.key == planner.load_part(sample_part()).key
+    assert str(path.resolve()) in [str(p) for p in other.settings.recent_files]
+
+
+def test_autosave_written_after_edit(qtbot, sample_window):
+    w = sample_window
+    apply_and_wait(qtbot, w, EDIT)
+    w.pool.waitForDone(5000)
+    assert w.autosaver.path.is_file()
+    from app.project import load_project
+    assert len(load_project(w.autosaver.path).edits) == 1
+
+
+def test_recovery_offered_after_crash(qtbot, make_window, tmp_path, monkeypatch):
+    from PySide6.QtWidgets import QMessageBox
+
+    crashed = make_window(autosave_dir=tmp_path / "crash")
+    open_and_wait(qtbot, crashed)
+    apply_and_wait(qtbot, crashed, EDIT)
+    key = crashed.document.part.key
+    crashed.pool.waitForDone(5000)
+    # Simulate a crash: the slot is released but its autosave stays.
+    crashed.autosaver.close()
+    crashed.autosaver = None
+    asked = []
+    monkeypatch.setattr(QMessageBox, "question",
+                        staticmethod(lambda *a, **k: asked.append(a) or QMessageBox.Yes))
+    w = make_window(autosave_dir=tmp_path / "crash")
+    with qtbot.waitSignal(w.grid_completed, timeout=15000):
+        assert w.offer_recovery()
+    assert asked
+    assert w.document.part.key == key
+    assert w.document.undo_stack.count() == 1
+    assert w.autosaver.pending() is None
+
+
+def test_export_report_and_mesh(qtbot, sample_window, tmp_path):
+    w = sample_window
+    pdf = tmp_path / "report.pdf"
+    assert w.export_report(pdf)
+    assert pdf.read_bytes()[:4] == b"%PDF"
+    apply_and_wait(qtbot, w, EDIT)
+    stl = tmp_path / "edited.stl"
+    assert w.export_mesh(stl)
+    assert planner.load_part(stl).n_triangles == w.document.part.n_triangles
+    assert not w.export_mesh(tmp_path / "edited.xyz")
+    assert "xyz" in w.last_error[0]
+
+
+def test_undo_redo_shortcuts(main_window):
+    from PySide6.QtGui import QKeySequence
+    assert main_window.undo_action.shortcut() == QKeySequence(QKeySequence.Undo)
+    assert main_window.redo_action.shortcut() == QKeySequence(QKeySequence.Redo)
+
+
+def test_newer_edit_cancels_older_and_changes_are_highlighted(qtbot, make_window):
+    from app.models.transition_model import ChangedRole
+    w = open_and_wait(qtbot, make_window(debounce_ms=100))
+    first = w.document.part
+    other = {"op": "difference", "tool": {"kind": "box", "size": [0.4, 3.0, 0.4],
+                                          "center": [0.3, 0.0, 0.9]}}
+    # Two changes in a burst: the second arrives while the first is pending.
+    w.document.set_part(apply_edit(first, EDIT))
+    w.document.set_part(apply_edit(first, other))
+    with qtbot.waitSignal(w.grid_completed, timeout=15000) as blocker:
+        pass
+    assert blocker.args == [w.document.revision]
+    qtbot.waitUntil(w.is_idle)
+    assert_grid_matches(w, apply_edit(first, other))
+    # An edit through the undo stack outlines the cells it changed.
+    apply_and_wait(qtbot, w, SLOPE)
+    m = w.model
+    marked = {(r, c) for r in range(m.rowCount()) for c in range(m.rowCount())
+              if m.index(r, c).data(ChangedRole)}
+    assert marked, "the edit changed cells, they must be outlined"
+
+
+def test_tool_preview_and_handle(qtbot, sample_window):
+    w = sample_window
+    w.edit_panel.set_edit(EDIT)
+    assert "tool" in w.viewport.actor_names
+    handle = w.viewport._handle
+    assert handle is not None and handle.GetEnabled()
+    # Dragging the handle (its callback) moves the tool centre in the part frame.
+    T = w.viewport._transform
+    target = (T @ np.array([0.5, 0.1, 0.6, 1.0]))[:3]
+    w.viewport._on_handle_moved(target)
+    np.testing.assert_allclose(w.edit_panel.edit()["tool"]["center"], [0.5, 0.1, 0.6], atol=1e-3)
+    w.edit_panel.preview.setChecked(False)
+    assert "tool" not in w.viewport.actor_names
+
+
+def test_mesh_file_tool_and_project(qtbot, make_window, tmp_path):
+    import trimesh
+    w = open_and_wait(qtbot, make_window())
+    tool = tmp_path / "peg.stl"
+    trimesh.creation.box(extents=(0.3, 0.3, 3.0)).export(tool)
+    w.edit_panel.set_mesh_file(tool)
+    w.edit_panel.fields["place"].setChecked(True)
+    w.edit_panel.fields["center"].set_value([1.0, 0.0, 0.6])
+    edit = w.edit_panel.edit()
+    assert edit["tool"]["kind"] == "mesh" and "tool" in w.viewport.actor_names
+    before = w.document.part
+    with qtbot.waitSignal(w.grid_completed, timeout=15000):
+        w.edit_panel.apply_button.click()
+    qtbot.waitUntil(w.is_idle)
+    expected = apply_edit(before, edit, {edit["tool"]["sha256"]: tool.read_bytes()})
+    assert w.document.part.key == expected.key
+    path = tmp_path / "with-mesh.pivotfeed"
+    assert w.save_project(path)
+    other = make_window()
+    with qtbot.waitSignal(other.grid_completed, timeout=15000):
+        assert other.open_project(path)
+    assert other.document.part.key == expected.key
+
+
+def test_layout_is_remembered(qtbot, make_window, settings):
+    w = make_window()
+    w.restore_layout()
+    w.docks["plan"].hide()
+    w.close()
+    again = make_window()
+    again.restore_layout()
+    assert not again.docks["plan"].isVisible()
+    assert again.docks["grid"].isVisible()

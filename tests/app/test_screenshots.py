@@ -1,0 +1,131 @@
+"""Pictures of the window and the viewport, checked for content."""
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+from PySide6.QtCore import QMimeData, QPoint, QPointF, Qt, QUrl
+from PySide6.QtGui import QColor, QDropEvent
+from PySide6.QtWidgets import QApplication
+
+from app.models.transition_model import MuRole, StateRole
+from app.scene import NO_GRASP_COLOR, friction_color
+
+from .conftest import open_and_wait
+
+
+def _close(a: QColor, rgb, tol=None) -> bool:
+    # pytest-xvfb's default screen is 16 bits deep (5/6/5 bits a channel).
+    if tol is None:
+        tol = 4 if QApplication.primaryScreen().depth() >= 24 else 9
+    b = QColor.fromRgbF(*rgb)
+    return max(abs(a.red() - b.red()), abs(a.green() - b.green()), abs(a.blue() - b.blue())) <= tol
+
+
+def test_window_grab_shows_grid_colours(qtbot, sample_window):
+    from .test_main_window import SLOPE, apply_and_wait
+    w = sample_window
+    apply_and_wait(qtbot, w, SLOPE)  # cells of several colours
+    w.grid.friction.infinite.setChecked(True)
+    w.model.clear_changed()
+    qtbot.wait(50)
+    image = w.grab().toImage()
+    assert image.width() > 800 and image.height() > 600
+    # Not blank: many distinct colours.
+    colours = {image.pixel(x, y) for x in range(0, image.width(), 17) for y in range(0, image.height(), 17)}
+    assert len(colours) > 50
+    m, view = w.model, w.grid.view
+    checked = 0
+    for r in range(m.rowCount()):
+        for c in range(m.rowCount()):
+            state = m.index(r, c).data(StateRole)
+            if state not in ("ok", "none"):
+                continue
+            rect = view.visualRect(m.index(r, c))
+            at = view.viewport().mapTo(w, rect.topLeft() + QPoint(6, 6))
+            got = image.pixelColor(at)
+            mu = m.index(r, c).data(MuRole)
+            want = NO_GRASP_COLOR if not math.isfinite(mu) else friction_color(mu)
+            assert _close(got, want), (r, c, state, got.name(), QColor.fromRgbF(*want).name())
+            checked += 1
+    assert checked == m.rowCount() * (m.rowCount() - 1)
+    assert len({round(m.index(r, c).data(MuRole) or 0, 2) for r in range(m.rowCount())
+                for c in range(m.rowCount()) if m.index(r, c).data(StateRole) == "ok"}) >= 3
+
+
+def test_viewport_screenshot_has_part_and_overlay(qtbot, sample_window):
+    w = sample_window
+    m = w.model
+    r, c = next((r, c) for r in range(m.rowCount()) for c in range(m.rowCount())
+                if m.index(r, c).data(StateRole) == "ok")
+    w.grid.select(r, c)
+    img = np.asarray(w.plotter.screenshot(return_img=True))
+    assert img.ndim == 3 and img.shape[0] > 200
+    assert len(np.unique(img.reshape(-1, img.shape[2]), axis=0)) > 100
+    h, wd = img.shape[:2]
+    corner = img[5, 5].astype(int)
+    centre = img[h // 2 - 20:h // 2 + 20, wd // 2 - 20:wd // 2 + 20].reshape(-1, img.shape[2])
+    assert np.abs(centre.astype(int) - corner).max() > 30, "nothing drawn in the middle"
+    # The envelopes (orange/pink tubes) or contacts are visible somewhere.
+    orange = (np.abs(img[..., 0].astype(int) - 0xE8) < 40) & (np.abs(img[..., 1].astype(int) - 0x59) < 40) \
+        & (img[..., 2] < 80)
+    pink = (np.abs(img[..., 0].astype(int) - 0xC2) < 40) & (img[..., 1] < 80) & \
+        (np.abs(img[..., 2].astype(int) - 0x5C) < 40)
+    assert (orange | pink).sum() > 20
+
+
+def test_drop_and_recent_files(qtbot, sample_window, tmp_path):
+    import shutil
+    from planner.cli import sample_part
+    w = sample_window
+    copy = tmp_path / "dropped.stl"
+    shutil.copy(sample_part(), copy)
+    data = QMimeData()
+    data.setUrls([QUrl.fromLocalFile(str(copy))])
+    event = QDropEvent(QPointF(100, 100), Qt.CopyAction, data, Qt.LeftButton, Qt.NoModifier)
+    with qtbot.waitSignal(w.grid_completed, timeout=10000):
+        w.dropEvent(event)
+    assert w.document.path == copy
+    assert w.settings.recent_files[0] == copy.resolve()
+    assert w.recent_menu.actions()[0].text() == "dropped.stl"
+
+
+def test_run_gui_screenshot(qtbot, tmp_path):
+    from app.main import run_gui
+    out = tmp_path / "win.png"
+    before = {x for x in QApplication.topLevelWidgets() if x.isVisible()}
+    assert run_gui(argparse.Namespace(part=None, screenshot=out)) == 0
+    assert out.is_file() and out.stat().st_size > 20_000
+    qtbot.wait(10)
+    assert not ({x for x in QApplication.topLevelWidgets() if x.isVisible()} - before)
+
+
+def test_pose_and_cell_pictures_stream_in(qtbot, make_window):
+    from app.models.transition_model import PictureRole
+    w = open_and_wait(qtbot, make_window(thumbnails=True))
+    w.grid.pictures.setChecked(True)
+    qtbot.waitUntil(lambda: not w.thumbnails_pending(), timeout=30000)
+    m = w.model
+    assert all(m.headerData(r, Qt.Horizontal, Qt.DecorationRole) is not None
+               for r in range(m.rowCount()))
+    with_grasp = [(r, c) for r in range(m.rowCount()) for c in range(m.rowCount())
+                  if m.index(r, c).data(StateRole) in ("ok", "infeasible")
+                  and m.index(r, c).data(Qt.UserRole + 1).grasp is not None]
+    assert with_grasp and all(m.index(r, c).data(PictureRole) is not None for r, c in with_grasp)
+    assert all(w.poses.item(k).icon().availableSizes() for k in range(w.poses.count()))
+
+
+def test_stale_pictures_are_cancelled(qtbot, make_window):
+    from .test_main_window import EDIT, apply_and_wait
+    w = open_and_wait(qtbot, make_window(thumbnails=True))
+    first_key = w.document.part.key
+    apply_and_wait(qtbot, w, EDIT)  # the first part's pictures are superseded
+    qtbot.waitUntil(lambda: not w.thumbnails_pending(), timeout=30000)
+    key = w.document.part.key
+    assert len(w._thumbs.get(key, {})) == w.model.rowCount()
+    # Undo: the first part's pictures are there or are made again.
+    with qtbot.waitSignal(w.grid_completed, timeout=5000):
+        w.undo_action.trigger()
+    qtbot.waitUntil(lambda: not w.thumbnails_pending(), timeout=30000)
+    assert len(w._thumbs.get(first_key, {})) == w.model.rowCount()
