@@ -48,12 +48,63 @@ def main(argv=None) -> int:
     if command == "report":
         from .report import report_main
         return report_main(argv[1:])
+    if command == "export":
+        return _export(argv[1:])
     if command in ("-h", "--help"):
         planner_cli._parser().print_help()
         print("\nalso:\n  gui [PART] [--screenshot OUT.png]   open the window\n"
-              "  report PART -o report.pdf           PDF grasp report (no display needed)")
+              "  report PART -o report.pdf           PDF grasp report (no display needed)\n"
+              "  export PART -o OUT                  edited mesh (.stl .3mf .ply .obj) or plan data (.json .csv)\n"
+              "PART may be a mesh file or a .pivotfeed project (with its edits).")
         return 0
-    return planner_cli.main(argv)
+    from .project import ProjectError, load_input
+    return planner_cli.main(argv, load=load_input, load_errors=(ProjectError,))
+
+
+def _export(argv) -> int:
+    """``pivotfeed export PART_OR_PROJECT -o OUT``: the (edited) mesh or the plan data."""
+    p = argparse.ArgumentParser(
+        prog="pivotfeed export",
+        description="Write the part (with a project's edits) as a mesh, or its plan as "
+                    "JSON (the pivotfeed.plan/1 report) or CSV (the matrix), by the suffix of OUT.")
+    p.add_argument("part", type=Path, help="mesh file or .pivotfeed project")
+    p.add_argument("-o", "--output", type=Path, required=True,
+                   metavar="OUT.{stl,3mf,ply,obj,json,csv}")
+    p.add_argument("--mu", type=planner_cli._mu, default=None, metavar="MU",
+                   help="friction for the JSON report's feasibility (default: infinite)")
+    planner_cli._add_part_options(p)
+    args = p.parse_args(argv)
+    from planner import transition_matrix
+    from planner.loading import PartError
+    from planner.report import write_csv, write_json
+
+    from .project import EXPORT_FORMATS, ProjectError, export_mesh, load_input
+
+    suffix = args.output.suffix.lower()
+    if suffix not in (*EXPORT_FORMATS, ".json", ".csv"):
+        p.error(f"cannot write {suffix or 'files without a suffix'}: use one of "
+                + ", ".join((*EXPORT_FORMATS, ".json", ".csv")))
+    try:
+        part, project = load_input(args.part, com=args.com)
+        if suffix in EXPORT_FORMATS:
+            export_mesh(part, args.output)
+        else:
+            options = planner_cli._options(args)
+            if project is not None and not options.active:
+                options = project.options
+            matrix = transition_matrix(part, options)
+            (write_json(matrix, args.mu, args.output) if suffix == ".json"
+             else write_csv(matrix, args.output))
+    except (PartError, ProjectError) as err:
+        print(f"pivotfeed: cannot export {args.part}: {err.message}", file=sys.stderr)
+        print(f"  {err.hint}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"pivotfeed: cannot write {args.output}: {err.strerror or err}", file=sys.stderr)
+        print("  Check that the folder exists and is writable.", file=sys.stderr)
+        return 2
+    print(f"wrote {args.output}")
+    return 0
 
 
 if __name__ == "__main__":

@@ -182,6 +182,7 @@ class MainWindow(QMainWindow):
         self.save_as_action.setShortcut(QKeySequence.SaveAs)
         self.export_mesh_action = m.addAction("&Export mesh…")
         self.export_report_action = m.addAction("Export &report (PDF)…")
+        self.export_data_action = m.addAction("Export plan &data (JSON, CSV)…")
         m.addSeparator()
         self.quit_action = m.addAction("&Quit")
         self.quit_action.setShortcut(QKeySequence.Quit)
@@ -233,6 +234,7 @@ class MainWindow(QMainWindow):
         self.save_as_action.triggered.connect(self._on_save_as_action_triggered)
         self.export_mesh_action.triggered.connect(self._on_export_mesh_action_triggered)
         self.export_report_action.triggered.connect(self._on_export_report_action_triggered)
+        self.export_data_action.triggered.connect(self._on_export_data_action_triggered)
         self.quit_action.triggered.connect(self.close)
 
     # ------------------------------------------------------------------ public API
@@ -727,6 +729,34 @@ class MainWindow(QMainWindow):
         path, _ = QFileDialog.getSaveFileName(self, "Export report", str(start), "PDF (*.pdf)")
         if path:
             self.export_report(path)
+
+    def _on_export_data_action_triggered(self) -> None:
+        if self.matrix is None:
+            self._status("Wait until the grid is complete, then export the plan data.")
+            return
+        start = self.document.path.with_suffix(".json") if self.document.path else Path("plan.json")
+        path, _ = QFileDialog.getSaveFileName(
+            self, "Export plan data", str(start),
+            "Plan report, pivotfeed.plan/1 (*.json);;Matrix of minimum friction (*.csv)")
+        if path:
+            self.export_data(path)
+
+    def export_data(self, path) -> bool:
+        """The plan report (JSON contract) or the matrix (CSV), by suffix."""
+        from planner.report import write_csv, write_json
+        path = Path(path)
+        try:
+            if path.suffix.lower() == ".csv":
+                write_csv(self.matrix, path)
+            else:
+                write_json(self.matrix, self.mu, path.with_suffix(".json")
+                           if path.suffix.lower() != ".json" else path)
+        except OSError as err:
+            self.show_error("Cannot export the plan data", err.strerror or str(err),
+                            "Check that the folder exists and is writable.")
+            return False
+        self._status(f"Exported {path.name}")
+        return True
 
     def export_report(self, path) -> bool:
         from app.report import build_report

@@ -36,7 +36,7 @@ from planner.fileio import atomic_write
 from .editing import EditError, apply_edit, validate_edit
 
 __all__ = ["FORMAT", "SUFFIX", "EXPORT_FORMATS", "ProjectError", "Project", "save_project",
-           "load_project", "export_mesh", "atomic_write", "app_version"]
+           "load_project", "load_input", "export_mesh", "atomic_write", "app_version"]
 
 FORMAT = "pivotfeed.project/1"
 SUFFIX = ".pivotfeed"
@@ -442,3 +442,33 @@ def _mesh_part(data: bytes, file_type: str, com, source: str, what: str) -> Part
         return make_part(vertices, triangles, com, source=source)
     except PartError as err:
         raise ProjectError(f"{what} is not a valid part: {err.message}", err.hint) from err
+
+
+def load_input(path, com=None):
+    """A mesh file or a project file, as the command line takes them.
+
+    Returns
+    -------
+    part : Part
+        For a project, the part after its applied edits (up to its undo index).
+    project : Project or None
+
+    Raises
+    ------
+    PartError, ProjectError
+        Both carry ``message`` and ``hint``.
+    """
+    from planner import load_part
+
+    path = Path(path)
+    if path.suffix.lower() == SUFFIX:
+        if com is not None:
+            raise ProjectError("--com cannot be combined with a project file.",
+                               "A project keeps its own centre of gravity; set it in the app.")
+        project = load_project(path)
+        try:
+            return project.part(), project
+        except EditError as err:
+            raise ProjectError(f"{path.name}: an edit of the project fails: {err.message}",
+                               err.hint or "Open the project in the app and undo that edit.") from err
+    return load_part(path, com=com), None

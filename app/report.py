@@ -1009,7 +1009,9 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="pivotfeed report",
         description="Write the PDF grasp report of a part (no display needed).")
-    p.add_argument("part", type=Path, help="mesh file (STL, OBJ, PLY, OFF, 3MF, GLB)")
+    p.add_argument("part", type=Path,
+                   help="mesh file (STL, OBJ, PLY, OFF, 3MF, GLB) or a .pivotfeed project "
+                        "(reported with its edits)")
     p.add_argument("--mu", type=_mu, default=None, metavar="MU",
                    help="static friction coefficient of the fingers (default: infinite)")
     _add_part_options(p)
@@ -1048,16 +1050,21 @@ def report_main(argv=None) -> int:
     from planner.cli import _options
     from planner.loading import PartError
 
+    from .project import ProjectError, load_input
+
     args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     out = args.output or Path(args.part.stem + "-report.pdf")  # current folder
     start = time.perf_counter()
     try:
-        part = planner.load_part(args.part, com=args.com)
-    except PartError as err:
+        part, project = load_input(args.part, com=args.com)
+    except (PartError, ProjectError) as err:
         print(f"pivotfeed: cannot report on {args.part}: {err.message}", file=sys.stderr)
         print(f"  {err.hint}", file=sys.stderr)
         return 2
-    matrix = planner.transition_matrix(part, _options(args))
+    options = _options(args)
+    if project is not None and not options.active:
+        options = project.options  # the project's gripper limits unless given here
+    matrix = planner.transition_matrix(part, options)
     try:
         info = build_report(matrix, args.mu, out, paper=args.paper,
                             pictures=not args.no_pictures, max_pictures=args.max_pictures)

@@ -86,19 +86,28 @@ def _options(args):
                           edge_margin=args.edge_margin)
 
 
-def _plan(args) -> int:
+def _load(path, com):
+    """The planner's own loader: mesh files only."""
+    from .loading import load_part
+    return load_part(path, com=com), None
+
+
+def _plan(args, load=_load, errors=()) -> int:
     from . import transition_matrix
-    from .loading import PartError, load_part
+    from .loading import PartError
     from .report import format_table, write_csv, write_json
 
     path = args.part or sample_part()
     try:
-        part = load_part(path, com=args.com)
-    except PartError as err:
+        part, project = load(path, args.com)
+    except (PartError, *errors) as err:
         print(f"pivotfeed: cannot plan {path}: {err.message}", file=sys.stderr)
         print(f"  {err.hint}", file=sys.stderr)
         return 2
-    matrix = transition_matrix(part, _options(args))
+    options = _options(args)
+    if project is not None and not options.active:
+        options = project.options
+    matrix = transition_matrix(part, options)
     print(format_table(matrix, args.mu), end="")
     print(f"(planned in {matrix.seconds:.3f} s)")
     try:
@@ -115,11 +124,12 @@ def _plan(args) -> int:
     return 0
 
 
-def main(argv=None) -> int:
+def main(argv=None, *, load=_load, load_errors=()) -> int:
+    """``load(path, com) -> (part, project or None)`` lets the app add project files."""
     parser = _parser()
     args = parser.parse_args(argv)
     if args.command == "plan":
-        return _plan(args)
+        return _plan(args, load, load_errors)
     if args.command == "bench":
         from .bench import run_bench
         return run_bench(args)

@@ -1,6 +1,8 @@
 """The real window, driven like a user would, checked against the planner."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from PySide6.QtCore import Qt
@@ -265,6 +267,15 @@ def test_export_report_and_mesh(qtbot, sample_window, tmp_path):
     assert planner.load_part(stl).n_triangles == w.document.part.n_triangles
     assert not w.export_mesh(tmp_path / "edited.xyz")
     assert "xyz" in w.last_error[0]
+    qtbot.waitUntil(lambda: w.is_idle() and w.matrix is not None, timeout=20000)
+    data = tmp_path / "edited.json"
+    assert w.export_data(data)
+    report = json.loads(data.read_text())
+    assert report["format"] == "pivotfeed.plan/1"
+    assert report["part"]["triangles"] == w.document.part.n_triangles
+    assert w.export_data(tmp_path / "edited.csv")
+    rows = (tmp_path / "edited.csv").read_text().splitlines()
+    assert len(rows) == w.matrix.n_poses + 1
 
 
 def test_undo_redo_shortcuts(main_window):

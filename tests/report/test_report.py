@@ -267,3 +267,40 @@ def test_render_functions_shapes_and_content(planned):
         assert not np.array_equal(views[0], views[1])
     finally:
         r.close()
+
+
+def test_export_and_report_take_a_project_with_its_edits(tmp_path):
+    """The command line reads .pivotfeed projects: the edited part, not the base."""
+    import json
+    import subprocess
+    import sys
+
+    import planner
+    from app.project import Project, save_project
+
+    base = planner.load_part(ROOT / "resources" / "parts" / "angle_block.STL")
+    edit = {"op": "difference", "tool": {"kind": "box", "size": [0.4, 0.4, 3.0],
+                                        "center": [0.0, 0.3, -0.6], "rotation": [0, 0, 0]}}
+    project = Project(base=base, edits=[edit])
+    path = tmp_path / "cut.pivotfeed"
+    save_project(path, project)
+    edited = project.part()
+    assert edited.key != base.key
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "app.cli", *map(str, args)],
+                              capture_output=True, text=True, cwd=ROOT)
+
+    stl, js = tmp_path / "cut.stl", tmp_path / "cut.json"
+    assert run("export", path, "-o", stl).returncode == 0
+    assert planner.load_part(stl).n_triangles == edited.n_triangles
+    assert run("export", path, "-o", js).returncode == 0
+    assert json.loads(js.read_text())["part"]["triangles"] == edited.n_triangles
+    proc = run("plan", path)
+    assert proc.returncode == 0 and f"{edited.n_triangles} triangles" in proc.stdout
+    proc = run("report", path, "--no-pictures", "-o", tmp_path / "cut.pdf")
+    assert proc.returncode == 0, proc.stderr
+    bad = tmp_path / "bad.pivotfeed"
+    bad.write_bytes(b"not a zip")
+    proc = run("export", bad, "-o", stl)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
