@@ -759,16 +759,44 @@ class MainWindow(QMainWindow):
         return True
 
     def export_report(self, path) -> bool:
+        """Write the PDF report, with a cancellable progress dialog.
+
+        The pictures are rendered with VTK on this thread (one renderer per
+        thread), so the dialog pumps events between pictures instead.
+        """
+        from PySide6.QtWidgets import QProgressDialog
+
         from app.report import build_report
-        QApplication.setOverrideCursor(Qt.WaitCursor)
+
+        dialog = QProgressDialog("Writing the report…", "Cancel", 0, 100, self)
+        dialog.setWindowTitle("Export report")
+        dialog.setWindowModality(Qt.WindowModal)
+        dialog.setMinimumDuration(300)
+
+        class _Stop(Exception):
+            pass
+
+        def progress(done, total, text):
+            dialog.setMaximum(max(total, 1))
+            dialog.setValue(done)
+            dialog.setLabelText(f"Writing the report: {text}")
+            QApplication.processEvents()
+            if dialog.wasCanceled():
+                raise _Stop()
+
         try:
             name = self.document.path.name if self.document.path else None
-            build_report(self.matrix, self.mu, Path(path), paper="a4", part_name=name)
+            build_report(self.matrix, self.mu, Path(path), paper="a4", part_name=name,
+                         progress=progress)
+        except _Stop:
+            self._status("Report cancelled; nothing was written.")
+            return False
         except Exception as err:  # report errors must not take the window down
             self.show_error("Cannot write the report", str(err), "")
             return False
         finally:
-            QApplication.restoreOverrideCursor()
+            dialog.reset()
+            dialog.deleteLater()
         self._status(f"Report written to {Path(path).name}")
         return True
 
