@@ -45,7 +45,7 @@ def main(argv=None) -> int:
                     help="do not render the viewport (shows what the 3-D frames cost)")
     args = ap.parse_args(argv)
 
-    from PySide6.QtCore import QEvent, QObject, QSettings, QTimer
+    from PySide6.QtCore import QEvent, QEventLoop, QObject, QSettings, QTimer
     from PySide6.QtWidgets import QApplication
 
     import planner
@@ -65,12 +65,20 @@ def main(argv=None) -> int:
     print(f"part: {part.n_triangles} triangles, {part.n_faces} faces")
 
     def spin_until(predicate, timeout=60.0):
-        end = time.perf_counter() + timeout
-        while not predicate():
-            app.processEvents()
-            if time.perf_counter() > end:
-                raise TimeoutError("the window did not finish")
-            time.sleep(0.001)
+        # The real event loop, as app.exec() runs it: a Python loop around
+        # processEvents() would hold the GIL and starve the planner's threads.
+        if predicate():
+            return
+        loop = QEventLoop()
+        check = QTimer()
+        check.setInterval(2)
+        check.timeout.connect(lambda: predicate() and loop.quit())
+        check.start()
+        QTimer.singleShot(int(timeout * 1000), loop.quit)
+        loop.exec()
+        check.stop()
+        if not predicate():
+            raise TimeoutError("the window did not finish")
 
     window.document.load(part)
     if args.skip_3d:
@@ -126,9 +134,9 @@ def main(argv=None) -> int:
                      window.matrix.seconds, watch.first, watch.full, stall))
         current = window.document.part
         # let the view settle between edits
-        end = time.perf_counter() + 0.3
-        while time.perf_counter() < end:
-            app.processEvents()
+        settle = QEventLoop()
+        QTimer.singleShot(300, settle.quit)
+        settle.exec()
     heartbeat.stop()
     if args.profile:
         import pstats

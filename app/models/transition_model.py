@@ -8,6 +8,7 @@ re-evaluates feasibility (``dataChanged``), it never replans.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from PySide6.QtCore import QAbstractTableModel, QModelIndex, Qt, QTimer
@@ -16,7 +17,7 @@ from PySide6.QtGui import QBrush, QColor, QFont, QIcon
 from app.scene import NO_GRASP_COLOR, friction_color, text_color
 
 __all__ = ["TransitionModel", "CellRole", "MuRole", "InfeasibleRole", "ChangedRole",
-           "StateRole", "PoseIdRole", "PictureRole"]
+           "StateRole", "PoseIdRole", "PictureRole", "PaintRole", "CellPaint"]
 
 CellRole = Qt.UserRole + 1        # planner.Cell or None (the "OverlayRole" of STYLE.md)
 MuRole = Qt.UserRole + 2          # minimum friction: float, inf (no grasp), None (unknown/diagonal)
@@ -25,9 +26,26 @@ ChangedRole = Qt.UserRole + 4     # bool: value changed by the last edit (highli
 StateRole = Qt.UserRole + 5       # "diagonal" | "pending" | "none" | "ok" | "infeasible"
 PoseIdRole = Qt.UserRole + 6      # header: planner pose id of the section
 PictureRole = Qt.UserRole + 7     # QIcon of the cell (Fig. 6 look) when pictures are on
+PaintRole = Qt.UserRole + 8       # CellPaint: all the delegate needs, cached per cell
 
 PENDING_COLOR = QColor(245, 245, 245)
 DIAGONAL_COLOR = QColor(255, 255, 255)
+
+
+class CellPaint(NamedTuple):
+    """What the cell delegate paints, gathered in one ``data()`` call.
+
+    A grid repaint asks every cell for ~8 roles; in Python that cost ~0.7 ms
+    a cell, a quarter of a second for an 18 x 18 grid, on the GUI thread.
+    """
+
+    background: QColor
+    text: str
+    foreground: QColor
+    infeasible: bool
+    changed: bool
+    picture: object  # QIcon or None
+    bold: bool
 
 
 def qcolor(rgb) -> QColor:
@@ -52,6 +70,10 @@ class TransitionModel(QAbstractTableModel):
         self._pictures: dict = {}         # (row, col) -> QIcon
         self._pictures_mode = False
         self._row_of_id: dict[int, int] = {}
+        self._paint: dict = {}  # (row, col) -> CellPaint, dropped on every change
+        self.dataChanged.connect(self._drop_paint)
+        self.modelReset.connect(self._paint.clear)
+        self.layoutChanged.connect(self._paint.clear)
         self._changed_timer = QTimer(self)
         self._changed_timer.setSingleShot(True)
         self._changed_timer.timeout.connect(self.clear_changed)
@@ -74,6 +96,11 @@ class TransitionModel(QAbstractTableModel):
         if not index.isValid():
             return None
         r, c = index.row(), index.column()
+        if role == PaintRole:
+            paint = self._paint.get((r, c))
+            if paint is None:
+                paint = self._paint[(r, c)] = self._cell_paint(index)
+            return paint
         state = self._state(r, c)
         if role == StateRole:
             return state
@@ -110,6 +137,28 @@ class TransitionModel(QAbstractTableModel):
         if role == Qt.ToolTipRole:
             return self._tooltip(r, c, state)
         return None
+
+    def _cell_paint(self, index) -> CellPaint:
+        fg = self.data(index, Qt.ForegroundRole)
+        return CellPaint(self.data(index, Qt.BackgroundRole).color(),
+                         self.data(index, Qt.DisplayRole) or "",
+                         fg.color() if fg is not None else QColor("black"),
+                         bool(self.data(index, InfeasibleRole)),
+                         bool(self.data(index, ChangedRole)),
+                         self.data(index, PictureRole),
+                         self.data(index, Qt.FontRole) is not None)
+
+    def _drop_paint(self, top_left, bottom_right, roles=()) -> None:
+        if not self._paint:
+            return
+        rows = range(top_left.row(), bottom_right.row() + 1)
+        cols = range(top_left.column(), bottom_right.column() + 1)
+        if len(rows) * len(cols) >= len(self._paint):
+            self._paint.clear()
+            return
+        for r in rows:
+            for c in cols:
+                self._paint.pop((r, c), None)
 
     def headerData(self, section, orientation, role=Qt.DisplayRole):
         if not (0 <= section < len(self._poses)):
