@@ -17,6 +17,7 @@ against the machine. ``main(["--n", "20000", "--edits", "4"])``.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -141,7 +142,7 @@ def main(argv=None) -> int:
     if args.profile:
         import pstats
         profile.disable()
-        pstats.Stats(profile).sort_stats("tottime").print_stats(25)
+        pstats.Stats(profile).sort_stats(os.environ.get("PIVOTFEED_PROFILE_SORT", "tottime")).print_stats(int(os.environ.get("PIVOTFEED_PROFILE_ROWS", "25")))
     print(f"{'edit':22} {'tris':>6} {'boolean':>8} {'planner':>8} {'first':>8} {'full':>8} {'stall':>8}  (ms)")
     for name, n, e, p, first, full, stall in rows:
         print(f"{name:22} {n:6d} {e*1e3:8.1f} {p*1e3:8.1f} {first*1e3:8.1f} {full*1e3:8.1f} {stall*1e3:8.1f}")

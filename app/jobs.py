@@ -207,12 +207,27 @@ class EditJob(QRunnable):
         except Exception as exc:  # EditError / PartError carry message and hint
             self.signals.failed.emit(self.ticket, self.edit, exc)
             return
+        # The planner's per-part preparation (hull, poses, faces, plane index)
+        # on a second thread, beside the viewport meshes below: both are needed
+        # before the first cell, and numpy releases the GIL.
+        prep = threading.Thread(target=_prepare_planning, args=(after,), daemon=True)
+        prep.start()
         # Build what the GUI thread will ask for here (cached by part key): VTK
         # filters hold the GIL, so running them beside the planner would stall the GUI.
         from app.widgets.viewport import part_meshes
         part_meshes(after)
         after.volume  # noqa: B018 (cached on the part for the part panel)
+        prep.join()
         self.signals.done.emit(self.ticket, self.edit, self.part, after)
+
+
+def _prepare_planning(part) -> None:
+    try:
+        planner.stable_poses(part)
+        from planner.pivot import geometry
+        geometry(part)
+    except Exception:  # the plan job reports any failure; this is only a head start
+        pass
 
 
 class AutosaveJob(QRunnable):

@@ -123,7 +123,7 @@ def load_part(path, com=None, *, tol: Tolerances = TOL) -> Part:
 
 
 def make_part(vertices, triangles, com=None, *, source: str = "",
-              tol: Tolerances = TOL) -> Part:
+              tol: Tolerances = TOL, manifold_output: bool = False) -> Part:
     """Validate and repair an in-memory triangle mesh and build a :class:`Part`.
 
     Used by :func:`load_part` and after boolean edits: manifold3d's float32
@@ -139,6 +139,11 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
     source : str
         Name shown to the user.
     tol : Tolerances
+    manifold_output : bool
+        The mesh is one body straight from manifold3d (``to_mesh64``): closed,
+        oriented, vertices shared. Only degenerate triangles are dropped; the
+        merge and shell analysis (~60% of the time at 20k triangles, on every
+        edit) are skipped.
 
     Raises
     ------
@@ -147,7 +152,15 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
     given = _check_com(com)
     v, t = _as_arrays(vertices, triangles)
     try:
-        v, t, notes = _repair(v, t, tol, unite=True)
+        if manifold_output:
+            scale = float(np.linalg.norm(np.ptp(v, axis=0)))
+            t = _drop_degenerate(v, t, tol.merge * scale) if scale > 0 else t[:0]
+            if not len(t) or _tet_volumes(v - v.mean(axis=0), t).sum() <= 0:
+                raise _flat()
+            v, t = _compact(v, t)
+            notes = []
+        else:
+            v, t, notes = _repair(v, t, tol, unite=True)
     except PartError:
         raise
     except MemoryError as err:

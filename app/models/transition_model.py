@@ -139,14 +139,24 @@ class TransitionModel(QAbstractTableModel):
         return None
 
     def _cell_paint(self, index) -> CellPaint:
-        fg = self.data(index, Qt.ForegroundRole)
-        return CellPaint(self.data(index, Qt.BackgroundRole).color(),
-                         self.data(index, Qt.DisplayRole) or "",
-                         fg.color() if fg is not None else QColor("black"),
-                         bool(self.data(index, InfeasibleRole)),
-                         bool(self.data(index, ChangedRole)),
-                         self.data(index, PictureRole),
-                         self.data(index, Qt.FontRole) is not None)
+        # Straight from the arrays: eight data() round trips cost ~0.3 ms a cell.
+        r, c = index.row(), index.column()
+        state = self._state(r, c)
+        background = self._background(r, c, state)
+        if state == "diagonal":
+            text = ""
+        elif state == "pending":
+            text = "…"
+        elif state == "none":
+            text = "–"
+        else:
+            text = f"{self._min_mu[r, c]:.2f}"
+        infeasible = state == "infeasible"
+        foreground = (QColor(200, 0, 0) if infeasible
+                      else qcolor(text_color(background.getRgbF()[:3])))
+        picture = self._pictures.get((r, c)) if self._pictures_mode else None
+        return CellPaint(background, text, foreground, infeasible, (r, c) in self._changed,
+                         picture, infeasible)
 
     def _drop_paint(self, top_left, bottom_right, roles=()) -> None:
         if not self._paint:
