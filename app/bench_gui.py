@@ -56,7 +56,7 @@ def main(argv=None) -> int:
     from app.main_window import MainWindow
     from app.settings import Settings
 
-    app = QApplication.instance() or QApplication(sys.argv[:1])
+    app = QApplication.instance() or QApplication(sys.argv[:1])  # noqa: F841 (kept alive)
     tmp = tempfile.TemporaryDirectory(prefix="pivotfeed-bench-")
     window = MainWindow(settings=Settings(QSettings(f"{tmp.name}/s.ini", QSettings.IniFormat)),
                         autosave_dir=False, thumbnails=False)

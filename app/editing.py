@@ -39,6 +39,7 @@ import manifold3d
 import numpy as np
 
 from planner import Part, PartError, load_part, make_part
+from planner.types import UserError
 
 __all__ = ["EditError", "OPS", "TOOL_KINDS", "validate_edit", "apply_edit", "describe_edit",
            "match_poses", "stable_order", "changed_cells"]
@@ -60,23 +61,11 @@ _OP_TYPES = {"difference": manifold3d.OpType.Subtract, "union": manifold3d.OpTyp
 _SINGLE_BODY = "PivotFeed plans one part at a time"
 
 
-class EditError(ValueError):
+class EditError(UserError):
     """An edit that cannot be applied: what is wrong and what to do.
 
     The part it was applied to is unchanged (parts are immutable).
-
-    Attributes
-    ----------
-    message : str
-        What is wrong, one sentence.
-    hint : str
-        What the user can do about it.
     """
-
-    def __init__(self, message: str, hint: str = ""):
-        super().__init__(f"{message} {hint}".strip())
-        self.message = message
-        self.hint = hint
 
 
 # --------------------------------------------------------------------------- validation

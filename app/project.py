@@ -32,6 +32,7 @@ import trimesh
 
 from planner import GripperOptions, Part, PartError, make_part
 from planner.fileio import atomic_write
+from planner.types import UserError
 
 from .editing import EditError, apply_edit, validate_edit
 
@@ -53,19 +54,8 @@ _TOP_KEYS = {"format", "app_version", "base_mesh", "source", "com", "options", "
 _DAMAGED = "The file may be damaged or not a PivotFeed project; open the part file itself instead."
 
 
-class ProjectError(ValueError):
-    """A project file that cannot be read or written: what is wrong and what to do.
-
-    Attributes
-    ----------
-    message : str
-    hint : str
-    """
-
-    def __init__(self, message: str, hint: str = ""):
-        super().__init__(f"{message} {hint}".strip())
-        self.message = message
-        self.hint = hint
+class ProjectError(UserError):
+    """A project file that cannot be read or written: what is wrong and what to do."""
 
 
 def app_version() -> str:

@@ -4,7 +4,7 @@ Pure numpy/scipy/trimesh/manifold3d; never imports Qt or a renderer.
 """
 from .tolerances import TOL, Tolerances
 from .types import (Cancelled, CancelToken, Cell, Grasp, GripperOptions, Interval, Pose,
-                    RowCallback)
+                    RowCallback, UserError)
 from .part import Part
 from .loading import MESH_FORMATS, PartError, load_part, make_part
 from .poses import marginal_poses, stable_poses
@@ -13,6 +13,6 @@ from .transitions import Plan, TransitionMatrix, transition_matrix
 
 __all__ = [
     "TOL", "Tolerances", "Cancelled", "CancelToken", "Cell", "Grasp", "GripperOptions",
-    "Interval", "Pose", "RowCallback", "Part", "MESH_FORMATS", "PartError", "load_part", "make_part", "stable_poses", "marginal_poses",
+    "Interval", "Pose", "RowCallback", "UserError", "Part", "MESH_FORMATS", "PartError", "load_part", "make_part", "stable_poses", "marginal_poses",
     "pivot_cell", "pivot_cells", "contact_points", "envelope_segments", "Plan", "TransitionMatrix", "transition_matrix",
 ]

@@ -18,6 +18,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from .part import Part
+from .types import UserError
 from .tolerances import TOL, Tolerances
 
 __all__ = ["PartError", "load_part", "make_part", "MESH_FORMATS"]
@@ -37,21 +38,8 @@ _REPAIR = ("PivotFeed needs one closed solid: repair the mesh (for example with 
            "program's mesh export, PrusaSlicer or Meshmixer) and export it again.")
 
 
-class PartError(ValueError):
-    """A part that cannot be planned: what is wrong and what to do.
-
-    Attributes
-    ----------
-    message : str
-        What is wrong, one sentence.
-    hint : str
-        What the user can do about it.
-    """
-
-    def __init__(self, message: str, hint: str):
-        super().__init__(f"{message} {hint}")
-        self.message = message
-        self.hint = hint
+class PartError(UserError):
+    """A part that cannot be planned: what is wrong and what to do."""
 
 
 def load_part(path, com=None, *, tol: Tolerances = TOL) -> Part:

@@ -12,7 +12,7 @@ from typing import Callable, NamedTuple, Protocol, Sequence
 import numpy as np
 
 __all__ = [
-    "CancelToken", "RowCallback", "Cancelled", "GripperOptions", "Pose",
+    "CancelToken", "RowCallback", "Cancelled", "UserError", "GripperOptions", "Pose",
     "Interval", "Grasp", "Cell", "readonly",
 ]
 
@@ -25,6 +25,28 @@ class CancelToken(Protocol):
 
 RowCallback = Callable[[int, Sequence["Cell"]], None]
 """``on_row(done_rows, cells_of_that_row)``, called as rows complete."""
+
+
+class UserError(ValueError):
+    """Something the user can fix: what is wrong and what to do about it.
+
+    The base of the planner's and the app's errors that reach a person
+    (:class:`planner.PartError`, ``app.editing.EditError``,
+    ``app.project.ProjectError``); they are shown as message and hint, never as
+    a traceback.
+
+    Attributes
+    ----------
+    message : str
+        What is wrong, one sentence.
+    hint : str
+        What the user can do about it.
+    """
+
+    def __init__(self, message: str, hint: str = ""):
+        super().__init__(f"{message} {hint}".strip())
+        self.message = message
+        self.hint = hint
 
 
 class Cancelled(Exception):
