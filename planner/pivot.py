@@ -178,17 +178,17 @@ def _segments(geo, q, tri, a, f, b):
             "face": geo.sorted_face[tri]}
 
 
-def _breakpoints(cell, lam, ids, eps):
-    """Fuse the end heights of segments ``ids`` into sorted breakpoints per cell.
+def _breakpoints(cell, lam, eps):
+    """Fuse the end heights of the segments into sorted breakpoints per cell.
 
     Returns
     -------
     beta, beta_cell : (n_iv,) breakpoint heights and their cells, sorted by
         (cell, lambda); elementary interval i spans beta[i]..beta[i+1].
-    k0, k1 : (len(ids),) breakpoint index of each segment's ends.
+    k0, k1 : (n_segments,) breakpoint index of each segment's ends.
     """
-    end_cell = np.repeat(cell[ids], 2)
-    end_lam = lam[ids].reshape(-1)
+    end_cell = np.repeat(cell, 2)
+    end_lam = lam.reshape(-1)
     # One float sort instead of a lexsort: cell + lambda / (just over its max);
     # float64 leaves ~1e-12 relative resolution, far below eps.
     end_scale = end_lam.max() * (1 + 1e-9) + 1e-300
@@ -201,16 +201,16 @@ def _breakpoints(cell, lam, ids, eps):
     return sl[new], sc[new], end_cluster[0::2], end_cluster[1::2]
 
 
-def _tops(ids, k0, k1, beta, line, mu_p1, mu_p2, eps):
+def _tops(k0, k1, beta, line, mu_p1, mu_p2, eps):
     """Per elementary interval, the segments each finger meets first.
 
-    Evaluates every segment of ``ids`` at the midpoint of every elementary
-    interval it spans: between breakpoints the live segments do not cross.
-    Returns two (len(beta),) arrays of segment ids, -1 where none is live.
+    Evaluates every segment at the midpoint of every elementary interval it
+    spans: between breakpoints the live segments do not cross. Returns two
+    (len(beta),) arrays of segment ids, -1 where none is live.
     """
     span = k1 - k0
-    live = span > 0
-    ids, k0, counts = ids[live], k0[live], span[live]
+    ids = np.flatnonzero(span > 0)
+    k0, counts = k0[ids], span[ids]
     rep = np.repeat(np.arange(len(ids)), counts)
     offset = np.arange(len(rep)) - np.repeat(np.cumsum(counts) - counts, counts)
     iv = k0[rep] + offset
@@ -238,9 +238,8 @@ def _envelopes(geo, seg, s, f, a, height, options):
     cos = np.einsum("ij,ij->i", normals, axes)
     sin = np.linalg.norm(np.cross(normals, axes), axis=1)
     mu_p1, mu_p2 = required_mu(cos, sin), required_mu(-cos, sin)
-    ids = np.arange(len(cell))
-    beta, beta_cell, k0, k1 = _breakpoints(cell, lam, ids, eps)
-    top1, top2 = _tops(ids, k0, k1, beta, line, mu_p1, mu_p2, eps)
+    beta, beta_cell, k0, k1 = _breakpoints(cell, lam, eps)
+    top1, top2 = _tops(k0, k1, beta, line, mu_p1, mu_p2, eps)
     alive = np.flatnonzero(top1 >= 0)
     s1, s2 = top1[alive], top2[alive]
     c_iv = beta_cell[alive]
