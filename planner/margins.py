@@ -35,7 +35,8 @@ def face_boundaries(geo):
         n_faces = len(geo.face_normals)
         starts = np.searchsorted(e_face[boundary], np.arange(n_faces + 1))
         return starts, geo.vertices[e_from[boundary]], geo.vertices[e_to[boundary]]
-    return CACHE.get_or_compute(("boundaries", id(geo)), build)
+    # By content, not id(geo): an evicted geometry's id can be reused by another part's.
+    return CACHE.get_or_compute(("boundaries", geo.key), build)
 
 
 def _quadratic_interval(qa, qb, qc):

@@ -47,6 +47,7 @@ class _Geometry:
     corner_columns: tuple  # [v][j] -> (n,) coordinate j of corner v, index order
     sorted_face: np.ndarray  # (n,) index order
     eps: float  # absolute length tolerance
+    key: str  # the part's content key, for caches of derived data
 
 
 def geometry(part: Part) -> _Geometry:
@@ -60,7 +61,8 @@ def geometry(part: Part) -> _Geometry:
                         for v in range(3))
         return _Geometry(vertices, triangles, np.asarray(part.face_ids),
                          np.asarray(part.face_normals), index, columns,
-                         np.asarray(part.face_ids)[index.order], part.tol.planar * part.scale)
+                         np.asarray(part.face_ids)[index.order], part.tol.planar * part.scale,
+                         part.key)
     return CACHE.get_or_compute(("geometry", part.key), build)
 
 

@@ -205,29 +205,25 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
                                  if d is not poses[emitted]])
             emitted += 1
 
+    def store(result):
+        for c in result:
+            cells[(c.source, c.target)] = c
+            CACHE.put(_cell_key(part, poses[c.source - 1], poses[c.target - 1], options), c)
+        emit_ready()
+        if cancel is not None and cancel.is_set():
+            raise Cancelled()
+
     emit_ready()
     if chunks and part.n_triangles * len(todo_rows) < _INLINE_WORK:
         # Small jobs: a thread pool would cost more than it saves.
         for rows in chunks:
-            for c in run(rows):
-                cells[(c.source, c.target)] = c
-                CACHE.put(_cell_key(part, poses[c.source - 1], poses[c.target - 1], options), c)
-            emit_ready()
-            if cancel is not None and cancel.is_set():
-                raise Cancelled()
-        chunks = []
-    if chunks:
+            store(run(rows))
+    elif chunks:
         with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
             futures = [pool.submit(run, rows) for rows in chunks]
             try:
                 for fut in futures:
-                    for c in fut.result():
-                        cells[(c.source, c.target)] = c
-                        CACHE.put(_cell_key(part, poses[c.source - 1], poses[c.target - 1],
-                                            options), c)
-                    emit_ready()
-                    if cancel is not None and cancel.is_set():
-                        raise Cancelled()
+                    store(fut.result())
             except BaseException:
                 for fut in futures:
                     fut.cancel()
