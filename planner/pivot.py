@@ -80,10 +80,7 @@ def pivot_cells(part: Part, pairs, options: GripperOptions = GripperOptions()) -
         return []
     s = np.array([src.normal for src, _ in pairs], dtype=float).reshape(-1, 3)
     f = np.array([dst.normal for _, dst in pairs], dtype=float).reshape(-1, 3)
-    a = np.cross(s, f)
-    norm = np.linalg.norm(a, axis=1)
-    parallel = norm < part.tol.zero
-    a[~parallel] /= norm[~parallel, None]
+    a, parallel = grasp_axes(part, s, f)
     todo = np.flatnonzero(~parallel)
     for k in np.flatnonzero(parallel):
         cells[k] = Cell(pairs[k][0].id, pairs[k][1].id, parallel=True)
@@ -102,6 +99,20 @@ def pivot_cells(part: Part, pairs, options: GripperOptions = GripperOptions()) -
             cells[k] = Cell(pairs[k][0].id, pairs[k][1].id, parallel=False,
                             intervals=tuple(intervals), grasp=grasp, axis=axis)
     return cells
+
+
+def grasp_axes(part: Part, s, f):
+    """Unit grasp axes s x f of pose pairs, and which pairs have none (parallel normals).
+
+    A parallel pair (opposite faces) has no pivot axis, so no pivot grasp.
+    """
+    s = np.asarray(s, dtype=float).reshape(-1, 3)
+    f = np.asarray(f, dtype=float).reshape(-1, 3)
+    a = np.cross(s, f)
+    norm = np.linalg.norm(a, axis=1)
+    parallel = norm < part.tol.zero
+    a[~parallel] /= norm[~parallel, None]
+    return a, parallel
 
 
 def _solve(geo: _Geometry, s, f, a, height, options):

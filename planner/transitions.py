@@ -13,14 +13,15 @@ import scipy.sparse.csgraph
 
 from .caching import CACHE
 from .part import Part
-from .pivot import pivot_cells
+from .pivot import grasp_axes, pivot_cells
 from .poses import marginal_poses, stable_poses
 from .types import Cancelled, CancelToken, Cell, GripperOptions, Pose, RowCallback, readonly
 
-__all__ = ["TransitionMatrix", "Plan", "transition_matrix"]
+__all__ = ["TransitionMatrix", "Plan", "transition_matrix", "assemble_matrix"]
 
 _CELLS_PER_CHUNK = 512  # big enough to amortise numpy's per-call cost
 _INLINE_WORK = 200_000  # triangles x rows below which threads do not pay
+_FIRST_CHUNK = 3  # cells in the first chunk: a first answer after a few cells' work
 
 
 @dataclass(frozen=True)
@@ -155,48 +156,50 @@ class TransitionMatrix:
 
 def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
                       cancel: CancelToken | None = None, on_row: RowCallback | None = None,
-                      workers: int = 2) -> TransitionMatrix:
+                      on_cells=None, workers: int = 2) -> TransitionMatrix:
     """Every cell of ``part``'s m x m matrix.
 
-    Rows are computed in chunks on ``workers`` threads (numpy releases the GIL
-    in its kernels). ``on_row(i, cells)`` is called in row order as rows
-    complete; ``cancel.is_set()`` is checked between chunks and raises
-    :class:`Cancelled`. Cells already known (same part content, COG, poses and
-    options) come from the cache.
+    Cells are computed in chunks on ``workers`` threads (numpy releases the GIL
+    in its kernels). The first chunk is the first few cells of the first row
+    that need work, so a first answer comes after a small fraction of the
+    total. ``on_cells(cells)`` is called with each chunk as it completes (cells
+    known without work first: cached ones, and parallel ones, which have no
+    grasp); ``on_row(i, cells)`` in row order as rows complete. Callbacks run
+    on the calling thread. ``cancel.is_set()`` is checked between chunks and
+    raises :class:`Cancelled`. Cells already known (same part content, COG,
+    poses and options) come from the cache.
     """
     start_time = time.perf_counter()
     poses = stable_poses(part)
     m = len(poses)
     cells: dict = {}
-    todo_rows = []
+    free = []  # known without work
+    todo = []  # (i, j) pose indices, in row order
+    normals = np.array([p.normal for p in poses], float).reshape(-1, 3)
+    parallel = grasp_axes(part, np.repeat(normals, m, axis=0),
+                          np.tile(normals, (m, 1)))[1].reshape(m, m)
     for i, src in enumerate(poses):
-        row = [CACHE.get(_cell_key(part, src, dst, options)) for dst in poses if dst is not src]
-        if all(c is not None for c in row):
-            for c in row:
-                cells[(c.source, c.target)] = c
-        else:
-            todo_rows.append(i)
-    # Enough chunks to keep every worker busy, none so big that its
-    # temporaries grow past a few hundred MB.
-    n_chunks = max(min(len(todo_rows), 2 * max(1, workers)),
-                   -(-len(todo_rows) * (m - 1) // _CELLS_PER_CHUNK))
-    chunks = ([list(c) for c in np.array_split(np.array(todo_rows, int), n_chunks) if len(c)]
-              if todo_rows else [])
-    if len(chunks) > 1 and len(chunks[0]) > 1:
-        # The first row on its own: rows are reported in order, so this is
-        # what puts a first answer on the designer's screen soonest.
-        head = chunks[0]
-        chunks = [[head[0]], head[1:]] + chunks[1:]
+        for j, dst in enumerate(poses):
+            if i == j:
+                continue
+            cell = CACHE.get(_cell_key(part, src, dst, options))
+            if cell is None and parallel[i, j]:
+                cell = Cell(src.id, dst.id, parallel=True)
+            if cell is None:
+                todo.append((i, j))
+            else:
+                cells[(cell.source, cell.target)] = cell
+                free.append(cell)
+    chunks = _chunks(todo, m, workers)
 
-    def run(rows):
+    def run(pairs):
         if cancel is not None and cancel.is_set():
             raise Cancelled()
-        pairs = [(poses[i], dst) for i in rows for dst in poses if dst is not poses[i]]
-        return pivot_cells(part, pairs, options)
+        return pivot_cells(part, [(poses[i], poses[j]) for i, j in pairs], options)
 
     emitted = 0
 
-    def emit_ready():
+    def emit_rows():
         nonlocal emitted
         while emitted < m and all((poses[emitted].id, d.id) in cells
                                   for d in poses if d is not poses[emitted]):
@@ -209,18 +212,20 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
         for c in result:
             cells[(c.source, c.target)] = c
             CACHE.put(_cell_key(part, poses[c.source - 1], poses[c.target - 1], options), c)
-        emit_ready()
+        if on_cells is not None and result:
+            on_cells(list(result))
+        emit_rows()
         if cancel is not None and cancel.is_set():
             raise Cancelled()
 
-    emit_ready()
-    if chunks and part.n_triangles * len(todo_rows) < _INLINE_WORK:
+    store(free)
+    if chunks and part.n_triangles * len(todo) < _INLINE_WORK * max(m - 1, 1):
         # Small jobs: a thread pool would cost more than it saves.
-        for rows in chunks:
-            store(run(rows))
+        for pairs in chunks:
+            store(run(pairs))
     elif chunks:
         with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-            futures = [pool.submit(run, rows) for rows in chunks]
+            futures = [pool.submit(run, pairs) for pairs in chunks]
             try:
                 for fut in futures:
                     store(fut.result())
@@ -228,14 +233,47 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
                 for fut in futures:
                     fut.cancel()
                 raise
+    return assemble_matrix(part, poses, options, cells, time.perf_counter() - start_time)
+
+
+def assemble_matrix(part: Part, poses, options: GripperOptions, cells: dict,
+                    seconds: float = 0.0) -> TransitionMatrix:
+    """The matrix of ``cells`` (keyed by ``(source id, target id)``), all m(m-1) of them.
+
+    For results computed elsewhere (another process): the same object
+    :func:`transition_matrix` returns.
+    """
+    poses = tuple(poses)
+    m = len(poses)
+    if len(cells) != m * (m - 1):
+        raise ValueError(f"{len(cells)} cells for {m} poses; expected {m * (m - 1)}")
     min_mu = np.full((m, m), np.inf)
     np.fill_diagonal(min_mu, np.nan)
     for (i, j), c in cells.items():
         if c.min_mu is not None:
             min_mu[i - 1, j - 1] = c.min_mu
     return TransitionMatrix(part, poses, marginal_poses(part), options,
-                            types.MappingProxyType(cells), readonly(min_mu),
-                            time.perf_counter() - start_time)
+                            types.MappingProxyType(dict(cells)), readonly(min_mu), seconds)
+
+
+def _chunks(todo, m, workers):
+    """Pairs split into chunks: a small first one, then about equal ones.
+
+    The first chunk is a few cells of the first row, so the designer sees a
+    first answer early; then the rest of that row, then chunks sized to keep
+    every worker busy and the temporaries bounded.
+    """
+    if not todo:
+        return []
+    first = todo[:_FIRST_CHUNK]
+    rest = todo[len(first):]
+    head_row = [p for p in rest if p[0] == first[0][0]]
+    rest = rest[len(head_row):]
+    rows = -(-len(rest) // max(m - 1, 1))
+    n_chunks = max(min(rows, 2 * max(1, workers)), -(-len(rest) // _CELLS_PER_CHUNK))
+    tail = [[tuple(p) for p in c.tolist()] for c in
+            np.array_split(np.array(rest, int).reshape(-1, 2), n_chunks)] if rest else []
+    return [c for c in [first, head_row, *tail] if c]
 
 
 def _cell_key(part: Part, src: Pose, dst: Pose, options: GripperOptions):

@@ -150,6 +150,29 @@ def test_results_are_cached_by_content_and_rows_stream_in_order():
     np.testing.assert_array_equal(first.min_mu, second.min_mu)
 
 
+def test_cells_stream_in_small_first_chunk_then_all_once():
+    from planner.transitions import _FIRST_CHUNK, assemble_matrix
+    part = planner.load_part(Path(__file__).resolve().parents[2] / "resources" / "parts"
+                             / "angle_block.STL")
+    CACHE.clear()
+    chunks = []
+    matrix = transition_matrix(part, on_cells=lambda cells: chunks.append(list(cells)),
+                               workers=2)
+    streamed = [c for chunk in chunks for c in chunk]
+    keys = [(c.source, c.target) for c in streamed]
+    assert len(keys) == len(set(keys)) == matrix.n_poses * (matrix.n_poses - 1)
+    assert {k: matrix.cells[k] for k in keys} == dict(matrix.cells)
+    # Work-free cells (parallel normals) come first, then a small chunk of real work.
+    assert all(c.parallel for c in chunks[0]) and chunks[0]
+    assert 0 < len(chunks[1]) <= _FIRST_CHUNK and not any(c.parallel for c in chunks[1])
+    # Cells computed elsewhere assemble into the same matrix.
+    again = assemble_matrix(part, matrix.poses, matrix.options, {k: c for k, c in zip(keys, streamed)})
+    np.testing.assert_array_equal(again.min_mu, matrix.min_mu)
+    assert again.marginal == matrix.marginal
+    with pytest.raises(ValueError):
+        assemble_matrix(part, matrix.poses, matrix.options, dict(list(matrix.cells.items())[:3]))
+
+
 def test_cancel_stops_the_matrix():
     part = _box((1.0, 1.7, 2.3), offset=(0.5, 0.25, 0.125))
     stop = threading.Event()
