@@ -4,7 +4,8 @@ On a ~20k-triangle part (``planner.bench.plate_with_holes``) it applies boolean
 edits through the window, as the Apply button does, and measures
 
 - *first cell*: from the edit to the first paint of the grid that shows a
-  computed cell of the edited part;
+  computed cell of the edited part (not one of the parallel-normal cells,
+  which are known without work);
 - *full grid*: from the edit to the first paint that shows every cell;
 - *longest stall*: the largest gap of a 5 ms heartbeat ``QTimer`` on the GUI
   thread between the edit and the full grid.
@@ -103,7 +104,7 @@ def main(argv=None) -> int:
         def eventFilter(self, obj, event):
             if event.type() == QEvent.Paint and self.t0 and window.document.part.key == self.key:
                 model = window.model
-                if self.first is None and model.n_known() > 0:
+                if self.first is None and model.n_known(computed=True) > 0:
                     self.first = time.perf_counter() - self.t0
                 if self.full is None and model.is_complete() and window.is_idle():
                     self.full = time.perf_counter() - self.t0

@@ -41,7 +41,7 @@ import numpy as np
 from planner import Part, PartError, load_part, make_part
 from planner.types import UserError
 
-__all__ = ["EditError", "OPS", "TOOL_KINDS", "validate_edit", "apply_edit", "describe_edit",
+__all__ = ["EditError", "OPS", "TOOL_KINDS", "validate_edit", "apply_edit", "warm_up", "describe_edit",
            "match_poses", "stable_order", "changed_cells"]
 
 OPS = ("difference", "union", "intersection")
@@ -239,15 +239,28 @@ def apply_edit(part: Part, edit, meshes: Mapping[str, bytes] | None = None) -> P
     triangles = np.asarray(mesh.tri_verts, dtype=np.int64)
     try:
         # One body (decompose above) straight from the kernel: the quick check.
-        return make_part(vertices, triangles, part.com if part.com_given else None,
-                         source=part.source, tol=part.tol, manifold_output=True)
+        after = make_part(vertices, triangles, part.com if part.com_given else None,
+                          source=part.source, tol=part.tol, manifold_output=True)
     except PartError as err:
         raise EditError(f"The result of the {op} is not a valid part: {err.message}",
                         err.hint) from err
+    return after
 
 
 _MANIFOLDS: "weakref.WeakKeyDictionary[Part, manifold3d.Manifold]" = weakref.WeakKeyDictionary()
 _MANIFOLDS_LOCK = threading.Lock()
+
+
+def warm_up(part: Part) -> None:
+    """Build what the next edit of ``part`` needs (its manifold3d solid) ahead of time.
+
+    Always from the part's own arrays, never from the boolean that made it:
+    the same part must give the same edit result whatever came before.
+    """
+    try:
+        _part_manifold(part)
+    except EditError:
+        pass  # the edit itself reports it
 
 
 def _part_manifold(part: Part) -> manifold3d.Manifold:

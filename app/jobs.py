@@ -1,101 +1,243 @@
-"""Background planning: ``PlanJob`` runs the planner on the thread pool.
+"""Background work: planning and edits in the planner's process, pictures, autosave.
 
-A job's inputs are immutable and captured on the GUI thread; it talks back
-only through queued signals on a small ``QObject`` and never touches widgets.
+:class:`PlannerClient` talks to :mod:`app.planning_service` (a child process,
+so the planner never competes with the GUI thread for the GIL).
 :class:`PlanScheduler` debounces document changes, cancels superseded jobs and
-drops results whose revision is no longer the document's.
+drops results whose revision is no longer the document's. Jobs on thread pools
+(autosave, pictures) talk back only through queued signals and never touch widgets.
 """
 from __future__ import annotations
 
 import threading
 import time
-import traceback
 
-from PySide6.QtCore import QObject, QRunnable, QThreadPool, QTimer, Signal
+from PySide6.QtCore import QObject, QRunnable, QTimer, Signal
 
 import planner
-from planner import Cancelled, GripperOptions, Part
+from planner import GripperOptions, Part
 
-__all__ = ["JobSignals", "PlanJob", "PlanScheduler", "EditJob", "ThumbnailJob",
-           "AutosaveJob"]
+__all__ = ["PlannerClient", "PlanScheduler", "ThumbnailJob", "AutosaveJob"]
 
 CANCELLED = "cancelled"
 
 
-class JobSignals(QObject):
-    poses_ready = Signal(int, object)      # revision, tuple[Pose]
-    row_ready = Signal(int, int, object)   # revision, row index (0-based), cells
-    finished = Signal(int, object)         # revision, TransitionMatrix
-    cancelled = Signal(int)
-    failed = Signal(int, str)
+class PlannerClient(QObject):
+    """The GUI's side of :mod:`app.planning_service`: one child process per application.
 
+    Requests go down a pipe at once; replies come up on a reader thread and
+    are re-emitted on the GUI thread as :attr:`message`. Parts are sent once
+    (the service keeps recent ones by key; it says ``missing`` when it has
+    dropped one, and the request is sent again with the part). If the process
+    dies, every request it had is answered ``failed`` / ``edit_failed`` and the
+    next request starts a new one: the window never waits for it and never
+    goes down with it.
+    """
 
-class PlanJob(QRunnable):
-    """``planner.transition_matrix`` for one revision of the document."""
+    message = Signal(object)  # a reply tuple, on the GUI thread
+    _received = Signal(int, object)  # generation, reply (from the reader thread)
 
-    def __init__(self, revision: int, part: Part, options: GripperOptions,
-                 token: threading.Event):
-        super().__init__()
-        self.setAutoDelete(False)  # the scheduler holds it until it reports
-        self.revision = revision
-        self.part = part
-        self.options = options
-        self.token = token
-        self.signals = JobSignals()
+    _instance = None
 
-    def run(self):
-        rev, sig = self.revision, self.signals
+    @classmethod
+    def instance(cls) -> "PlannerClient":
+        """The application's client (created, and its process started, on first use)."""
+        if cls._instance is None:
+            from PySide6.QtCore import QCoreApplication
+            cls._instance = cls(QCoreApplication.instance())
+        return cls._instance
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self._received.connect(self._on_received)
+        self._proc = None
+        self._out = None
+        self._generation = 0
+        self._known: set[str] = set()
+        self._lock = threading.Lock()
+        self._next_id = 0
+        self.pending: dict[int, tuple] = {}  # request id -> the request, with its part
+        self.starts = 0
+        self.start()
+
+    # -- process ------------------------------------------------------------
+    @property
+    def alive(self) -> bool:
+        return self._proc is not None and self._proc.poll() is None
+
+    def start(self) -> None:
+        """Start the service process unless it runs."""
+        import os
+        import subprocess
+        import sys
+        from multiprocessing.connection import Connection
+
+        if self.alive:
+            return
+        down_r, down_w = os.pipe()
+        up_r, up_w = os.pipe()
         try:
-            if self.token.is_set():
-                raise Cancelled()
-            matrix = self._plan_here()
-        except Cancelled:
-            sig.cancelled.emit(rev)
-        except Exception as exc:  # reported in the status bar, never raised into Qt
-            traceback.print_exc()
-            sig.failed.emit(rev, f"{type(exc).__name__}: {exc}")
+            proc = subprocess.Popen(
+                [sys.executable, "-c", "import sys; from app.planning_service import main; "
+                 "sys.exit(main())", str(down_r), str(up_w)],
+                pass_fds=(down_r, up_w), stdin=subprocess.DEVNULL)
+        finally:
+            os.close(down_r)
+            os.close(up_w)
+        self._generation += 1
+        self.starts += 1
+        self._proc = proc
+        self._out = Connection(down_w, readable=False)
+        self._known = set()
+        incoming = Connection(up_r, writable=False)
+        generation = self._generation
+        threading.Thread(target=self._read, args=(incoming, generation, proc),
+                         name="pivotfeed-planner-reader", daemon=True).start()
+
+    def _read(self, incoming, generation, proc) -> None:
+        while True:
+            try:
+                reply = incoming.recv()
+            except (EOFError, OSError):
+                break
+            except Exception as exc:  # an unreadable reply: treat the process as lost
+                reply = ("protocol_error", f"{type(exc).__name__}: {exc}")
+                self._received.emit(generation, reply)
+                break
+            self._received.emit(generation, reply)
+        incoming.close()
+        try:
+            code = proc.wait(timeout=5)
+        except Exception:
+            code = None
+        self._received.emit(generation, ("exited", code))
+
+    def _on_received(self, generation: int, reply) -> None:
+        if generation != self._generation:
+            return  # from a process already given up
+        kind = reply[0]
+        if kind == "missing":
+            self._known.discard(reply[1])
+            for rid, request in list(self.pending.items()):
+                if request[1].key == reply[1]:
+                    self._send_request(rid, request, force_part=True)
+            return
+        if kind in ("exited", "protocol_error"):
+            self._lost(reply)
+            return
+        if kind == "edited":
+            from planner import Part
+            fields, derived = reply[2], reply[3]
+            after = Part(**fields)
+            after.prime_cache(**derived)
+            self._known.add(after.key)
+            reply = ("edited", reply[1], after)
+        if kind in ("edited", "edit_failed", "done", "cancelled", "failed"):
+            self.pending.pop(reply[1], None)
+        self.message.emit(reply)
+
+    def _lost(self, reply) -> None:
+        code = reply[1] if reply[0] == "exited" else None
+        why = (f"The planner process stopped (exit code {code})." if reply[0] == "exited"
+               else f"The planner process sent an unreadable reply ({reply[1]}).")
+        proc, self._proc = self._proc, None
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+        self._generation += 1  # anything still coming from it is ignored
+        pending, self.pending = self.pending, {}
+        for rid, request in sorted(pending.items()):
+            if request[0] == "edit":
+                self.message.emit(("edit_failed", rid, "RuntimeError", why,
+                                   "Apply the edit again; the part is unchanged."))
+            else:
+                self.message.emit(("failed", rid, why + " It restarts with the next change."))
+
+    def close(self) -> None:
+        proc, self._proc = self._proc, None
+        self._generation += 1
+        if self._out is not None:
+            try:
+                self._out.close()
+            except OSError:
+                pass
+            self._out = None
+        if proc is not None:
+            try:
+                proc.wait(timeout=3)
+            except Exception:
+                proc.kill()
+
+    # -- requests -------------------------------------------------------------
+    def plan(self, part: Part, options: GripperOptions) -> int:
+        """Start planning ``part``; replies carry the returned job id."""
+        return self._request(("plan", part, options))
+
+    def edit(self, part: Part, edit: dict, meshes=None) -> int:
+        """Apply ``edit`` to ``part`` in the service; replies carry the returned ticket."""
+        return self._request(("edit", part, edit, dict(meshes or {})))
+
+    def cancel(self, job: int) -> None:
+        """Stop plan jobs up to ``job`` (the service checks between chunks)."""
+        self._send(("cancel", job))
+
+    def _request(self, request) -> int:
+        self._next_id += 1
+        rid = self._next_id
+        self.pending[rid] = request
+        self._send_request(rid, request)
+        return rid
+
+    def _send_request(self, rid: int, request, force_part: bool = False) -> None:
+        if not self.alive:
+            self.start()
+        part = request[1]
+        if force_part or part.key not in self._known:
+            from app.planning_service import part_fields
+            if not self._send(("part", part_fields(part))):
+                return
+            self._known.add(part.key)
+        if request[0] == "plan":
+            self._send(("plan", rid, part.key, request[2]))
         else:
-            sig.finished.emit(rev, matrix)
+            self._send(("edit", rid, part.key, request[2], request[3]))
 
-    def _plan_here(self):
-        rev, sig = self.revision, self.signals
-        return _plan(self.part, self.options, self.token,
-                     lambda poses: sig.poses_ready.emit(rev, poses),
-                     lambda i, cells: sig.row_ready.emit(rev, i, tuple(cells)))
-
-
-def _plan(part, options, token, on_poses, on_row):
-    """Poses, then rows as they complete, then the matrix."""
-    poses = planner.stable_poses(part)
-    on_poses(poses)
-    # The planner computes its first row on its own and reports rows in order,
-    # so the first answer comes after ~1/m of the work.
-    return planner.transition_matrix(part, options, cancel=token, on_row=on_row)
+    def _send(self, message) -> bool:
+        with self._lock:
+            try:
+                self._out.send(message)
+                return True
+            except (OSError, AttributeError, ValueError):
+                # The reader thread reports the exit and fails what was pending.
+                return False
 
 
 class PlanScheduler(QObject):
     """Turns ``document.part_changed`` into planning results for the current revision.
 
-    Signals carry only results of the document's current revision.
+    Planning runs in :class:`PlannerClient`'s process. Signals carry only
+    results of the document's current revision: ``cells_ready`` each chunk as
+    it is computed, ``row_ready`` each row once complete, in order.
     """
 
     started = Signal(int)
     poses_ready = Signal(int, object)
+    cells_ready = Signal(int, object)
     row_ready = Signal(int, int, object)
+    prepared = Signal(str, object)  # part key, derived data (face ids, volume, edges)
     finished = Signal(int, object, float)  # revision, matrix, seconds since the change
     failed = Signal(int, str)
 
-    def __init__(self, document, *, debounce_ms: int = 100, pool: QThreadPool | None = None,
+    def __init__(self, document, *, debounce_ms: int = 100, client: PlannerClient | None = None,
                  parent=None):
         super().__init__(parent)
         self.document = document
         self.debounce_ms = debounce_ms
-        self.pool = pool or QThreadPool.globalInstance()
+        self.client = client or PlannerClient.instance()
+        self.client.message.connect(self._on_client_message)
         self.jobs_started = 0
         self.cache_hits = 0
         self.last_was_cached = False
-        self._jobs: dict[int, PlanJob] = {}
-        self._token: threading.Event | None = None
+        self._jobs: dict[int, dict] = {}
+        self._current_job: int | None = None
         self._changed_at = time.perf_counter()
         self._first = True
         self._last_change = 0.0
@@ -110,9 +252,9 @@ class PlanScheduler(QObject):
 
     def cancel(self) -> None:
         self._timer.stop()
-        if self._token is not None:
-            self._token.set()
-            self._token = None
+        if self._current_job is not None:
+            self.client.cancel(self._current_job)
+            self._current_job = None
 
     def _on_document_part_changed(self, revision: int) -> None:
         self.cancel()
@@ -140,94 +282,59 @@ class PlanScheduler(QObject):
         doc = self.document
         if doc.part is None:
             return
-        token = threading.Event()
-        self._token = token
-        job = PlanJob(doc.revision, doc.part, doc.options, token)
-        s = job.signals
-        s.poses_ready.connect(self._on_job_poses_ready)
-        s.row_ready.connect(self._on_job_row_ready)
-        s.finished.connect(self._on_job_finished)
-        s.cancelled.connect(self._on_job_done)
-        s.failed.connect(self._on_job_failed)
-        self._jobs[job.revision] = job
+        job = self.client.plan(doc.part, doc.options)
+        self._jobs[job] = {"revision": doc.revision, "part": doc.part, "options": doc.options,
+                           "poses": None, "cells": {}, "rows": 0}
+        self._current_job = job
         self.jobs_started += 1
-        self.started.emit(job.revision)
-        self.pool.start(job)
+        self.started.emit(doc.revision)
 
     def _current(self, revision: int) -> bool:
         return revision == self.document.revision
 
-    def _on_job_poses_ready(self, revision, poses):
-        if self._current(revision):
-            self.poses_ready.emit(revision, poses)
-
-    def _on_job_row_ready(self, revision, i, cells):
-        if self._current(revision):
-            self.row_ready.emit(revision, i, cells)
-
-    def _on_job_finished(self, revision, matrix):
-        self._jobs.pop(revision, None)
-        # Stale or not, the result is right for its own inputs: keep it for undo.
-        self.document.store_matrix(matrix)
-        if self._current(revision):
-            self.finished.emit(revision, matrix, time.perf_counter() - self._changed_at)
-
-    def _on_job_done(self, revision):
-        self._jobs.pop(revision, None)
-
-    def _on_job_failed(self, revision, message):
-        self._jobs.pop(revision, None)
-        if self._current(revision):
-            self.failed.emit(revision, message)
-
-    def wait(self, msecs: int = 5000) -> bool:
-        """Block until the pool is idle (for shutdown and tests)."""
-        self.cancel()
-        return self.pool.waitForDone(msecs)
-
-
-class EditSignals(QObject):
-    done = Signal(int, object, object, object)   # ticket, edit, before, after
-    failed = Signal(int, object, object)         # ticket, edit, exception
-
-
-class EditJob(QRunnable):
-    """``app.editing.apply_edit`` off the GUI thread (a boolean on a big part takes a while)."""
-
-    def __init__(self, ticket: int, part: Part, edit: dict, meshes=None):
-        super().__init__()
-        self.setAutoDelete(False)
-        self.ticket, self.part, self.edit, self.meshes = ticket, part, edit, meshes
-        self.signals = EditSignals()
-
-    def run(self):
-        from app.editing import apply_edit
-        try:
-            after = apply_edit(self.part, self.edit, self.meshes)
-        except Exception as exc:  # EditError / PartError carry message and hint
-            self.signals.failed.emit(self.ticket, self.edit, exc)
+    def _on_client_message(self, reply) -> None:
+        kind = reply[0]
+        if kind == "prepared":
+            self.prepared.emit(reply[1], reply[2])
             return
-        # The planner's per-part preparation (hull, poses, faces, plane index)
-        # on a second thread, beside the viewport meshes below: both are needed
-        # before the first cell, and numpy releases the GIL.
-        prep = threading.Thread(target=_prepare_planning, args=(after,), daemon=True)
-        prep.start()
-        # Build what the GUI thread will ask for here (cached by part key): VTK
-        # filters hold the GIL, so running them beside the planner would stall the GUI.
-        from app.widgets.viewport import part_meshes
-        part_meshes(after)
-        after.volume  # noqa: B018 (cached on the part for the part panel)
-        prep.join()
-        self.signals.done.emit(self.ticket, self.edit, self.part, after)
-
-
-def _prepare_planning(part) -> None:
-    try:
-        planner.stable_poses(part)
-        from planner.pivot import geometry
-        geometry(part)
-    except Exception:  # the plan job reports any failure; this is only a head start
-        pass
+        job = self._jobs.get(reply[1]) if kind in ("poses", "cells", "done", "cancelled",
+                                                     "failed") else None
+        if job is None:
+            return
+        rev = job["revision"]
+        if kind == "poses":
+            job["poses"], job["marginal"] = reply[2], reply[3]
+            if self._current(rev):
+                self.poses_ready.emit(rev, reply[2])
+        elif kind == "cells":
+            cells = reply[2]
+            for c in cells:
+                job["cells"][(c.source, c.target)] = c
+            if self._current(rev):
+                self.cells_ready.emit(rev, cells)
+            poses, known = job["poses"], job["cells"]
+            while job["rows"] < len(poses):
+                src = poses[job["rows"]]
+                row = [known.get((src.id, d.id)) for d in poses if d is not src]
+                if any(c is None for c in row):
+                    break
+                if self._current(rev):
+                    self.row_ready.emit(rev, job["rows"], tuple(row))
+                job["rows"] += 1
+        elif kind == "done":
+            del self._jobs[reply[1]]
+            matrix = planner.assemble_matrix(job["part"], job["poses"], job["options"],
+                                             job["cells"], reply[2], job["marginal"])
+            # Stale or not, the result is right for its own inputs: keep it for undo.
+            self.document.store_matrix(matrix)
+            if self._current(rev):
+                self.finished.emit(rev, matrix, time.perf_counter() - self._changed_at)
+        elif kind == "cancelled":
+            del self._jobs[reply[1]]
+        elif kind == "failed":
+            del self._jobs[reply[1]]
+            if self._current(rev):
+                self.failed.emit(rev, reply[2])
 
 
 class AutosaveJob(QRunnable):
@@ -293,7 +400,7 @@ class ThumbnailJob(QRunnable):
                 proc = subprocess.Popen(
                     [sys.executable, "-c", "from app.jobs import thumbnail_main; thumbnail_main()",
                      str(src), tmp, self.kind], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                    text=True)
+                    text=True, preexec_fn=_lower_priority)
                 try:
                     for line in proc.stdout:
                         if self.token.is_set():
@@ -319,6 +426,15 @@ class ThumbnailJob(QRunnable):
                 self.signals.failed.emit(key, CANCELLED)
             else:
                 self.signals.done.emit(key)
+
+
+def _lower_priority() -> None:
+    """In a child before exec: pictures yield the CPU to the GUI (and its GL rasterizer)."""
+    import os
+    try:
+        os.nice(10)
+    except OSError:
+        pass
 
 
 def thumbnail_main(argv=None) -> int:

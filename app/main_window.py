@@ -20,7 +20,7 @@ from app.autosave import Autosaver
 from app.commands import BooleanCommand
 from app.document import PartDocument
 from app.editing import EditError, changed_cells, describe_edit, match_poses, stable_order
-from app.jobs import CANCELLED, AutosaveJob, EditJob, PlanScheduler, ThumbnailJob
+from app.jobs import CANCELLED, AutosaveJob, PlannerClient, PlanScheduler, ThumbnailJob
 from app.models.transition_model import TransitionModel
 from app.project import (EXPORT_FORMATS, SUFFIX, Project, ProjectError, export_mesh,
                          load_project, save_project)
@@ -30,7 +30,7 @@ from app.widgets.part_panel import PartPanel
 from app.widgets.plan_panel import PlanPanel
 from app.widgets.poses_strip import ICON as POSE_ICON, PosesStrip
 from app.widgets.transition_grid import TransitionGrid
-from app.widgets.viewport import Viewport
+from app.widgets.viewport import Viewport, remember_outline
 
 __all__ = ["MainWindow"]
 
@@ -76,8 +76,9 @@ class MainWindow(QMainWindow):
         # planning and edits never queue behind them.
         self.picture_pool = QThreadPool(self)
         self.picture_pool.setMaxThreadCount(1)
-        self.scheduler = PlanScheduler(self.document, debounce_ms=debounce_ms, pool=self.pool,
-                                       parent=self)
+        self.planner = PlannerClient.instance()
+        self.scheduler = PlanScheduler(self.document, debounce_ms=debounce_ms,
+                                       client=self.planner, parent=self)
         self.model = TransitionModel(self)
         mu = self.settings.mu
         self.model.set_mu(mu)
@@ -86,7 +87,7 @@ class MainWindow(QMainWindow):
         self._numbers: dict[int, np.ndarray] = {}  # every display number given -> normal
         self._shown_pose: int | None = None  # display number in the viewport
         self._shown_cell: tuple[int, int] | None = None  # display numbers
-        self._edit_jobs: dict[int, EditJob] = {}
+        self._edit_jobs: dict[int, tuple] = {}  # ticket -> (part before, edit)
         self._thumb_jobs: dict[str, ThumbnailJob] = {}
         self._thumbs: dict[str, dict[int, QIcon]] = {}
         self._cell_pictures: dict = {}
@@ -214,7 +215,10 @@ class MainWindow(QMainWindow):
         doc.part_changed.connect(self._on_document_part_changed)
         sch.started.connect(self._on_scheduler_started)
         sch.poses_ready.connect(self._on_scheduler_poses_ready)
+        sch.cells_ready.connect(self._on_scheduler_cells_ready)
         sch.row_ready.connect(self._on_scheduler_row_ready)
+        sch.prepared.connect(self._on_scheduler_prepared)
+        self.planner.message.connect(self._on_planner_message)
         sch.finished.connect(self._on_scheduler_finished)
         sch.failed.connect(self._on_scheduler_failed)
         self.grid.friction.mu_changed.connect(self._on_friction_mu_changed)
@@ -335,15 +339,11 @@ class MainWindow(QMainWindow):
         part = self.document.part
         if part is None:
             return
-        self._edit_ticket += 1
         meshes = {**getattr(self, "_project_meshes", {}), **self.edit_panel.meshes}
-        job = EditJob(self._edit_ticket, part, edit, meshes)
-        job.signals.done.connect(self._on_edit_job_done)
-        job.signals.failed.connect(self._on_edit_job_failed)
-        self._edit_jobs[job.ticket] = job
+        ticket = self.planner.edit(part, edit, meshes)
+        self._edit_jobs[ticket] = (part, edit)
         self._edit_started = time.perf_counter()
         self._status(f"Applying: {describe_edit(edit)}…")
-        self.pool.start(job)
 
     def select_cell(self, source_number: int, target_number: int) -> None:
         """Select cell (i, j) by display numbers (as shown in the headers)."""
@@ -385,6 +385,7 @@ class MainWindow(QMainWindow):
 
     def _on_scheduler_poses_ready(self, revision: int, poses) -> None:
         self.matrix = None
+        self._first_cells_shown = False
         self.labels = self._number_poses(poses)
         self.model.set_poses(poses, self.labels)
         self.progress.setRange(0, len(poses))
@@ -398,11 +399,31 @@ class MainWindow(QMainWindow):
         self._show_current_pose(poses, render=False)
         self._viewport_timer.start()
 
-    def _on_scheduler_row_ready(self, revision: int, i: int, cells) -> None:
-        if cells:
-            self.model.set_row(cells[0].source, cells)
-        if i == 0:
+    def _on_scheduler_cells_ready(self, revision: int, cells) -> None:
+        self.model.set_cells(cells)
+        if not self._first_cells_shown and any(not c.parallel for c in cells):
+            # The new part goes on screen once the first answer is painted.
+            self._first_cells_shown = True
             QTimer.singleShot(0, self.viewport.render_if_needed)
+
+    _first_cells_shown = False
+
+    def _on_scheduler_prepared(self, key: str, derived) -> None:
+        """Face ids, volume and outlines computed by the planner's process."""
+        remember_outline(key, derived["edges"])
+        for part in self._known_parts():
+            if part.key == key:
+                part.prime_cache(face_ids=derived["face_ids"], volume=derived["volume"])
+
+    def _known_parts(self):
+        doc = self.document
+        parts = [doc.part, doc.base_part] + [p for p, _ in self._edit_jobs.values()]
+        stack = doc.undo_stack
+        for k in range(stack.count()):
+            parts += [stack.command(k).before, stack.command(k).after]
+        return [p for p in parts if p is not None]
+
+    def _on_scheduler_row_ready(self, revision: int, i: int, cells) -> None:
         self._rows_done = max(self._rows_done, i + 1)
         if not self._progress_timer.isActive():
             # QProgressBar.setValue repaints synchronously (a full GL composite of
@@ -629,8 +650,17 @@ class MainWindow(QMainWindow):
             self._request_cell_pictures()
 
     # ------------------------------------------------------------------ editing
-    def _on_edit_job_done(self, ticket: int, edit: dict, before, after) -> None:
-        self._edit_jobs.pop(ticket, None)
+    def _on_planner_message(self, reply) -> None:
+        kind = reply[0]
+        if kind not in ("edited", "edit_failed") or reply[1] not in self._edit_jobs:
+            return
+        before, edit = self._edit_jobs.pop(reply[1])
+        if kind == "edited":
+            self._on_edit_done(edit, before, reply[2])
+        else:  # reply: kind, ticket, error type, message, hint
+            self.show_error("The edit failed", reply[3], reply[4])
+
+    def _on_edit_done(self, edit: dict, before, after) -> None:
         if before is not self.document.part:
             # The part changed meanwhile (undo, open): this edit no longer applies.
             self._status(f"{describe_edit(edit)}: dropped, the part changed while it ran")
@@ -644,12 +674,6 @@ class MainWindow(QMainWindow):
         # Show the result; the next change of a field shows the tool again.
         self.viewport.show_tool(None, render=False)
         self._status(f"{describe_edit(edit)}: {after.n_triangles:,} triangles")
-
-    def _on_edit_job_failed(self, ticket: int, edit: dict, exc) -> None:
-        self._edit_jobs.pop(ticket, None)
-        message = getattr(exc, "message", None) or str(exc)
-        hint = getattr(exc, "hint", "")
-        self.show_error("The edit failed", message, hint)
 
     def _on_undo_stack_index_changed(self, _index: int) -> None:
         self._autosave()

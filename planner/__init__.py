@@ -8,11 +8,11 @@ from .types import (Cancelled, CancelToken, Cell, Grasp, GripperOptions, Interva
 from .part import Part
 from .loading import MESH_FORMATS, PartError, load_part, make_part
 from .poses import marginal_poses, stable_poses
-from .pivot import contact_points, envelope_segments, pivot_cell, pivot_cells
-from .transitions import Plan, TransitionMatrix, transition_matrix
+from .pivot import contact_points, envelope_segments, pivot_cell, pivot_cells, prepare
+from .transitions import Plan, TransitionMatrix, assemble_matrix, transition_matrix
 
 __all__ = [
     "TOL", "Tolerances", "Cancelled", "CancelToken", "Cell", "Grasp", "GripperOptions",
     "Interval", "Pose", "RowCallback", "UserError", "Part", "MESH_FORMATS", "PartError", "load_part", "make_part", "stable_poses", "marginal_poses",
-    "pivot_cell", "pivot_cells", "contact_points", "envelope_segments", "Plan", "TransitionMatrix", "transition_matrix",
+    "pivot_cell", "pivot_cells", "prepare", "contact_points", "envelope_segments", "Plan", "TransitionMatrix", "transition_matrix", "assemble_matrix",
 ]

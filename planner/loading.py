@@ -142,9 +142,8 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
     try:
         if manifold_output:
             scale = float(np.linalg.norm(np.ptp(v, axis=0)))
-            t = _drop_degenerate(v, t, tol.merge * scale) if scale > 0 else t[:0]
-            if not len(t) or _tet_volumes(v - v.mean(axis=0), t).sum() <= 0:
-                raise _flat()
+            # A valid manifold has no repeated triangles: only slivers to check.
+            t = _drop_degenerate(v, t, tol.merge * scale, repeats=False) if scale > 0 else t[:0]
             v, t = _compact(v, t)
             notes = []
         else:
@@ -158,9 +157,13 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
         raise PartError("The mesh could not be checked (an internal error of PivotFeed).",
                         "Please report the file; meanwhile try repairing or re-exporting "
                         "it.") from err
-    com = given if given is not None else _center_mass(v, t)
-    return Part(v, t, com, source=source, com_given=given is not None,
-                notes=tuple(notes), tol=tol)
+    volume, centroid = _mass(v, t)
+    if manifold_output and not volume > 0:
+        raise _flat()
+    part = Part(v, t, given if given is not None else centroid, source=source,
+                com_given=given is not None, notes=tuple(notes), tol=tol)
+    part.prime_cache(volume=volume)
+    return part
 
 
 def _looks_like_stl(head: bytes, size: int) -> bool:
@@ -312,14 +315,15 @@ def _sorted_rows(a):
     return order, np.r_[True, differ[:, 0] | differ[:, 1] | differ[:, 2]]
 
 
-def _drop_degenerate(v, t, radius: float):
+def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     """Remove zero-area and repeated triangles; slivers only if the mesh stays as closed."""
     t = t[(t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 2] != t[:, 0])]
-    # A triangle listed twice the same way round (a body exported twice) goes;
-    # rotating the lowest index first keeps each triangle's winding.
-    rotated = t[np.arange(len(t))[:, None], (np.argmin(t, axis=1)[:, None] + [0, 1, 2]) % 3]
-    order, new = _sorted_rows(rotated)
-    t = t[np.sort(order[new])]
+    if repeats:
+        # A triangle listed twice the same way round (a body exported twice) goes;
+        # rotating the lowest index first keeps each triangle's winding.
+        rotated = t[np.arange(len(t))[:, None], (np.argmin(t, axis=1)[:, None] + [0, 1, 2]) % 3]
+        order, new = _sorted_rows(rotated)
+        t = t[np.sort(order[new])]
     sides = (v[t[:, [1, 2, 0]]] - v[t]).transpose(1, 0, 2)
     longest = np.sqrt(np.maximum.reduce([np.einsum("ij,ij->i", s, s) for s in sides]))
     # Height below the merge radius: a vertex on the line of the opposite side,
@@ -412,12 +416,13 @@ def _tet_volumes(v, t):
     return np.einsum("ij,ij->i", v[t[:, 0]], np.cross(v[t[:, 1]], v[t[:, 2]])) / 6.0
 
 
-def _center_mass(v, t):
-    """Centroid of the enclosed solid at uniform density."""
+def _mass(v, t):
+    """Volume and centroid (uniform density) of the enclosed solid."""
     origin = 0.5 * (v.min(axis=0) + v.max(axis=0))
     volumes = _tet_volumes(v - origin, t)
     centroids = (v - origin)[t].sum(axis=1) / 4.0  # the fourth corner is the origin
-    return origin + volumes @ centroids / volumes.sum()
+    volume = float(volumes.sum())
+    return volume, origin + volumes @ centroids / (volume if volume else 1.0)
 
 
 def _winding_number(point, corners):

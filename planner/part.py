@@ -17,10 +17,10 @@ import trimesh
 from .tolerances import TOL, Tolerances
 from .types import readonly
 
-__all__ = ["Part", "merge_coplanar", "edge_adjacency"]
+__all__ = ["Part", "merge_coplanar", "edge_adjacency", "feature_edges"]
 
 
-def edge_adjacency(triangles, n_vertices):
+def edge_adjacency(triangles, n_vertices, *, edges: bool = False):
     """Pairs of triangles sharing an edge, and each one's vertex off that edge.
 
     Leaner than trimesh's face adjacency (one int64 key per edge, one sort):
@@ -31,6 +31,8 @@ def edge_adjacency(triangles, n_vertices):
     pairs : (k, 2) int
     far : (k, 2) int
         The vertex of ``pairs[:, i]`` not on the shared edge.
+    shared : (k, 2) int
+        Only with ``edges=True``: the two vertices of the shared edge.
     """
     tri = np.asarray(triangles, np.int64)
     nxt = np.roll(tri, -1, axis=1)
@@ -42,10 +44,25 @@ def edge_adjacency(triangles, n_vertices):
     # corner is the one after that.
     pairs = np.stack([e0 // 3, e1 // 3], axis=1)
     far = np.stack([tri[e0 // 3, (e0 % 3 + 2) % 3], tri[e1 // 3, (e1 % 3 + 2) % 3]], axis=1)
+    if edges:
+        shared = np.stack([tri[e0 // 3, e0 % 3], tri[e0 // 3, (e0 % 3 + 1) % 3]], axis=1)
+        return pairs, far, shared
     return pairs, far
 
 
-def merge_coplanar(vertices, triangles, *, angle, planar):
+def feature_edges(part: "Part", angle_deg: float = 8.0) -> np.ndarray:
+    """Edges where the surface bends by more than ``angle_deg``: a CAD-style outline.
+
+    The edges of a drawing: face outlines and sharp creases, not the facets of
+    a finely tessellated curved surface. Returns (k, 2) vertex ids.
+    """
+    pairs, _, shared = part.adjacency
+    normals = part.triangle_normals
+    cos = np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]])
+    return shared[cos < np.cos(np.radians(angle_deg))]
+
+
+def merge_coplanar(vertices, triangles, *, angle, planar, adjacency=None):
     """Group adjacent triangles into planar faces.
 
     Two adjacent triangles join when the smaller one's far vertex lies within
@@ -64,6 +81,8 @@ def merge_coplanar(vertices, triangles, *, angle, planar):
         Radians.
     planar : float
         Absolute distance.
+    adjacency : tuple, optional
+        ``edge_adjacency(triangles, len(vertices))`` if already known.
 
     Returns
     -------
@@ -82,7 +101,8 @@ def merge_coplanar(vertices, triangles, *, angle, planar):
     height = double_area / longest.clip(1e-300)
     del corners, cross
     slack = np.maximum(angle, np.arctan(planar / height.clip(1e-300)))
-    adjacency, far_corner = edge_adjacency(triangles, len(vertices))
+    adjacency, far_corner = (edge_adjacency(triangles, len(vertices)) if adjacency is None
+                             else adjacency[:2])
     if len(adjacency):
         big_side = (double_area[adjacency[:, 1]] > double_area[adjacency[:, 0]]).astype(int)
         rows = np.arange(len(adjacency))
@@ -204,10 +224,21 @@ class Part:
             np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1))
 
     @cached_property
+    def adjacency(self) -> tuple:
+        """``edge_adjacency(..., edges=True)``: neighbour pairs, far corners, shared edges.
+
+        int32 where the vertex count allows (half the memory of a 1M-triangle part).
+        """
+        out = edge_adjacency(self.triangles, len(self.vertices), edges=True)
+        dtype = np.int32 if len(self.vertices) < 2**31 else np.int64
+        return tuple(readonly(a, dtype) for a in out)
+
+    @cached_property
     def face_ids(self) -> np.ndarray:
         """(n_triangles,) int: the planar face each triangle belongs to."""
         return readonly(merge_coplanar(self.vertices, self.triangles, angle=self.tol.angle,
-                                       planar=self.tol.planar * self.scale))
+                                       planar=self.tol.planar * self.scale,
+                                       adjacency=self.adjacency))
 
     @property
     def n_faces(self) -> int:
@@ -230,6 +261,28 @@ class Part:
         total = np.bincount(self.face_ids, weights=weights, minlength=self.n_faces)
         d = np.bincount(self.face_ids, weights=along * weights, minlength=self.n_faces)
         return readonly(d / np.where(total > 0, total, 1.0))
+
+    _PRIMABLE = ("face_ids", "volume")
+
+    def prime_cache(self, **derived) -> None:
+        """Fill lazily computed properties with values computed elsewhere.
+
+        For results of another process that computed them from this same
+        content (``face_ids``, ``volume``), so they are not computed twice.
+        Values already known are kept.
+        """
+        for name, value in derived.items():
+            if name not in self._PRIMABLE:
+                raise ValueError(f"{name} is not a primable property of Part")
+            if name in self.__dict__:
+                continue
+            if name == "face_ids":
+                value = readonly(value, np.int64)
+                if value.shape != (self.n_triangles,):
+                    raise ValueError("face_ids must have one entry per triangle")
+            else:
+                value = float(value)
+            self.__dict__[name] = value
 
     def summary(self) -> dict:
         return {"source": self.source, "triangles": self.n_triangles, "faces": self.n_faces,

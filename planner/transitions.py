@@ -13,7 +13,7 @@ import scipy.sparse.csgraph
 
 from .caching import CACHE
 from .part import Part
-from .pivot import grasp_axes, pivot_cells
+from .pivot import grasp_axes, pivot_cells, prepare
 from .poses import marginal_poses, stable_poses
 from .types import Cancelled, CancelToken, Cell, GripperOptions, Pose, RowCallback, readonly
 
@@ -170,6 +170,7 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
     poses and options) come from the cache.
     """
     start_time = time.perf_counter()
+    prepare(part, workers)
     poses = stable_poses(part)
     m = len(poses)
     cells: dict = {}
@@ -237,11 +238,12 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
 
 
 def assemble_matrix(part: Part, poses, options: GripperOptions, cells: dict,
-                    seconds: float = 0.0) -> TransitionMatrix:
+                    seconds: float = 0.0, marginal=None) -> TransitionMatrix:
     """The matrix of ``cells`` (keyed by ``(source id, target id)``), all m(m-1) of them.
 
     For results computed elsewhere (another process): the same object
-    :func:`transition_matrix` returns.
+    :func:`transition_matrix` returns. ``marginal`` defaults to
+    :func:`marginal_poses` of the part.
     """
     poses = tuple(poses)
     m = len(poses)
@@ -252,7 +254,8 @@ def assemble_matrix(part: Part, poses, options: GripperOptions, cells: dict,
     for (i, j), c in cells.items():
         if c.min_mu is not None:
             min_mu[i - 1, j - 1] = c.min_mu
-    return TransitionMatrix(part, poses, marginal_poses(part), options,
+    marginal = marginal_poses(part) if marginal is None else tuple(marginal)
+    return TransitionMatrix(part, poses, marginal, options,
                             types.MappingProxyType(dict(cells)), readonly(min_mu), seconds)
 
 

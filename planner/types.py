@@ -60,6 +60,14 @@ def readonly(array, dtype=None) -> np.ndarray:
     return out
 
 
+def _setstate_readonly(self, state) -> None:
+    """Unpickling (results from another process): arrays come back read-only."""
+    for name, value in state.items():
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+        object.__setattr__(self, name, value)
+
+
 @dataclass(frozen=True)
 class GripperOptions:
     """Practical limits of a real gripper; all off by default (paper semantics).
@@ -195,3 +203,8 @@ class Cell:
                 "feasible": self.feasible(mu),
                 "grasp": self.grasp.as_dict() if self.grasp else None,
                 "intervals": [iv.as_dict() for iv in self.intervals]}
+
+
+for _cls in (Pose, Grasp, Cell):
+    _cls.__setstate__ = _setstate_readonly
+del _cls

@@ -213,7 +213,10 @@ class TransitionModel(QAbstractTableModel):
         m = len(self._poses)
         return bool(m) and bool(self._known[~np.eye(m, dtype=bool)].all())
 
-    def n_known(self) -> int:
+    def n_known(self, *, computed: bool = False) -> int:
+        """Cells known; with ``computed``, only those that took work (not parallel)."""
+        if computed:
+            return sum(1 for c in self._cells.values() if not c.parallel)
         m = len(self._poses)
         return int(self._known[~np.eye(m, dtype=bool)].sum()) if m else 0
 
@@ -265,6 +268,19 @@ class TransitionModel(QAbstractTableModel):
             self._put(r, c, cell)
         m = len(self._poses)
         if m:
+            self.dataChanged.emit(self.index(r, 0), self.index(r, m - 1))
+
+    def set_cells(self, cells) -> None:
+        """Cells as they are computed, any rows."""
+        rows = set()
+        for cell in cells:
+            r, c = self._row_of_id.get(cell.source), self._row_of_id.get(cell.target)
+            if r is None or c is None:
+                continue
+            self._put(r, c, cell)
+            rows.add(r)
+        m = len(self._poses)
+        for r in sorted(rows):
             self.dataChanged.emit(self.index(r, 0), self.index(r, m - 1))
 
     def set_matrix(self, matrix, labels: dict | None = None) -> None:

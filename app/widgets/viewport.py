@@ -39,23 +39,39 @@ def _rotation(axis, angle) -> np.ndarray:
 
 
 _MESHES: "OrderedDict[str, tuple]" = OrderedDict()
+_OUTLINES: "OrderedDict[str, np.ndarray]" = OrderedDict()
 _MESHES_LOCK = threading.Lock()
 
 
-def part_meshes(part):
-    """``(surface, feature edges)`` PolyData of a part, cached by ``part.key``.
+def remember_outline(key: str, edges) -> None:
+    """Outline edges of the part with ``key``, computed elsewhere (the planner's process)."""
+    with _MESHES_LOCK:
+        _OUTLINES[key] = np.asarray(edges)
+        while len(_OUTLINES) > 32:
+            _OUTLINES.popitem(last=False)
 
-    Thread-safe: edit jobs build them on a worker so the GUI thread only adds actors.
+
+def part_meshes(part):
+    """``(surface, outline edges)`` PolyData of a part, cached by ``part.key``.
+
+    The outline is CAD-style: face boundaries and creases over 8 degrees
+    (:func:`planner.part.feature_edges`), not every triangle. Thread-safe.
     """
+    import pyvista as pv
+
+    from planner.part import feature_edges
+
     with _MESHES_LOCK:
         hit = _MESHES.get(part.key)
         if hit is not None:
             _MESHES.move_to_end(part.key)
             return hit
+        outline = _OUTLINES.get(part.key)
     mesh = scene.part_polydata(part)
-    # CAD-style edges: the outlines of the planar faces, not every triangle.
-    edges = mesh.extract_feature_edges(feature_angle=8.0, boundary_edges=True,
-                                       non_manifold_edges=False, manifold_edges=False)
+    if outline is None:
+        outline = feature_edges(part)
+    lines = np.hstack([np.full((len(outline), 1), 2, np.int64), outline]).ravel()
+    edges = pv.PolyData(np.asarray(part.vertices, float), lines=lines)
     with _MESHES_LOCK:
         _MESHES[part.key] = (mesh, edges)
         while len(_MESHES) > 16:
@@ -170,7 +186,16 @@ class Viewport(QWidget):
         layout.setContentsMargins(0, 0, 0, 0)
         layout.setSpacing(0)
         layout.addLayout(bar)
-        layout.addWidget(self.plotter.interactor, 1)
+        # The GL widget lives in a native child window of its own. A QOpenGLWidget
+        # directly in the window makes Qt compose the *whole* window through OpenGL
+        # on every update of any widget (a grid cell, the progress bar): 25-80 ms a
+        # flush on software GL. In a native child only the viewport is composed so.
+        self._gl_host = QWidget(self)
+        self._gl_host.setAttribute(Qt.WA_NativeWindow)
+        host = QVBoxLayout(self._gl_host)
+        host.setContentsMargins(0, 0, 0, 0)
+        host.addWidget(self.plotter.interactor)
+        layout.addWidget(self._gl_host, 1)
 
     def _gl_renderer(self) -> str:
         if not hasattr(self, "_gl_name"):
