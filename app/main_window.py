@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QSize, Qt, QThreadPool, QTimer, Signal
+from PySide6.QtCore import QEvent, QSize, Qt, QThreadPool, QTimer, Signal
 from PySide6.QtGui import QIcon, QImage, QKeySequence, QPixmap
 from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, QMainWindow,
                                QMessageBox, QProgressBar, QStyle, QUndoView)
@@ -153,7 +153,7 @@ class MainWindow(QMainWindow):
         self._viewport_timer = QTimer(self)
         self._viewport_timer.setSingleShot(True)
         self._viewport_timer.setInterval(150)
-        self._viewport_timer.timeout.connect(self.viewport.render_if_needed)
+        self._viewport_timer.timeout.connect(self._show_pending_part)
         self.timing_label = QLabel("", self)
         self.statusBar().addWidget(self.status_label, 1)
         self.statusBar().addPermanentWidget(self.progress)
@@ -212,6 +212,7 @@ class MainWindow(QMainWindow):
 
     def _connect_signals(self) -> None:
         doc, sch = self.document, self.scheduler
+        self.grid.view.viewport().installEventFilter(self)
         doc.part_changed.connect(self._on_document_part_changed)
         sch.started.connect(self._on_scheduler_started)
         sch.poses_ready.connect(self._on_scheduler_poses_ready)
@@ -385,7 +386,6 @@ class MainWindow(QMainWindow):
 
     def _on_scheduler_poses_ready(self, revision: int, poses) -> None:
         self.matrix = None
-        self._first_cells_shown = False
         self.labels = self._number_poses(poses)
         self.model.set_poses(poses, self.labels)
         self.progress.setRange(0, len(poses))
@@ -394,19 +394,36 @@ class MainWindow(QMainWindow):
         self.part_panel.set_n_poses(len(poses))
         self._refresh_poses_strip(poses)
         self._strip_key = (self.document.part.key, tuple(sorted(self.labels.items())))
-        # The new part goes on screen after the first cells: a frame of software GL
-        # under load takes ~100 ms, the first answer should not wait for it.
-        self._show_current_pose(poses, render=False)
+        # The new part goes on screen once the grid has painted the first answers
+        # (a frame of software GL takes ~35 ms; the first answer does not wait for
+        # it), or after 150 ms if they take longer.
+        self._pending_show = poses
         self._viewport_timer.start()
 
     def _on_scheduler_cells_ready(self, revision: int, cells) -> None:
         self.model.set_cells(cells)
-        if not self._first_cells_shown and any(not c.parallel for c in cells):
-            # The new part goes on screen once the first answer is painted.
-            self._first_cells_shown = True
-            QTimer.singleShot(0, self.viewport.render_if_needed)
+        if self._pending_show is not None and any(not c.parallel for c in cells):
+            self._show_after_paint = True
 
-    _first_cells_shown = False
+    _pending_show = None
+    _show_after_paint = False
+
+    def eventFilter(self, obj, event):
+        if (event.type() == QEvent.Paint and self._show_after_paint
+                and obj is self.grid.view.viewport()):
+            # Once this paint is on screen: the 3-D view of the new part.
+            self._show_after_paint = False
+            QTimer.singleShot(0, self._show_pending_part)
+        return super().eventFilter(obj, event)
+
+    def _show_pending_part(self) -> None:
+        poses, self._pending_show = self._pending_show, None
+        self._viewport_timer.stop()
+        if poses is not None and self.document.part is not None:
+            # The actors now, the frame as an event of its own: together they would
+            # hold the event loop for one long stretch.
+            self._show_current_pose(poses, render=False)
+            QTimer.singleShot(1, self.viewport.render_if_needed)
 
     def _on_scheduler_prepared(self, key: str, derived) -> None:
         """Face ids, volume and outlines computed by the planner's process."""
@@ -520,6 +537,8 @@ class MainWindow(QMainWindow):
         self.poses.select_pose(pose.id)
 
     def _restore_selection(self, matrix) -> None:
+        self._pending_show = None  # shown here
+        self._viewport_timer.stop()
         if self._shown_cell is not None:
             s = self._pose_by_number(matrix.poses, self._shown_cell[0])
             t = self._pose_by_number(matrix.poses, self._shown_cell[1])

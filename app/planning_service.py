@@ -5,8 +5,8 @@ with every thread of its process. With planner threads beside it, a frame of
 the 3-D view on software GL took twice as long (each of VTK's Python
 callbacks waits for the GIL, and the rasterizer's threads lose the CPU), and
 so did every repaint of the grid. Here the computing runs in a child process
-at a lower CPU priority (nice +10): it has the machine whenever the GUI is
-idle, and yields it the moment the GUI paints.
+at the lowest CPU priority (SCHED_IDLE, else nice +10): it has the machine
+whenever the GUI is idle, and yields it the moment the GUI paints.
 
 Nothing here imports Qt; :class:`app.jobs.PlannerClient` is the GUI's side.
 
@@ -166,12 +166,23 @@ def serve(incoming, outgoing) -> None:
         if part is None:
             send("missing", key)
             return
+        # The poses wait for the first computed cells, so the GUI draws the new
+        # grid once, with answers in it, instead of an empty grid first.
+        held = []
+
+        def on_cells(cells) -> None:
+            held.append(("cells", job, cells))
+            if held[0][0] == "poses" and not any(not c.parallel for c in cells):
+                return
+            while held:
+                send(*held.pop(0))
+
         try:
-            poses = planner.stable_poses(part)
-            send("poses", job, poses, planner.marginal_poses(part))
             prepare(part)
-            matrix = planner.transition_matrix(
-                part, options, cancel=token, on_cells=lambda cells: send("cells", job, cells))
+            held.append(("poses", job, planner.stable_poses(part), planner.marginal_poses(part)))
+            matrix = planner.transition_matrix(part, options, cancel=token, on_cells=on_cells)
+            while held:
+                send(*held.pop(0))
         except planner.Cancelled:
             send("cancelled", job)
         except Exception as exc:  # reported in the GUI's status bar
@@ -199,16 +210,31 @@ def serve(incoming, outgoing) -> None:
             return  # the GUI is gone
 
 
+def _lower_priority() -> None:
+    """Run only on CPU time the GUI leaves: SCHED_IDLE where Linux has it, else nice.
+
+    Set before any thread starts, so all of this process's threads inherit it.
+    With nice +10 alone a software-GL frame still took up to 60% longer while
+    the matrix was being computed.
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        return
+    except (AttributeError, OSError):
+        pass
+    try:
+        os.nice(NICE)
+    except OSError:
+        pass
+
+
 def main(argv=None) -> int:
     """``python -m app.planning_service READ_FD WRITE_FD`` (started by the GUI)."""
     from multiprocessing.connection import Connection
 
     argv = list(sys.argv[1:] if argv is None else argv)
     read_fd, write_fd = int(argv[0]), int(argv[1])
-    try:
-        os.nice(NICE)
-    except OSError:
-        pass
+    _lower_priority()
     started = time.perf_counter()
     incoming = Connection(read_fd, writable=False)
     outgoing = Connection(write_fd, readable=False)

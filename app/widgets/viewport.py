@@ -147,6 +147,14 @@ class Viewport(QWidget):
         super().__init__(parent)
         self.plotter = QtInteractor(self, auto_update=False)
         self.plotter.set_background("#f4f6f8", top="#d5dde5")
+        # A headlight and a key light above-right of the camera, instead of the
+        # five-light kit: on software GL every light costs per pixel, and this
+        # frame (with the unlit table) is ~30% cheaper and reads as well.
+        import pyvista as pv
+        self.plotter.remove_all_lights()
+        self.plotter.add_light(pv.Light(light_type="headlight", intensity=0.75))
+        self.plotter.add_light(pv.Light(position=(1.0, 1.0, 1.0), light_type="camera light",
+                                        intensity=0.45))
         self.plotter.enable_trackball_style()
         if "llvmpipe" in self._gl_renderer() or "softpipe" in self._gl_renderer():
             # Software GL: 4x MSAA doubles every frame; smooth lines instead.
@@ -252,13 +260,13 @@ class Viewport(QWidget):
             actors["table"].mapper.dataset = scene.table_polydata(part)
             return
         p.add_mesh(mesh, name="part", color="#c3ccd6", show_edges=False, ambient=0.25,
-                   diffuse=0.75, specular=0.15, smooth_shading=False, reset_camera=False,
+                   diffuse=0.75, specular=0.0, smooth_shading=False, reset_camera=False,
                    render=False)
         p.add_mesh(edges, name="edges", color="#343a40", line_width=1.2,
                    reset_camera=False, render=False, pickable=False)
         p.add_mesh(scene.cog_marker(part), name="cog", color="#d6336c", reset_camera=False,
                    render=False)
-        p.add_mesh(scene.table_polydata(part), name="table", color="#aeb8c2", ambient=0.3,
+        p.add_mesh(scene.table_polydata(part), name="table", color="#c4ccd4", lighting=False,
                    show_edges=False, reset_camera=False, render=False, pickable=False)
 
     def render_if_needed(self) -> None:
