@@ -30,7 +30,7 @@ from app.widgets.part_panel import PartPanel
 from app.widgets.plan_panel import PlanPanel
 from app.widgets.poses_strip import ICON as POSE_ICON, PosesStrip
 from app.widgets.transition_grid import TransitionGrid
-from app.widgets.viewport import Viewport, remember_outline
+from app.widgets.viewport import Viewport, part_meshes
 
 __all__ = ["MainWindow"]
 
@@ -401,9 +401,31 @@ class MainWindow(QMainWindow):
         self._viewport_timer.start()
 
     def _on_scheduler_cells_ready(self, revision: int, cells) -> None:
+        if self._frame_underway:
+            # A grid repaint right after the 3-D frame would join the frame's
+            # window update into one long stretch: these cells wait one turn.
+            self._held_cells += list(cells)
+            return
         self.model.set_cells(cells)
         if self._pending_show is not None and any(not c.parallel for c in cells):
             self._show_after_paint = True
+
+    _frame_underway = False
+    _held_cells: list = []
+
+    def _render_new_part(self) -> None:
+        self._frame_underway = True
+        try:
+            self.viewport.render_if_needed()
+        finally:
+            # After the frame's own window update (a posted event), in a later turn.
+            QTimer.singleShot(1, self._release_held_cells)
+
+    def _release_held_cells(self) -> None:
+        self._frame_underway = False
+        cells, self._held_cells = self._held_cells, []
+        if cells:
+            self.model.set_cells(cells)
 
     _pending_show = None
     _show_after_paint = False
@@ -423,11 +445,10 @@ class MainWindow(QMainWindow):
             # The actors now, the frame as an event of its own: together they would
             # hold the event loop for one long stretch.
             self._show_current_pose(poses, render=False)
-            QTimer.singleShot(1, self.viewport.render_if_needed)
+            QTimer.singleShot(0, self._render_new_part)
 
     def _on_scheduler_prepared(self, key: str, derived) -> None:
-        """Face ids, volume and outlines computed by the planner's process."""
-        remember_outline(key, derived["edges"])
+        """Face ids and volume computed by the planner's process."""
         for part in self._known_parts():
             if part.key == key:
                 part.prime_cache(face_ids=derived["face_ids"], volume=derived["volume"])
@@ -693,6 +714,9 @@ class MainWindow(QMainWindow):
         # Show the result; the next change of a field shows the tool again.
         self.viewport.show_tool(None, render=False)
         self._status(f"{describe_edit(edit)}: {after.n_triangles:,} triangles")
+        # The viewport's meshes now, while the planner's process prepares the
+        # part: later they would add to the event that puts the part on screen.
+        part_meshes(after)
 
     def _on_undo_stack_index_changed(self, _index: int) -> None:
         self._autosave()

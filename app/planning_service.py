@@ -28,7 +28,7 @@ Service to GUI:
   sends the part and the request again).
 - ``("edited", ticket, fields, derived)`` or
   ``("edit_failed", ticket, type name, message, hint)``.
-- ``("prepared", key, derived)``: face ids, volume and outline edges of a part.
+- ``("prepared", key, derived)``: face ids and volume of a part.
 - ``("poses", job, poses, marginal poses)``, ``("cells", job, cells)`` per chunk,
   ``("done", job, seconds)``, ``("cancelled", job)``, ``("failed", job, text)``.
 """
@@ -62,9 +62,8 @@ def part_from_fields(fields):
 
 
 def derived_data(part) -> dict:
-    """What the GUI would otherwise compute itself: face ids, volume, outline edges."""
-    from planner.part import feature_edges
-    return {"face_ids": part.face_ids, "volume": part.volume, "edges": feature_edges(part)}
+    """What the GUI would otherwise compute itself: face ids and volume."""
+    return {"face_ids": part.face_ids, "volume": part.volume}
 
 
 class _Parts:
@@ -115,6 +114,10 @@ def serve(incoming, outgoing) -> None:
 
     trace = bool(os.environ.get("PIVOTFEED_TRACE"))
 
+    def mark(what: str) -> None:
+        if trace:
+            print(f"TRACE {time.perf_counter():.4f} mark {what}", file=sys.stderr, flush=True)
+
     def send(*message) -> None:
         if trace:
             print(f"TRACE {time.perf_counter():.4f} send {message[0]}", file=sys.stderr, flush=True)
@@ -138,6 +141,7 @@ def serve(incoming, outgoing) -> None:
 
     def prepare(part) -> None:
         planner.prepare(part)
+        mark("planner.prepare")
         if part.key not in prepared:
             prepared.add(part.key)
             send("prepared", part.key, derived_data(part))
@@ -153,9 +157,11 @@ def serve(incoming, outgoing) -> None:
             send("edit_failed", ticket, type(exc).__name__,
                  getattr(exc, "message", None) or str(exc), getattr(exc, "hint", ""))
             return
+        mark("boolean")
         parts.add(after)
         send("edited", ticket, part_fields(after), {"volume": after.volume})
         prepare(after)
+        mark("prepared")
 
     def plan(job, key, options) -> None:
         token = _Token(job, state)

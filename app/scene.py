@@ -144,16 +144,10 @@ def pose_transform(part, pose) -> np.ndarray:
 
 
 def part_polydata(part) -> pv.PolyData:
-    """The part's triangles in the file frame.
-
-    Cell data ``"face"`` holds the planner's merged face id of each triangle
-    (``part.face_ids``), so pickers and colourings can talk in face numbers.
-    """
+    """The part's triangles in the file frame."""
     tri = np.asarray(part.triangles, dtype=np.int64)
     faces = np.hstack([np.full((len(tri), 1), 3, dtype=np.int64), tri]).ravel()
-    mesh = pv.PolyData(np.asarray(part.vertices, float), faces)
-    mesh.cell_data["face"] = np.asarray(part.face_ids)
-    return mesh
+    return pv.PolyData(np.asarray(part.vertices, float), faces)
 
 
 def table_polydata(part, size_factor: float = 1.6) -> pv.PolyData:

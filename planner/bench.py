@@ -62,7 +62,7 @@ def _measure(spec: dict) -> dict:
     from . import stable_poses, transition_matrix
     from .caching import CACHE
     from .loading import load_part, make_part
-    from .pivot import geometry
+    from .pivot import prepare
 
     if spec["kind"] == "file":
         t0 = time.perf_counter()
@@ -75,16 +75,19 @@ def _measure(spec: dict) -> dict:
     load_s = time.perf_counter() - t0
     out = {"name": spec["name"], "triangles": part.n_triangles, "load_s": load_s}
     poses_s, matrix_s, prep_s = [], [], []
-    for _ in range(spec.get("repeat", 3)):
+    def forget():
         CACHE.clear()
-        for name in ("face_ids", "face_normals"):
+        for name in ("face_ids", "face_normals", "adjacency", "_frame", "triangle_areas"):
             part.__dict__.pop(name, None)
+
+    for _ in range(spec.get("repeat", 3)):
+        forget()
         t0 = time.perf_counter()
         poses = stable_poses(part)
         poses_s.append(time.perf_counter() - t0)
+        forget()
         t0 = time.perf_counter()
-        geometry(part)
-        part.face_normals
+        prepare(part)  # poses, faces and plane index, on two threads
         prep_s.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         matrix = transition_matrix(part)

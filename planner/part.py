@@ -62,7 +62,22 @@ def feature_edges(part: "Part", angle_deg: float = 8.0) -> np.ndarray:
     return shared[cos < np.cos(np.radians(angle_deg))]
 
 
-def merge_coplanar(vertices, triangles, *, angle, planar, adjacency=None):
+def _triangle_frame(vertices, triangles):
+    """Unit normals, doubled areas and longest side of each triangle (one gather)."""
+    corners = vertices[triangles]
+    e01 = corners[:, 1] - corners[:, 0]
+    e02 = corners[:, 2] - corners[:, 0]
+    e12 = corners[:, 2] - corners[:, 1]
+    cross = np.cross(e01, e02)
+    double_area = np.sqrt(np.einsum("ij,ij->i", cross, cross))
+    normals = cross / np.where(double_area > 0, double_area, 1.0)[:, None]
+    longest = np.sqrt(np.maximum(np.maximum(np.einsum("ij,ij->i", e01, e01),
+                                            np.einsum("ij,ij->i", e02, e02)),
+                                 np.einsum("ij,ij->i", e12, e12)))
+    return normals, double_area, longest
+
+
+def merge_coplanar(vertices, triangles, *, angle, planar, adjacency=None, frame=None):
     """Group adjacent triangles into planar faces.
 
     Two adjacent triangles join when the smaller one's far vertex lies within
@@ -83,6 +98,8 @@ def merge_coplanar(vertices, triangles, *, angle, planar, adjacency=None):
         Absolute distance.
     adjacency : tuple, optional
         ``edge_adjacency(triangles, len(vertices))`` if already known.
+    frame : tuple, optional
+        ``_triangle_frame(vertices, triangles)`` if already known.
 
     Returns
     -------
@@ -92,14 +109,10 @@ def merge_coplanar(vertices, triangles, *, angle, planar, adjacency=None):
     vertices = np.asarray(vertices, float)
     triangles = np.asarray(triangles, np.int64)
     n = len(triangles)
-    corners = vertices[triangles]
-    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    double_area = np.linalg.norm(cross, axis=1)
-    normals = cross / np.where(double_area > 0, double_area, 1.0)[:, None]
+    normals, double_area, longest = (_triangle_frame(vertices, triangles) if frame is None
+                                     else frame)
     # Smallest altitude of each triangle: how well its normal is defined.
-    longest = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max(axis=1)
     height = double_area / longest.clip(1e-300)
-    del corners, cross
     slack = np.maximum(angle, np.arctan(planar / height.clip(1e-300)))
     adjacency, far_corner = (edge_adjacency(triangles, len(vertices)) if adjacency is None
                              else adjacency[:2])
@@ -120,7 +133,12 @@ def merge_coplanar(vertices, triangles, *, angle, planar, adjacency=None):
         (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
     labels = _split_drifting(labels, normals, pairs, np.minimum(slack, np.pi / 2))
-    # Renumber by first occurrence so ids follow the file's triangle order.
+    # Renumber by first occurrence so ids follow the file's triangle order
+    # (connected_components already numbers so unless groups were split).
+    seen = np.maximum.accumulate(labels)
+    if len(labels) and labels[0] == 0 and (np.diff(seen) <= 1).all() and (
+            labels <= seen).all():
+        return labels
     _, inverse = np.unique(labels, return_inverse=True)
     _, first = np.unique(inverse, return_index=True)
     rank = np.empty(len(first), int)
@@ -131,8 +149,8 @@ def merge_coplanar(vertices, triangles, *, angle, planar, adjacency=None):
 def _split_drifting(labels, normals, pairs, slack):
     """Split groups whose triangles stray from the group's mean normal."""
     n_groups = labels.max() + 1 if len(labels) else 0
-    mean = np.zeros((n_groups, 3))
-    np.add.at(mean, labels, normals)
+    mean = np.stack([np.bincount(labels, weights=normals[:, j], minlength=n_groups)
+                     for j in range(3)], axis=1)
     mean /= np.linalg.norm(mean, axis=1, keepdims=True).clip(1e-300)
     stray = np.einsum("ij,ij->i", normals, mean[labels]) < np.cos(slack)
     bad = np.unique(labels[stray])
@@ -211,17 +229,17 @@ class Part:
         return float(self.mesh.volume)
 
     @cached_property
+    def _frame(self) -> tuple:
+        """(normals, doubled areas, longest sides) of the triangles, computed once."""
+        return tuple(readonly(a) for a in _triangle_frame(self.vertices, self.triangles))
+
+    @property
     def triangle_normals(self) -> np.ndarray:
-        tri = self.vertices[self.triangles]
-        normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        length = np.linalg.norm(normals, axis=1, keepdims=True)
-        return readonly(normals / np.where(length > 0, length, 1.0))
+        return self._frame[0]
 
     @cached_property
     def triangle_areas(self) -> np.ndarray:
-        tri = self.vertices[self.triangles]
-        return readonly(0.5 * np.linalg.norm(
-            np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1))
+        return readonly(0.5 * self._frame[1])
 
     @cached_property
     def adjacency(self) -> tuple:
@@ -238,7 +256,7 @@ class Part:
         """(n_triangles,) int: the planar face each triangle belongs to."""
         return readonly(merge_coplanar(self.vertices, self.triangles, angle=self.tol.angle,
                                        planar=self.tol.planar * self.scale,
-                                       adjacency=self.adjacency))
+                                       adjacency=self.adjacency, frame=self._frame))
 
     @property
     def n_faces(self) -> int:

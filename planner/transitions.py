@@ -225,8 +225,11 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
         for pairs in chunks:
             store(run(pairs))
     elif chunks:
+        # The small first chunk alone: beside another chunk it would share the
+        # GIL and arrive later.
+        store(run(chunks[0]))
         with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-            futures = [pool.submit(run, pairs) for pairs in chunks]
+            futures = [pool.submit(run, pairs) for pairs in chunks[1:]]
             try:
                 for fut in futures:
                     store(fut.result())

@@ -39,20 +39,11 @@ def _rotation(axis, angle) -> np.ndarray:
 
 
 _MESHES: "OrderedDict[str, tuple]" = OrderedDict()
-_OUTLINES: "OrderedDict[str, np.ndarray]" = OrderedDict()
 _MESHES_LOCK = threading.Lock()
 
 
-def remember_outline(key: str, edges) -> None:
-    """Outline edges of the part with ``key``, computed elsewhere (the planner's process)."""
-    with _MESHES_LOCK:
-        _OUTLINES[key] = np.asarray(edges)
-        while len(_OUTLINES) > 32:
-            _OUTLINES.popitem(last=False)
-
-
 def part_meshes(part):
-    """``(surface, outline edges)`` PolyData of a part, cached by ``part.key``.
+    """``(surface, outline edges, COG marker, table)`` PolyData of a part, cached by key.
 
     The outline is CAD-style: face boundaries and creases over 8 degrees
     (:func:`planner.part.feature_edges`), not every triangle. Thread-safe.
@@ -66,17 +57,16 @@ def part_meshes(part):
         if hit is not None:
             _MESHES.move_to_end(part.key)
             return hit
-        outline = _OUTLINES.get(part.key)
     mesh = scene.part_polydata(part)
-    if outline is None:
-        outline = feature_edges(part)
+    outline = feature_edges(part)
     lines = np.hstack([np.full((len(outline), 1), 2, np.int64), outline]).ravel()
     edges = pv.PolyData(np.asarray(part.vertices, float), lines=lines)
+    meshes = (mesh, edges, scene.cog_marker(part), scene.table_polydata(part))
     with _MESHES_LOCK:
-        _MESHES[part.key] = (mesh, edges)
+        _MESHES[part.key] = meshes
         while len(_MESHES) > 16:
             _MESHES.popitem(last=False)
-    return mesh, edges
+    return meshes
 
 
 def _euler_xyz(degrees) -> np.ndarray:
@@ -146,7 +136,8 @@ class Viewport(QWidget):
     def __init__(self, parent=None):
         super().__init__(parent)
         self.plotter = QtInteractor(self, auto_update=False)
-        self.plotter.set_background("#f4f6f8", top="#d5dde5")
+        # Flat, not a gradient: on software GL the gradient pass costs ~4 ms a frame.
+        self.plotter.set_background("#e6ebf0")
         # A headlight and a key light above-right of the camera, instead of the
         # five-light kit: on software GL every light costs per pixel, and this
         # frame (with the unlit table) is ~30% cheaper and reads as well.
@@ -250,23 +241,25 @@ class Viewport(QWidget):
 
     def _set_part_actors(self, part) -> None:
         p = self.plotter
-        mesh, edges = part_meshes(part)
+        mesh, edges, cog, table = part_meshes(part)
         actors = p.renderer.actors
         if "part" in actors:
             # Swap the data under the existing actors: far cheaper than add_mesh.
             actors["part"].mapper.dataset = mesh
             actors["edges"].mapper.dataset = edges
-            actors["cog"].mapper.dataset = scene.cog_marker(part)
-            actors["table"].mapper.dataset = scene.table_polydata(part)
+            actors["cog"].mapper.dataset = cog
+            actors["table"].mapper.dataset = table
             return
+        # The part is closed and outward-wound: its back faces are never seen, and
+        # culling them halves the part's share of a software-GL frame.
         p.add_mesh(mesh, name="part", color="#c3ccd6", show_edges=False, ambient=0.25,
                    diffuse=0.75, specular=0.0, smooth_shading=False, reset_camera=False,
-                   render=False)
-        p.add_mesh(edges, name="edges", color="#343a40", line_width=1.2,
+                   render=False, culling="back")
+        p.add_mesh(edges, name="edges", color="#343a40", line_width=1.0,
                    reset_camera=False, render=False, pickable=False)
-        p.add_mesh(scene.cog_marker(part), name="cog", color="#d6336c", reset_camera=False,
+        p.add_mesh(cog, name="cog", color="#d6336c", reset_camera=False,
                    render=False)
-        p.add_mesh(scene.table_polydata(part), name="table", color="#c4ccd4", lighting=False,
+        p.add_mesh(table, name="table", color="#c4ccd4", lighting=False,
                    show_edges=False, reset_camera=False, render=False, pickable=False)
 
     def render_if_needed(self) -> None:
