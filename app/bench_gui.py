@@ -8,7 +8,8 @@ edits through the window, as the Apply button does, and measures
   which are known without work);
 - *full grid*: from the edit to the first paint that shows every cell;
 - *longest stall*: the largest gap of a 5 ms heartbeat ``QTimer`` on the GUI
-  thread between the edit and the full grid.
+  thread from the edit until the window is idle again (grid complete, plan
+  panel and part panel updated).
 
 Targets: first cell < 100 ms, full grid < 300 ms, no stall > 50 ms. Needs a
 display (``xvfb-run -a python -m app.bench_gui``); software GL (Mesa llvmpipe)
@@ -43,6 +44,8 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=20000, help="triangles of the test part")
     ap.add_argument("--edits", type=int, default=len(EDITS), help="edits to time (max %d)" % len(EDITS))
     ap.add_argument("--profile", action="store_true", help="cProfile the GUI thread")
+    ap.add_argument("--bare", action="store_true",
+                    help="without autosave and pose pictures (the planner and grid alone)")
     ap.add_argument("--skip-3d", action="store_true",
                     help="do not render the viewport (shows what the 3-D frames cost)")
     args = ap.parse_args(argv)
@@ -59,8 +62,10 @@ def main(argv=None) -> int:
 
     app = QApplication.instance() or QApplication(sys.argv[:1])  # noqa: F841 (kept alive)
     tmp = tempfile.TemporaryDirectory(prefix="pivotfeed-bench-")
+    # As the app runs: autosave after every edit, pose pictures after every plan.
     window = MainWindow(settings=Settings(QSettings(f"{tmp.name}/s.ini", QSettings.IniFormat)),
-                        autosave_dir=False, thumbnails=False)
+                        autosave_dir=False if args.bare or os.environ.get("NOAUTO") else f"{tmp.name}/autosave",
+                        thumbnails=not args.bare and not os.environ.get("NOTHUMB"))
     window.resize(1500, 940)
     window.show()
     part = planner.make_part(*plate_with_holes(args.n), source="plate_with_holes")
@@ -106,7 +111,7 @@ def main(argv=None) -> int:
                 model = window.model
                 if self.first is None and model.n_known(computed=True) > 0:
                     self.first = time.perf_counter() - self.t0
-                if self.full is None and model.is_complete() and window.is_idle():
+                if self.full is None and model.is_complete():
                     self.full = time.perf_counter() - self.t0
             return False
 
@@ -128,8 +133,8 @@ def main(argv=None) -> int:
         watch.t0 = time.perf_counter()
         beats.append(watch.t0)
         window.apply_edit(edit)
-        spin_until(lambda: watch.full is not None)
-        t_end = watch.t0 + watch.full
+        spin_until(lambda: watch.full is not None and window.is_idle())
+        t_end = time.perf_counter()  # stalls count until the window is idle again
         gaps = [b - a for a, b in zip(beats, beats[1:]) if b <= t_end + 0.005]
         stall = max(gaps, default=0.0)
         rows.append((edit["op"] + " " + edit["tool"]["kind"], expected.n_triangles, edit_s,

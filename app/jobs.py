@@ -379,6 +379,14 @@ class ThumbnailJob(QRunnable):
         self.signals = ThumbnailSignals()
         self.token = threading.Event()
         self.key = part.key
+        self._proc = None
+
+    def cancel(self) -> None:
+        """Stop now: the child is killed at once (it may be seconds from its next picture)."""
+        self.token.set()
+        proc = self._proc
+        if proc is not None and proc.poll() is None:
+            proc.kill()
 
     def run(self):
         import subprocess
@@ -401,6 +409,9 @@ class ThumbnailJob(QRunnable):
                     [sys.executable, "-c", "from app.jobs import thumbnail_main; thumbnail_main()",
                      str(src), tmp, self.kind], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                     text=True, preexec_fn=_lower_priority)
+                self._proc = proc
+                if self.token.is_set():
+                    proc.kill()
                 try:
                     for line in proc.stdout:
                         if self.token.is_set():
@@ -430,11 +441,8 @@ class ThumbnailJob(QRunnable):
 
 def _lower_priority() -> None:
     """In a child before exec: pictures yield the CPU to the GUI (and its GL rasterizer)."""
-    import os
-    try:
-        os.nice(10)
-    except OSError:
-        pass
+    from app.planning_service import _lower_priority as lower
+    lower()
 
 
 def thumbnail_main(argv=None) -> int:

@@ -154,6 +154,10 @@ class MainWindow(QMainWindow):
         self._viewport_timer.setSingleShot(True)
         self._viewport_timer.setInterval(150)
         self._viewport_timer.timeout.connect(self._show_pending_part)
+        self._autosave_timer = QTimer(self)
+        self._autosave_timer.setSingleShot(True)
+        self._autosave_timer.setInterval(2000)
+        self._autosave_timer.timeout.connect(self._autosave)
         self.timing_label = QLabel("", self)
         self.statusBar().addWidget(self.status_label, 1)
         self.statusBar().addPermanentWidget(self.progress)
@@ -254,7 +258,7 @@ class MainWindow(QMainWindow):
     def is_idle(self) -> bool:
         """Nothing planning or editing, and the grid shows the current revision."""
         return (not self.scheduler.busy and not self._edit_jobs and self.matrix is not None
-                and self._matrix_revision == self.document.revision)
+                and self._matrix_revision == self.document.revision and not self._finish_steps)
 
     _matrix_revision = -1
 
@@ -341,6 +345,10 @@ class MainWindow(QMainWindow):
         if part is None:
             return
         meshes = {**getattr(self, "_project_meshes", {}), **self.edit_panel.meshes}
+        # Pictures of the part as it is would compete with the boolean and the
+        # first answers for the CPU: stopped now, redone if the edit fails.
+        for job in list(self._thumb_jobs.values()):
+            job.cancel()
         ticket = self.planner.edit(part, edit, meshes)
         self._edit_jobs[ticket] = (part, edit)
         self._edit_started = time.perf_counter()
@@ -404,7 +412,7 @@ class MainWindow(QMainWindow):
         if self._frame_underway:
             # A grid repaint right after the 3-D frame would join the frame's
             # window update into one long stretch: these cells wait one turn.
-            self._held_cells += list(cells)
+            self._held_cells += [(revision, c) for c in cells]
             return
         self.model.set_cells(cells)
         if self._pending_show is not None and any(not c.parallel for c in cells):
@@ -423,7 +431,9 @@ class MainWindow(QMainWindow):
 
     def _release_held_cells(self) -> None:
         self._frame_underway = False
-        cells, self._held_cells = self._held_cells, []
+        held, self._held_cells = self._held_cells, []
+        # Only cells of the revision on screen (pose ids repeat from part to part).
+        cells = [c for rev, c in held if rev == self.document.revision]
         if cells:
             self.model.set_cells(cells)
 
@@ -448,10 +458,14 @@ class MainWindow(QMainWindow):
             QTimer.singleShot(0, self._render_new_part)
 
     def _on_scheduler_prepared(self, key: str, derived) -> None:
-        """Face ids and volume computed by the planner's process."""
+        """Face ids, volume and outline computed by the planner's process."""
         for part in self._known_parts():
             if part.key == key:
                 part.prime_cache(face_ids=derived["face_ids"], volume=derived["volume"])
+                if part is self.document.part:
+                    # The viewport's meshes now, while the service computes the first
+                    # cells: later they would add to the event that shows the part.
+                    part_meshes(part, derived["edges"])
 
     def _known_parts(self):
         doc = self.document
@@ -489,17 +503,40 @@ class MainWindow(QMainWindow):
                 previous.part.key in self._edited_keys(matrix.part.key):
             self._highlight_changes(previous, matrix)
         self._previous_matrix = matrix
-        self.part_panel.set_part(self.document.part, self.document.path, compute=True)
-        self.part_panel.set_n_poses(matrix.n_poses)
-        self.plan_panel.set_matrix(matrix, self.labels, self.mu)
+        self._restore_selection(matrix)
+        # The panels in turns of their own: each relayout and repaint costs
+        # 10-30 ms on a software-rendered window, and together they would
+        # hold the event loop for one long stretch.
+        self._finish_steps = [
+            lambda: (self.part_panel.set_part(self.document.part, self.document.path,
+                                              compute=True),
+                     self.part_panel.set_n_poses(matrix.n_poses)),
+            lambda: self.plan_panel.set_matrix(matrix, self.labels, self.mu),
+            lambda: self._finish_strip(matrix),
+            lambda: (self._request_thumbnails(matrix.part), self._request_cell_pictures(),
+                     self._autosave_if_due(), self.grid_completed.emit(revision)),
+        ]
+        self._finish_revision = revision
+        QTimer.singleShot(1, self._next_finish_step)
+
+    _finish_steps: list = []
+    _finish_revision = -1
+
+    def _next_finish_step(self) -> None:
+        if not self._finish_steps:
+            return
+        if self._finish_revision != self.document.revision or self.matrix is None:
+            self._finish_steps = []  # superseded: the next result brings its own
+            return
+        self._finish_steps.pop(0)()
+        if self._finish_steps:
+            QTimer.singleShot(1, self._next_finish_step)
+
+    def _finish_strip(self, matrix) -> None:
         strip_key = (matrix.part.key, tuple(sorted(self.labels.items())))
         if strip_key != getattr(self, "_strip_key", None):
             self._strip_key = strip_key
             self._refresh_poses_strip(matrix.poses)
-        self._restore_selection(matrix)
-        self._request_thumbnails(matrix.part)
-        self._request_cell_pictures()
-        self.grid_completed.emit(revision)
 
     def _edited_keys(self, key: str) -> set:
         """Keys of the parts one edit away from ``key`` (highlight only real edits)."""
@@ -674,14 +711,22 @@ class MainWindow(QMainWindow):
                 self._thumbs.pop(key[1], None)
             else:
                 self._cell_pictures.pop(key, None)
+            if not self._edit_jobs:  # the edit failed meanwhile: the part is still this one
+                self._resume_pictures()
             return
         self._status(f"Pictures unavailable: {message}")
+
+    def _resume_pictures(self) -> None:
+        """Pictures of the current part, if its grid is on screen (after a failed edit)."""
+        if self.matrix is not None and self.matrix.part is self.document.part:
+            self._request_thumbnails(self.matrix.part)
+            self._request_cell_pictures()
 
     def _cancel_stale_pictures(self) -> None:
         part = self.document.part
         for key, job in list(self._thumb_jobs.items()):
             if part is None or key[1] != part.key:
-                job.token.set()
+                job.cancel()
 
     def _on_grid_pictures_toggled(self, checked: bool) -> None:
         self.model.set_pictures_mode(checked)
@@ -699,6 +744,7 @@ class MainWindow(QMainWindow):
             self._on_edit_done(edit, before, reply[2])
         else:  # reply: kind, ticket, error type, message, hint
             self.show_error("The edit failed", reply[3], reply[4])
+            self._resume_pictures()
 
     def _on_edit_done(self, edit: dict, before, after) -> None:
         if before is not self.document.part:
@@ -714,12 +760,16 @@ class MainWindow(QMainWindow):
         # Show the result; the next change of a field shows the tool again.
         self.viewport.show_tool(None, render=False)
         self._status(f"{describe_edit(edit)}: {after.n_triangles:,} triangles")
-        # The viewport's meshes now, while the planner's process prepares the
-        # part: later they would add to the event that puts the part on screen.
-        part_meshes(after)
 
     def _on_undo_stack_index_changed(self, _index: int) -> None:
-        self._autosave()
+        # Once the grid is complete (or after 2 s): zipping the project beside the
+        # planner would slow the first answers. A crash still loses at most this edit.
+        self._autosave_timer.start()
+
+    def _autosave_if_due(self) -> None:
+        if self._autosave_timer.isActive():
+            self._autosave_timer.stop()
+            self._autosave()
 
     def _on_part_panel_options_changed(self, options: GripperOptions) -> None:
         if options != self.document.options:
@@ -916,7 +966,7 @@ class MainWindow(QMainWindow):
             self._closed = True
             self.scheduler.cancel()
             for job in list(self._thumb_jobs.values()):
-                job.token.set()
+                job.cancel()
             self.pool.waitForDone(10000)
             self.picture_pool.waitForDone(10000)
             for box in list(self.message_boxes):

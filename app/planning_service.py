@@ -28,7 +28,7 @@ Service to GUI:
   sends the part and the request again).
 - ``("edited", ticket, fields, derived)`` or
   ``("edit_failed", ticket, type name, message, hint)``.
-- ``("prepared", key, derived)``: face ids and volume of a part.
+- ``("prepared", key, derived)``: face ids, volume and outline edges of a part.
 - ``("poses", job, poses, marginal poses)``, ``("cells", job, cells)`` per chunk,
   ``("done", job, seconds)``, ``("cancelled", job)``, ``("failed", job, text)``.
 """
@@ -62,8 +62,9 @@ def part_from_fields(fields):
 
 
 def derived_data(part) -> dict:
-    """What the GUI would otherwise compute itself: face ids and volume."""
-    return {"face_ids": part.face_ids, "volume": part.volume}
+    """What the GUI would otherwise compute itself: face ids, volume, outline edges."""
+    from planner.part import feature_edges
+    return {"face_ids": part.face_ids, "volume": part.volume, "edges": feature_edges(part)}
 
 
 class _Parts:

@@ -324,11 +324,12 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
         rotated = t[np.arange(len(t))[:, None], (np.argmin(t, axis=1)[:, None] + [0, 1, 2]) % 3]
         order, new = _sorted_rows(rotated)
         t = t[np.sort(order[new])]
-    sides = (v[t[:, [1, 2, 0]]] - v[t]).transpose(1, 0, 2)
-    longest = np.sqrt(np.maximum.reduce([np.einsum("ij,ij->i", s, s) for s in sides]))
+    c = v[t]  # one gather: (m, 3 corners, 3)
+    e01, e12, e20 = c[:, 1] - c[:, 0], c[:, 2] - c[:, 1], c[:, 0] - c[:, 2]
+    longest = np.sqrt(np.maximum.reduce([np.einsum("ij,ij->i", s, s) for s in (e01, e12, e20)]))
     # Height below the merge radius: a vertex on the line of the opposite side,
     # e.g. a sliver that fills a T-junction; removing that one would open a gap.
-    thin = 2 * _areas(v, t) <= radius * longest
+    thin = np.linalg.norm(np.cross(e01, c[:, 2] - c[:, 0]), axis=1) <= radius * longest
     bad = lambda tris: int((_edge_runs(tris)[2] != 2).sum()) if len(tris) else 0  # noqa: E731
     return t[~thin] if thin.any() and bad(t[~thin]) <= bad(t) else t
 
@@ -419,8 +420,9 @@ def _tet_volumes(v, t):
 def _mass(v, t):
     """Volume and centroid (uniform density) of the enclosed solid."""
     origin = 0.5 * (v.min(axis=0) + v.max(axis=0))
-    volumes = _tet_volumes(v - origin, t)
-    centroids = (v - origin)[t].sum(axis=1) / 4.0  # the fourth corner is the origin
+    c = (v - origin)[t]  # one gather
+    volumes = np.einsum("ij,ij->i", c[:, 0], np.cross(c[:, 1], c[:, 2])) / 6.0
+    centroids = c.sum(axis=1) / 4.0  # the fourth corner is the origin
     volume = float(volumes.sum())
     return volume, origin + volumes @ centroids / (volume if volume else 1.0)
 

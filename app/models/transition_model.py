@@ -290,6 +290,10 @@ class TransitionModel(QAbstractTableModel):
         same = len(by_id) == matrix.n_poses and all(
             p.id in by_id and by_id[p.id].normal.tobytes() == p.normal.tobytes()
             and self._labels[self._row_of_id[p.id]] == labels.get(p.id) for p in matrix.poses)
+        if same and len(self._cells) == len(matrix.cells) and all(
+                self._cells.get((self._row_of_id[s], self._row_of_id[t])) is cell
+                for (s, t), cell in matrix.cells.items()):
+            return  # streamed in already: nothing to repaint
         if not same:
             self.set_poses(matrix.poses, labels)
         for (s, t), cell in matrix.cells.items():

@@ -42,11 +42,12 @@ _MESHES: "OrderedDict[str, tuple]" = OrderedDict()
 _MESHES_LOCK = threading.Lock()
 
 
-def part_meshes(part):
+def part_meshes(part, outline=None):
     """``(surface, outline edges, COG marker, table)`` PolyData of a part, cached by key.
 
     The outline is CAD-style: face boundaries and creases over 8 degrees
-    (:func:`planner.part.feature_edges`), not every triangle. Thread-safe.
+    (:func:`planner.part.feature_edges`, or ``outline`` if computed elsewhere),
+    not every triangle. Thread-safe.
     """
     import pyvista as pv
 
@@ -58,7 +59,8 @@ def part_meshes(part):
             _MESHES.move_to_end(part.key)
             return hit
     mesh = scene.part_polydata(part)
-    outline = feature_edges(part)
+    if outline is None:
+        outline = feature_edges(part)
     lines = np.hstack([np.full((len(outline), 1), 2, np.int64), outline]).ravel()
     edges = pv.PolyData(np.asarray(part.vertices, float), lines=lines)
     meshes = (mesh, edges, scene.cog_marker(part), scene.table_polydata(part))
