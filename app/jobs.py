@@ -94,22 +94,25 @@ class PlannerClient(QObject):
                          name="pivotfeed-planner-reader", daemon=True).start()
 
     def _read(self, incoming, generation, proc) -> None:
-        while True:
-            try:
-                reply = incoming.recv()
-            except (EOFError, OSError):
-                break
-            except Exception as exc:  # an unreadable reply: treat the process as lost
-                reply = ("protocol_error", f"{type(exc).__name__}: {exc}")
-                self._received.emit(generation, reply)
-                break
-            self._received.emit(generation, reply)
-        incoming.close()
         try:
-            code = proc.wait(timeout=5)
-        except Exception:
-            code = None
-        self._received.emit(generation, ("exited", code))
+            while True:
+                try:
+                    reply = incoming.recv()
+                except (EOFError, OSError):
+                    break
+                except Exception as exc:  # an unreadable reply: treat the process as lost
+                    self._received.emit(generation,
+                                        ("protocol_error", f"{type(exc).__name__}: {exc}"))
+                    break
+                self._received.emit(generation, reply)
+            incoming.close()
+            try:
+                code = proc.wait(timeout=5)
+            except Exception:
+                code = None
+            self._received.emit(generation, ("exited", code))
+        except RuntimeError:
+            pass  # the client was deleted (the application is quitting)
 
     def _on_received(self, generation: int, reply) -> None:
         if generation != self._generation:

@@ -34,7 +34,10 @@ def planner_matrix(part, options=planner.GripperOptions()):
 
 def assert_grid_matches(window, part, options=planner.GripperOptions()):
     expected = planner_matrix(part, options).min_mu
-    np.testing.assert_allclose(window.model.min_mu_by_id(), expected, rtol=0, atol=0)
+    # The grid's cells come from the planner's own process; a cell computed in
+    # another batch can differ in the last bit (2.2809614904042182e-33 against
+    # ...219e-33 for a friction that is zero), never more.
+    np.testing.assert_allclose(window.model.min_mu_by_id(), expected, rtol=1e-12, atol=1e-15)
     assert window.model.is_complete()
 
 
@@ -354,3 +357,17 @@ def test_layout_is_remembered(qtbot, make_window, settings):
     again.restore_layout()
     assert not again.docks["plan"].isVisible()
     assert again.docks["grid"].isVisible()
+
+
+def test_planner_process_dying_loses_nothing(qtbot, sample_window):
+    w = sample_window
+    before, count = w.document.part, w.document.undo_stack.count()
+    with qtbot.waitSignal(w.error_shown, timeout=15000) as shown:
+        w.apply_edit(EDIT)
+        w.planner._proc.kill()
+    assert "planner process stopped" in shown.args[0]
+    assert w.document.part is before and w.document.undo_stack.count() == count
+    # The next edit starts a new process and lands.
+    apply_and_wait(qtbot, w, EDIT)
+    assert w.document.part.key == apply_edit(before, EDIT).key
+    assert_grid_matches(w, w.document.part)
