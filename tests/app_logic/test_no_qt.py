@@ -1,4 +1,4 @@
-"""The editing, project and autosave logic never imports Qt or a renderer."""
+"""The editing, project and autosave logic and the planner's process never import Qt or a renderer."""
 from __future__ import annotations
 
 import subprocess
@@ -7,7 +7,7 @@ from pathlib import Path
 
 
 def test_app_logic_imports_no_qt():
-    code = ("import sys, app.editing, app.project, app.autosave; "
+    code = ("import sys, app.editing, app.project, app.autosave, app.planning_service; "
             "bad = [m for m in ('PySide6', 'pyvista', 'pyvistaqt', 'vtk') if m in sys.modules]; "
             "print(bad); sys.exit(1 if bad else 0)")
     root = Path(__file__).resolve().parents[2]
