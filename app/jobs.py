@@ -80,9 +80,15 @@ class PlannerClient(QObject):
                 [sys.executable, "-c", "import sys; from app.planning_service import main; "
                  "sys.exit(main())", str(down_r), str(up_w)],
                 pass_fds=(down_r, up_w), stdin=subprocess.DEVNULL)
+        except OSError as exc:
+            for fd in (down_w, up_r):
+                os.close(fd)
+            self.start_error = f"The planner process could not start ({exc})."
+            return
         finally:
             os.close(down_r)
             os.close(up_w)
+        self.start_error = None
         self._generation += 1
         self.starts += 1
         self._proc = proc
@@ -189,9 +195,19 @@ class PlannerClient(QObject):
         self._send_request(rid, request)
         return rid
 
+    start_error: str | None = None
+
     def _send_request(self, rid: int, request, force_part: bool = False) -> None:
         if not self.alive:
             self.start()
+        if not self.alive:
+            # Answered like any failure, after the caller has the id.
+            self.pending.pop(rid, None)
+            why = self.start_error or "The planner process is not running."
+            reply = (("edit_failed", rid, "RuntimeError", why, "Check the installation.")
+                     if request[0] == "edit" else ("failed", rid, why))
+            QTimer.singleShot(0, lambda: self.message.emit(reply))
+            return
         part = request[1]
         if force_part or part.key not in self._known:
             from app.planning_service import part_fields

@@ -130,8 +130,8 @@ def serve(incoming, outgoing) -> None:
             try:
                 message = incoming.recv()
             except (EOFError, OSError):
-                tasks.put(None)
-                return
+                # The GUI is gone (closed or crashed): nothing here is worth finishing.
+                os._exit(0)
             kind = message[0]
             if kind == "cancel":
                 state["cancelled"] = max(state["cancelled"], int(message[1]))

@@ -107,3 +107,20 @@ def test_cancel_stops_a_plan(qtbot, client):
     job = client.plan(big, planner.GripperOptions())
     client.cancel(job)
     assert collect(qtbot, client, job)[-1][0] == "cancelled"
+
+
+def test_a_service_that_cannot_start_is_reported(qtbot, client, monkeypatch):
+    import subprocess
+
+    client.close()
+
+    def refuse(*args, **kwargs):
+        raise OSError("no such interpreter")
+
+    monkeypatch.setattr(subprocess, "Popen", refuse)
+    part = planner.load_part(sample_part())
+    job = client.plan(part, planner.GripperOptions())
+    failed = collect(qtbot, client, job)[-1]
+    assert failed[0] == "failed" and "could not start" in failed[2]
+    ticket = client.edit(part, EDIT)
+    assert collect(qtbot, client, ticket)[-1][0] == "edit_failed"
