@@ -103,7 +103,7 @@ class _Token:
 
 
 def serve(incoming, outgoing) -> None:
-    """Answer requests from ``incoming`` on ``outgoing`` until the GUI closes its end."""
+    """Answer requests from ``incoming`` on ``outgoing``; exits when the GUI closes its end."""
     import planner
 
     from app.editing import apply_edit, warm_up
@@ -116,12 +116,12 @@ def serve(incoming, outgoing) -> None:
     trace = bool(os.environ.get("PIVOTFEED_TRACE"))
 
     def mark(what: str) -> None:
+        # PIVOTFEED_TRACE=1: timestamps on stderr (perf_counter, comparable with the GUI's).
         if trace:
-            print(f"TRACE {time.perf_counter():.4f} mark {what}", file=sys.stderr, flush=True)
+            print(f"TRACE {time.perf_counter():.4f} {what}", file=sys.stderr, flush=True)
 
     def send(*message) -> None:
-        if trace:
-            print(f"TRACE {time.perf_counter():.4f} send {message[0]}", file=sys.stderr, flush=True)
+        mark("send " + message[0])
         outgoing.send(message)
 
     def listen() -> None:
@@ -142,7 +142,6 @@ def serve(incoming, outgoing) -> None:
 
     def prepare(part) -> None:
         planner.prepare(part)
-        mark("planner.prepare")
         if part.key not in prepared:
             prepared.add(part.key)
             send("prepared", part.key, derived_data(part))
@@ -158,11 +157,10 @@ def serve(incoming, outgoing) -> None:
             send("edit_failed", ticket, type(exc).__name__,
                  getattr(exc, "message", None) or str(exc), getattr(exc, "hint", ""))
             return
-        mark("boolean")
+        mark("boolean done")
         parts.add(after)
         send("edited", ticket, part_fields(after), {"volume": after.volume})
         prepare(after)
-        mark("prepared")
 
     def plan(job, key, options) -> None:
         token = _Token(job, state)
@@ -173,23 +171,24 @@ def serve(incoming, outgoing) -> None:
         if part is None:
             send("missing", key)
             return
-        # The poses wait for the first computed cells, so the GUI draws the new
-        # grid once, with answers in it, instead of an empty grid first.
+        # The poses (and the cells known without work) wait for the first computed
+        # cells, so the GUI draws the new grid once, with answers in it.
         held = []
+
+        def flush() -> None:
+            while held:
+                send(*held.pop(0))
 
         def on_cells(cells) -> None:
             held.append(("cells", job, cells))
-            if held[0][0] == "poses" and not any(not c.parallel for c in cells):
-                return
-            while held:
-                send(*held.pop(0))
+            if any(not c.parallel for c in cells):
+                flush()
 
         try:
             prepare(part)
             held.append(("poses", job, planner.stable_poses(part), planner.marginal_poses(part)))
             matrix = planner.transition_matrix(part, options, cancel=token, on_cells=on_cells)
-            while held:
-                send(*held.pop(0))
+            flush()
         except planner.Cancelled:
             send("cancelled", job)
         except Exception as exc:  # reported in the GUI's status bar
@@ -207,10 +206,7 @@ def serve(incoming, outgoing) -> None:
     handlers = {"edit": edit, "plan": plan}
     while True:
         message = tasks.get()
-        if message is None:
-            return
-        if trace:
-            print(f"TRACE {time.perf_counter():.4f} start {message[0]}", file=sys.stderr, flush=True)
+        mark("start " + message[0])
         try:
             handlers[message[0]](*message[1:])
         except (BrokenPipeError, EOFError, OSError):
@@ -242,14 +238,7 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     read_fd, write_fd = int(argv[0]), int(argv[1])
     _lower_priority()
-    started = time.perf_counter()
-    incoming = Connection(read_fd, writable=False)
-    outgoing = Connection(write_fd, readable=False)
-    try:
-        serve(incoming, outgoing)
-    finally:
-        if os.environ.get("PIVOTFEED_SERVICE_DEBUG"):
-            print(f"planning service: {time.perf_counter() - started:.1f} s", file=sys.stderr)
+    serve(Connection(read_fd, writable=False), Connection(write_fd, readable=False))
     return 0
 
 
