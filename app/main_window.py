@@ -423,11 +423,18 @@ class MainWindow(QMainWindow):
 
     def _render_new_part(self) -> None:
         self._frame_underway = True
+        # The frame now, the window composite that shows it in a later turn: back
+        # to back they are one long stretch of the event loop on software GL.
+        gl = self.viewport.plotter.interactor
+        gl.setUpdatesEnabled(False)
         try:
             self.viewport.render_if_needed()
         finally:
-            # After the frame's own window update (a posted event), in a later turn.
-            QTimer.singleShot(1, self._release_held_cells)
+            QTimer.singleShot(1, lambda: self._show_frame(gl))
+
+    def _show_frame(self, gl) -> None:
+        gl.setUpdatesEnabled(True)  # schedules the paint that shows the rendered frame
+        QTimer.singleShot(1, self._release_held_cells)
 
     def _release_held_cells(self) -> None:
         self._frame_underway = False
