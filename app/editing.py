@@ -239,12 +239,11 @@ def apply_edit(part: Part, edit, meshes: Mapping[str, bytes] | None = None) -> P
     triangles = np.asarray(mesh.tri_verts, dtype=np.int64)
     try:
         # One body (decompose above) straight from the kernel: the quick check.
-        after = make_part(vertices, triangles, part.com if part.com_given else None,
-                          source=part.source, tol=part.tol, manifold_output=True)
+        return make_part(vertices, triangles, part.com if part.com_given else None,
+                         source=part.source, tol=part.tol, manifold_output=True)
     except PartError as err:
         raise EditError(f"The result of the {op} is not a valid part: {err.message}",
                         err.hint) from err
-    return after
 
 
 _MANIFOLDS: "weakref.WeakKeyDictionary[Part, manifold3d.Manifold]" = weakref.WeakKeyDictionary()

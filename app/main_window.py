@@ -92,7 +92,6 @@ class MainWindow(QMainWindow):
         self._thumbs: dict[str, dict[int, QIcon]] = {}
         self._cell_pictures: dict = {}
         self._thumbnails = thumbnails
-        self._edit_ticket = 0
         self._plan_started = time.perf_counter()
         self.last_error: tuple[str, str] | None = None
         self.message_boxes: list[QMessageBox] = []
@@ -351,7 +350,6 @@ class MainWindow(QMainWindow):
             job.cancel()
         ticket = self.planner.edit(part, edit, meshes)
         self._edit_jobs[ticket] = (part, edit)
-        self._edit_started = time.perf_counter()
         self._status(f"Applying: {describe_edit(edit)}…")
 
     def select_cell(self, source_number: int, target_number: int) -> None:

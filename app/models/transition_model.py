@@ -256,20 +256,6 @@ class TransitionModel(QAbstractTableModel):
         else:
             self.endResetModel()
 
-    def set_row(self, source_id: int, cells) -> None:
-        """One finished row (cells of ``source_id`` to every other pose)."""
-        r = self._row_of_id.get(source_id)
-        if r is None:
-            return
-        for cell in cells:
-            c = self._row_of_id.get(cell.target)
-            if c is None:
-                continue
-            self._put(r, c, cell)
-        m = len(self._poses)
-        if m:
-            self.dataChanged.emit(self.index(r, 0), self.index(r, m - 1))
-
     def set_cells(self, cells) -> None:
         """Cells as they are computed, any rows."""
         rows = set()
