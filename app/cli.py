@@ -1,32 +1,282 @@
-"""The ``pivotfeed`` command: ``gui`` and ``report`` here, ``plan`` and ``bench`` in the planner.
+"""The ``pivotfeed`` command: every subcommand in one place.
 
 ``pivotfeed`` with no arguments opens the window on the bundled sample part, or,
 where there is no display, writes the sample's PDF report.
+
+Subcommands import what they need when they run: ``pivotfeed --help`` imports
+neither the planner nor Qt.
 """
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
+import time
 from pathlib import Path
 
-from planner import cli as planner_cli
+__all__ = ["main", "build_parser"]
 
-__all__ = ["main"]
+DEFAULT_MAX_PICTURES = 400  # cell pictures in a report, unless --max-pictures says otherwise
 
 
-def _gui_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="pivotfeed gui", description="Open the PivotFeed window.")
-    p.add_argument("part", nargs="?", type=Path, help="mesh file to open (default: the bundled sample)")
-    p.add_argument("--screenshot", type=Path, metavar="OUT.png",
-                   help="wait until the grid is complete, save a picture of the window and exit")
-    return p
+# --------------------------------------------------------------------------- argument types
 
+def _floats(text: str, n: int, what: str):
+    try:
+        values = [float(x) for x in text.replace(";", ",").split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what} must be {n} numbers separated by commas, got {text!r}")
+    if len(values) != n or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"{what} must be {n} finite numbers separated by commas, got {text!r}")
+    return values
+
+
+def _mu(text: str):
+    if text.lower() in ("inf", "infinite", "infinity", "none"):
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"friction must be a number or 'inf', got {text!r}")
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"friction must be zero or positive, got {text!r}")
+    return None if math.isinf(value) else value
+
+
+def _length(text: str):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a length, got {text!r}")
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a length of zero or more, got {text!r}")
+    return value
+
+
+def _max_pictures(text: str):
+    if text.lower() in ("all", "none", "inf"):
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of pictures or 'all', got {text!r}")
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected zero or more pictures, got {text!r}")
+    return value
+
+
+def _add_part(p: argparse.ArgumentParser, *, optional: bool = False) -> None:
+    help_ = ("mesh file (STL, OBJ, PLY, OFF, 3MF, GLB, or a plugin's format) or a .pivotfeed "
+             "project (with its edits)")
+    if optional:
+        p.add_argument("part", nargs="?", type=Path, help=help_ + "; default: the bundled sample")
+    else:
+        p.add_argument("part", type=Path, help=help_)
+
+
+def _add_mu(p: argparse.ArgumentParser, what: str = "static friction coefficient of the fingers") -> None:
+    p.add_argument("--mu", type=_mu, default=None, metavar="MU", help=f"{what} (default: infinite)")
+
+
+def _add_part_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--com", type=lambda s: _floats(s, 3, "--com"), metavar="X,Y,Z",
+                   help="centre of gravity in the file's coordinates (default: uniform density)")
+    p.add_argument("--max-opening", type=_length, metavar="L",
+                   help="widest jaw opening (file units); off by default")
+    p.add_argument("--min-height", type=_length, metavar="L",
+                   help="lowest contact height above the table (finger clearance); off by default")
+    p.add_argument("--edge-margin", type=_length, metavar="L",
+                   help="keep contacts this far from the edges of their face; off by default")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pivotfeed",
+        description="Plan pivot grasps that re-orient a part with a 4-axis robot. With no "
+                    "command: the window on the bundled sample (or, with no display, its PDF "
+                    "report).")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    gui = sub.add_parser("gui", help="open the window")
+    gui.add_argument("part", nargs="?", type=Path, help="part or project to open (default: the bundled sample)")
+    gui.add_argument("--screenshot", type=Path, metavar="OUT.png",
+                     help="wait until the grid is complete, save a picture of the window and exit")
+
+    plan = sub.add_parser("plan", help="stable poses and the transition matrix of a part")
+    _add_part(plan, optional=True)
+    _add_mu(plan)
+    plan.add_argument("--json", type=Path, metavar="OUT", help="write the plan report (JSON)")
+    plan.add_argument("--csv", type=Path, metavar="OUT", help="write the matrix (CSV)")
+    _add_part_options(plan)
+
+    report = sub.add_parser("report", help="PDF grasp report (no display needed)",
+                            description="Write the PDF grasp report of a part (no display needed).")
+    _add_part(report)
+    _add_mu(report)
+    _add_part_options(report)
+    report.add_argument("--paper", choices=("a4", "letter"), default="a4", type=str.lower,
+                        help="page size (default: a4)")
+    report.add_argument("-o", "--output", type=Path, metavar="OUT.pdf",
+                        help="where to write the PDF (default: PART-report.pdf in the current folder)")
+    report.add_argument("--no-pictures", action="store_true", help="text and tables only (fast)")
+    report.add_argument("--max-pictures", type=_max_pictures, default=DEFAULT_MAX_PICTURES,
+                        metavar="N|all",
+                        help=f"cap on the cell pictures of the picture matrix (default "
+                             f"{DEFAULT_MAX_PICTURES}; 'all' for no cap)")
+
+    export = sub.add_parser(
+        "export", help="edited mesh (.stl .3mf .ply .obj) or plan data (.json .csv)",
+        description="Write the part (with a project's edits) as a mesh, or its plan as JSON (the "
+                    "pivotfeed.plan/1 report) or CSV (the matrix), by the suffix of OUT.")
+    _add_part(export)
+    export.add_argument("-o", "--output", type=Path, required=True, metavar="OUT")
+    _add_mu(export, "friction for the JSON report's feasibility")
+    _add_part_options(export)
+
+    bench = sub.add_parser("bench", help="timings and memory of the planner (source checkout)")
+    bench.add_argument("--quick", action="store_true", help="small sizes only")
+    bench.add_argument("--max-triangles", type=int, default=1_000_000)
+    bench.add_argument("--no-reference", action="store_true",
+                       help="skip the brute-force reference comparison")
+    return parser
+
+
+# --------------------------------------------------------------------------- helpers
 
 def _has_display() -> bool:
     if sys.platform in ("win32", "darwin"):
         return True
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _options(args):
+    from planner.types import GripperOptions
+    return GripperOptions(max_opening=args.max_opening, min_height=args.min_height,
+                          edge_margin=args.edge_margin)
+
+
+def _say_error(what: str, err) -> int:
+    print(f"pivotfeed: {what}: {err.message}", file=sys.stderr)
+    if err.hint:
+        print(f"  {err.hint}", file=sys.stderr)
+    return 2
+
+
+def _load(args, what: str):
+    """``(part, options)`` or an exit code: the part (a project with its edits) and its limits."""
+    from app.service.project import load_input
+    from planner.types import UserError
+
+    from app.resources import sample_part
+
+    path = args.part or sample_part()
+    try:
+        part, project = load_input(path, com=args.com)
+    except UserError as err:
+        return _say_error(f"cannot {what} {path}", err), None
+    options = _options(args)
+    if project is not None and not options.active:
+        options = project.options  # the project's gripper limits unless given here
+    return part, options
+
+
+# --------------------------------------------------------------------------- subcommands
+
+def _plan(args) -> int:
+    from planner import transition_matrix
+    from planner.report import format_table, write_csv, write_json
+
+    part, options = _load(args, "plan")
+    if isinstance(part, int):
+        return part
+    matrix = transition_matrix(part, options)
+    print(format_table(matrix, args.mu), end="")
+    print(f"(planned in {matrix.seconds:.3f} s)")
+    try:
+        if args.json:
+            write_json(matrix, args.mu, args.json)
+            print(f"wrote {args.json}")
+        if args.csv:
+            write_csv(matrix, args.csv)
+            print(f"wrote {args.csv}")
+    except OSError as err:
+        print(f"pivotfeed: cannot write the report: {err.strerror or err} ({err.filename})",
+              file=sys.stderr)
+        return 2
+    return 0
+
+
+def _report(args) -> int:
+    """0: written; 2: the part cannot be read or the PDF cannot be written."""
+    from planner import transition_matrix
+
+    out = args.output or Path(args.part.stem + "-report.pdf")  # current folder
+    start = time.perf_counter()
+    part, options = _load(args, "report on")
+    if isinstance(part, int):
+        return part
+    matrix = transition_matrix(part, options)
+    from app.render.report import build_report
+    try:
+        info = build_report(matrix, args.mu, out, paper=args.paper,
+                            pictures=not args.no_pictures, max_pictures=args.max_pictures)
+    except OSError as err:
+        print(f"pivotfeed: cannot write the report {out}: {err.strerror or err}", file=sys.stderr)
+        print("  Check that the folder exists and is writable, or choose another -o.",
+              file=sys.stderr)
+        return 2
+    note = ""
+    if not args.no_pictures and info["picture_poses"] < matrix.n_poses and matrix.n_poses > 1:
+        note = ("; picture matrix left out (--max-pictures)" if info["picture_poses"] < 2 else
+                f"; picture matrix limited to poses 1-{info['picture_poses']} "
+                f"(--max-pictures all for every cell)")
+    print(f"wrote {out}: {info['pages']} pages, {info['pictures']} pictures, "
+          f"{time.perf_counter() - start:.1f} s{note}")
+    return 0
+
+
+def _export(args, parser) -> int:
+    """The (edited) mesh or the plan data, by the suffix of ``-o``."""
+    from app.service.project import EXPORT_FORMATS, export_mesh
+    from planner.types import UserError
+
+    suffix = args.output.suffix.lower()
+    if suffix not in (*EXPORT_FORMATS, ".json", ".csv"):
+        parser.error(f"cannot write {suffix or 'files without a suffix'}: use one of "
+                     + ", ".join((*EXPORT_FORMATS, ".json", ".csv")))
+    part, options = _load(args, "export")
+    if isinstance(part, int):
+        return part
+    try:
+        if suffix in EXPORT_FORMATS:
+            export_mesh(part, args.output)
+        else:
+            from planner import transition_matrix
+            from planner.report import write_csv, write_json
+            matrix = transition_matrix(part, options)
+            (write_json(matrix, args.mu, args.output) if suffix == ".json"
+             else write_csv(matrix, args.output))
+    except UserError as err:
+        return _say_error(f"cannot export {args.part}", err)
+    except OSError as err:
+        print(f"pivotfeed: cannot write {args.output}: {err.strerror or err}", file=sys.stderr)
+        print("  Check that the folder exists and is writable.", file=sys.stderr)
+        return 2
+    print(f"wrote {args.output}")
+    return 0
+
+
+def _bench(args) -> int:
+    root = Path(__file__).resolve().parent.parent
+    if not (root / "benchmarks" / "planner_bench.py").is_file():
+        print("pivotfeed: bench runs from a source checkout (its benchmarks/ folder and the "
+              "test reference); this installation has none.", file=sys.stderr)
+        return 2
+    if str(root) not in sys.path:
+        sys.path.insert(0, str(root))
+    from benchmarks.planner_bench import run_bench
+    return run_bench(args)
 
 
 def main(argv=None) -> int:
@@ -36,74 +286,25 @@ def main(argv=None) -> int:
             argv = ["gui"]
         else:
             # No screen (a server, CI, ssh): do the headless main job instead.
+            from app.resources import sample_part
             out = Path("pivotfeed-sample-report.pdf")
             print(f"pivotfeed: no display to open a window on; writing the grasp report of the "
                   f"bundled sample to {out} instead (pivotfeed report --help for more)")
-            argv = ["report", str(planner_cli.sample_part()), "-o", str(out)]
-    command = argv[0]
-    if command == "gui":
-        args = _gui_parser().parse_args(argv[1:])
-        from .main import run_gui
+            argv = ["report", str(sample_part()), "-o", str(out)]
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command == "gui":
+        from app.gui.main import run_gui
         return run_gui(args)
-    if command == "report":
-        from .report import report_main
-        return report_main(argv[1:])
-    if command == "export":
-        return _export(argv[1:])
-    if command in ("-h", "--help"):
-        planner_cli._parser().print_help()
-        print("\nalso:\n  gui [PART] [--screenshot OUT.png]   open the window\n"
-              "  report PART -o report.pdf           PDF grasp report (no display needed)\n"
-              "  export PART -o OUT                  edited mesh (.stl .3mf .ply .obj) or plan data (.json .csv)\n"
-              "PART may be a mesh file or a .pivotfeed project (with its edits).")
-        return 0
-    from .project import ProjectError, load_input
-    return planner_cli.main(argv, load=load_input, load_errors=(ProjectError,))
-
-
-def _export(argv) -> int:
-    """``pivotfeed export PART_OR_PROJECT -o OUT``: the (edited) mesh or the plan data."""
-    p = argparse.ArgumentParser(
-        prog="pivotfeed export",
-        description="Write the part (with a project's edits) as a mesh, or its plan as "
-                    "JSON (the pivotfeed.plan/1 report) or CSV (the matrix), by the suffix of OUT.")
-    p.add_argument("part", type=Path, help="mesh file or .pivotfeed project")
-    p.add_argument("-o", "--output", type=Path, required=True,
-                   metavar="OUT.{stl,3mf,ply,obj,json,csv}")
-    p.add_argument("--mu", type=planner_cli._mu, default=None, metavar="MU",
-                   help="friction for the JSON report's feasibility (default: infinite)")
-    planner_cli._add_part_options(p)
-    args = p.parse_args(argv)
-    from planner import transition_matrix
-    from planner.loading import PartError
-    from planner.report import write_csv, write_json
-
-    from .project import EXPORT_FORMATS, ProjectError, export_mesh, load_input
-
-    suffix = args.output.suffix.lower()
-    if suffix not in (*EXPORT_FORMATS, ".json", ".csv"):
-        p.error(f"cannot write {suffix or 'files without a suffix'}: use one of "
-                + ", ".join((*EXPORT_FORMATS, ".json", ".csv")))
-    try:
-        part, project = load_input(args.part, com=args.com)
-        if suffix in EXPORT_FORMATS:
-            export_mesh(part, args.output)
-        else:
-            options = planner_cli._options(args)
-            if project is not None and not options.active:
-                options = project.options
-            matrix = transition_matrix(part, options)
-            (write_json(matrix, args.mu, args.output) if suffix == ".json"
-             else write_csv(matrix, args.output))
-    except (PartError, ProjectError) as err:
-        print(f"pivotfeed: cannot export {args.part}: {err.message}", file=sys.stderr)
-        print(f"  {err.hint}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        print(f"pivotfeed: cannot write {args.output}: {err.strerror or err}", file=sys.stderr)
-        print("  Check that the folder exists and is writable.", file=sys.stderr)
-        return 2
-    print(f"wrote {args.output}")
+    if args.command == "plan":
+        return _plan(args)
+    if args.command == "report":
+        return _report(args)
+    if args.command == "export":
+        return _export(args, parser)
+    if args.command == "bench":
+        return _bench(args)
+    parser.print_help()
     return 0
 
 

@@ -31,8 +31,8 @@ class UserError(ValueError):
     """Something the user can fix: what is wrong and what to do about it.
 
     The base of the planner's and the app's errors that reach a person
-    (:class:`planner.PartError`, ``app.editing.EditError``,
-    ``app.project.ProjectError``); they are shown as message and hint, never as
+    (:class:`planner.PartError`, ``planner.editing.EditError``,
+    ``app.service.project.ProjectError``); they are shown as message and hint, never as
     a traceback.
 
     Attributes

@@ -6,24 +6,20 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-# The bundled samples, then the full set in shared/ beside the checkout (CI lays
-# a copy of shared/ next to its clone).
-PART_DIRS = (ROOT / "resources" / "parts", ROOT.parent / "shared" / "parts")
+# The bundled samples (shipped with the app), then the parts only tests need.
+PART_DIRS = (ROOT / "resources" / "parts", ROOT / "tests" / "data" / "parts")
 
 
 def planner_function(name):
-    """``planner.<name>``, or skip the test while the planner does not have it yet."""
+    """``planner.<name>`` (a missing one fails the test)."""
     import planner
 
-    fn = getattr(planner, name, None)
-    if fn is None:
-        pytest.skip(f"planner.{name} is not implemented yet")
-    return fn
+    return getattr(planner, name)
 
 
 def sample_part_path(name) -> Path:
-    """Path of a sample part file, or skip when it is not on this machine."""
+    """Path of a sample part file of the project (a missing one fails the test)."""
     for folder in PART_DIRS:
         if (folder / name).is_file():
             return folder / name
-    pytest.skip(f"sample part {name} not found in {', '.join(map(str, PART_DIRS))}")
+    raise FileNotFoundError(f"sample part {name} not found in {', '.join(map(str, PART_DIRS))}")

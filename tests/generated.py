@@ -21,7 +21,7 @@ __all__ = [
     "GENERATORS", "box_with_holes", "convex_polyhedron", "degenerate_parts",
     "generated_parts", "l_bracket", "snapped_com",
     "random_rotation", "roof_prism", "rotated", "star_polygon", "star_prism", "stepped_shaft",
-    "to_arrays", "u_shape",
+    "to_arrays", "u_shape", "plate_with_holes",
 ]
 
 
@@ -219,3 +219,33 @@ def generated_parts(seeds_per_kind: dict[str, int], *, base_seed: int = 20240):
             out.append((f"{kind}-s{seed}", *part))
             out.append((f"{kind}-s{seed}-rot", *rotated(part, rng)))
     return out
+
+
+def plate_with_holes(n_triangles: int):
+    """A 16-sided plate with 16 round holes, meshed to about ``n_triangles``.
+
+    Up to ~8k triangles the holes get more sides; beyond, every triangle is
+    subdivided (``Manifold.refine``), the way a fine CAD export meshes flat
+    faces. The 18 stable poses (306 cells) are the same at every size, so the
+    cost per cell can be read against n. Built with manifold3d.
+    """
+    import manifold3d as m3d
+
+    n_holes = 16
+    plate = m3d.Manifold.cylinder(10.0, 60.0, 60.0, 16).translate((0, 0, -5.0))
+    holes = []
+    rng = np.random.default_rng(7)
+    # Small sizes: the holes' sides set the count; big ones: subdivide k x k.
+    split = max(1, int(np.sqrt(n_triangles / 4000)))
+    segments = max(6, int((n_triangles / split**2 - 100) / (4 * n_holes)))
+    for k in range(n_holes):
+        angle = 2 * np.pi * k / n_holes + 0.1
+        radius = 22.0 + 12.0 * (k % 3)
+        holes.append(m3d.Manifold.cylinder(30.0, 3.0 + rng.random() * 2, 3.0 + rng.random() * 2,
+                                           segments).translate(
+            (radius * np.cos(angle), radius * np.sin(angle), -15.0)))
+    solid = plate - m3d.Manifold.batch_boolean(holes, m3d.OpType.Add)
+    if split > 1:
+        solid = solid.refine(split)
+    mesh = solid.to_mesh64()
+    return np.asarray(mesh.vert_properties[:, :3], float), np.asarray(mesh.tri_verts, np.int64)

@@ -10,7 +10,7 @@ import pytest
 from PySide6.QtCore import QSettings
 from PySide6.QtWidgets import QApplication
 
-from planner.cli import sample_part
+from app.resources import sample_part
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -25,7 +25,7 @@ def _temporary_qsettings(tmp_path_factory):
 
 @pytest.fixture
 def settings(tmp_path):
-    from app.settings import Settings
+    from app.gui.settings import Settings
     return Settings(QSettings(str(tmp_path / "settings.ini"), QSettings.IniFormat))
 
 
@@ -36,7 +36,7 @@ def _visible_top_levels():
 @pytest.fixture
 def make_window(qtbot, settings, tmp_path):
     """Factory of main windows; all are closed after the test, and nothing may leak."""
-    from app.main_window import MainWindow
+    from app.gui.main_window import MainWindow
 
     before = _visible_top_levels()
     windows = []

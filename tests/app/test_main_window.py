@@ -9,12 +9,12 @@ from PySide6.QtCore import Qt
 from PySide6.QtGui import QColor
 
 import planner
-from planner.cli import sample_part
+from app.resources import sample_part
 
-from app.editing import apply_edit
-from app.models.transition_model import InfeasibleRole, StateRole
-from app.scene import NO_GRASP_COLOR
-from app.widgets.viewport import OVERLAY_NAMES
+from planner.editing import apply_edit
+from app.gui.models.transition_model import InfeasibleRole, StateRole
+from app.render.scene import NO_GRASP_COLOR
+from app.gui.widgets.viewport import OVERLAY_NAMES
 
 from .conftest import open_and_wait
 
@@ -232,7 +232,7 @@ def test_autosave_written_after_edit(qtbot, sample_window):
     apply_and_wait(qtbot, w, EDIT)
     w.pool.waitForDone(5000)
     assert w.autosaver.path.is_file()
-    from app.project import load_project
+    from app.service.project import load_project
     assert len(load_project(w.autosaver.path).edits) == 1
 
 
@@ -288,7 +288,7 @@ def test_undo_redo_shortcuts(main_window):
 
 
 def test_newer_edit_cancels_older_and_changes_are_highlighted(qtbot, make_window):
-    from app.models.transition_model import ChangedRole
+    from app.gui.models.transition_model import ChangedRole
     w = open_and_wait(qtbot, make_window(debounce_ms=100))
     first = w.document.part
     other = {"op": "difference", "tool": {"kind": "box", "size": [0.4, 3.0, 0.4],

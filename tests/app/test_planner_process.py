@@ -1,4 +1,4 @@
-"""The planner's own process (app.planning_service) through the GUI's client.
+"""The planner's own process (app.service.process) through the GUI's client.
 
 Results must be exactly the planner's; a dead process must fail what it had
 and come back for the next request; a part it dropped is sent again.
@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 import planner
-from planner.bench import plate_with_holes
-from planner.cli import sample_part
+from tests.generated import plate_with_holes
+from app.resources import sample_part
 
-from app.editing import apply_edit
-from app.jobs import PlannerClient
+from planner.editing import apply_edit
+from app.gui.jobs import PlannerClient
 
 EDIT = {"op": "difference", "tool": {"kind": "cylinder", "radius": 0.12, "height": 3.0,
                                      "center": [0.0, 0.0, 0.55], "rotation": [90, 0, 0]}}

@@ -9,8 +9,8 @@ from PySide6.QtCore import QMimeData, QPoint, QPointF, Qt, QUrl
 from PySide6.QtGui import QColor, QDropEvent
 from PySide6.QtWidgets import QApplication
 
-from app.models.transition_model import MuRole, StateRole
-from app.scene import NO_GRASP_COLOR, friction_color
+from app.gui.models.transition_model import MuRole, StateRole
+from app.render.scene import NO_GRASP_COLOR, friction_color
 
 from .conftest import open_and_wait
 
@@ -77,7 +77,7 @@ def test_viewport_screenshot_has_part_and_overlay(qtbot, sample_window):
 
 def test_drop_and_recent_files(qtbot, sample_window, tmp_path):
     import shutil
-    from planner.cli import sample_part
+    from app.resources import sample_part
     w = sample_window
     copy = tmp_path / "dropped.stl"
     shutil.copy(sample_part(), copy)
@@ -92,7 +92,7 @@ def test_drop_and_recent_files(qtbot, sample_window, tmp_path):
 
 
 def test_run_gui_screenshot(qtbot, tmp_path):
-    from app.main import run_gui
+    from app.gui.main import run_gui
     out = tmp_path / "win.png"
     before = {x for x in QApplication.topLevelWidgets() if x.isVisible()}
     assert run_gui(argparse.Namespace(part=None, screenshot=out)) == 0
@@ -102,7 +102,7 @@ def test_run_gui_screenshot(qtbot, tmp_path):
 
 
 def test_pose_and_cell_pictures_stream_in(qtbot, make_window):
-    from app.models.transition_model import PictureRole
+    from app.gui.models.transition_model import PictureRole
     w = open_and_wait(qtbot, make_window(thumbnails=True))
     w.grid.pictures.setChecked(True)
     qtbot.waitUntil(lambda: not w.thumbnails_pending(), timeout=30000)

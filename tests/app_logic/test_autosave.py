@@ -8,8 +8,8 @@ import textwrap
 from pathlib import Path
 
 
-from app.autosave import Autosaver, default_directory
-from app.project import Project, load_project
+from app.service.autosave import Autosaver, default_directory
+from app.service.project import Project, load_project
 
 
 def test_default_directory(monkeypatch, tmp_path):
@@ -73,7 +73,7 @@ def test_lock_held_by_another_process(tmp_path):
     script = textwrap.dedent(f"""
         import sys, time
         sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r})
-        from app.autosave import Autosaver
+        from app.service.autosave import Autosaver
         saver = Autosaver({str(tmp_path)!r})
         print(saver.slot, flush=True)
         sys.stdin.readline()
@@ -93,7 +93,7 @@ def test_lock_held_by_another_process(tmp_path):
 
 
 def test_no_free_slot_disables_saving(box, tmp_path, monkeypatch):
-    import app.autosave as autosave
+    import app.service.autosave as autosave
     monkeypatch.setattr(autosave, "_MAX_SLOTS", 1)
     with Autosaver(tmp_path), Autosaver(tmp_path) as late:
         assert not late.active and late.path is None

@@ -7,7 +7,7 @@ from pathlib import Path
 
 
 def test_app_logic_imports_no_qt():
-    code = ("import sys, app.editing, app.project, app.autosave, app.planning_service; "
+    code = ("import sys, planner.editing, app.service.project, app.service.autosave, app.service.process; "
             "bad = [m for m in ('PySide6', 'pyvista', 'pyvistaqt', 'vtk') if m in sys.modules]; "
             "print(bad); sys.exit(1 if bad else 0)")
     root = Path(__file__).resolve().parents[2]

@@ -7,7 +7,8 @@ import numpy as np
 
 from planner import stable_poses, transition_matrix
 
-from app.editing import apply_edit, changed_cells, match_poses, stable_order
+from planner.editing import apply_edit
+from planner.identity import changed_cells, match_poses, stable_order
 
 POCKET = {"op": "difference", "tool": {"kind": "cylinder", "radius": 1, "height": 2,
                                        "center": [1, 1, 5], "segments": 32}}

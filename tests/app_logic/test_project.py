@@ -12,8 +12,8 @@ import trimesh
 
 from planner import GripperOptions, load_part
 
-from app.editing import apply_edit
-from app.project import (FORMAT, Project, ProjectError, export_mesh, load_project,
+from planner.editing import apply_edit
+from app.service.project import (FORMAT, Project, ProjectError, export_mesh, load_project,
                          save_project)
 
 from .conftest import box_part
@@ -226,7 +226,7 @@ def test_too_many_members(box, tmp_path):
 
 
 def test_zip_bomb_member_is_capped(box, tmp_path, monkeypatch):
-    import app.project as project_module
+    import app.service.project as project_module
     monkeypatch.setattr(project_module, "MAX_TOTAL_BYTES", 1024 ** 2)
     members = _good(box, tmp_path)
     path = tmp_path / "bomb.pivotfeed"
@@ -298,7 +298,7 @@ def test_project_json_is_plain(box, tmp_path):
 
 
 def test_part_chain_replays_each_edit_once(box, monkeypatch):
-    import app.project as project_module
+    import app.service.project as project_module
     calls = []
     real = project_module.apply_edit
     monkeypatch.setattr(project_module, "apply_edit",

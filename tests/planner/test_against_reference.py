@@ -158,13 +158,7 @@ def test_cells_do_not_flip_under_sub_tolerance_cog_shifts(seed):
 def _load(name):
     import planner
 
-    load_part = getattr(planner, "load_part", None)
-    if load_part is None:
-        loading = pytest.importorskip("planner.loading")
-        load_part = getattr(loading, "load_part", None)
-        if load_part is None:
-            pytest.skip("planner.load_part is not implemented yet")
-    return load_part(sample_part_path(name))
+    return planner.load_part(sample_part_path(name))
 
 
 @pytest.mark.parametrize("name", REAL_PARTS)

@@ -16,7 +16,7 @@ SAMPLE = ROOT / "resources" / "parts" / "featuretype.STL"
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, "-m", "planner.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "app.cli", *map(str, args)],
                           capture_output=True, text=True, cwd=ROOT)
 
 

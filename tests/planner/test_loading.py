@@ -27,17 +27,12 @@ OPEN_SAMPLES = ["soup.stl", "teapot.stl"]
 
 @pytest.fixture(scope="session")
 def parts_dir() -> Path:
-    for candidate in (REPO.parent / "shared" / "parts", REPO / "resources" / "parts"):
-        if candidate.is_dir() and any(candidate.iterdir()):
-            return candidate
-    pytest.skip("no sample parts (../shared/parts or resources/parts)")
+    return REPO / "tests" / "data" / "parts"
 
 
 def sample(parts_dir: Path, name: str) -> Path:
-    path = parts_dir / name
-    if not path.is_file():
-        pytest.skip(f"sample {name} not present")
-    return path
+    from tests.conftest import sample_part_path
+    return sample_part_path(name)
 
 
 @functools.lru_cache(maxsize=None)

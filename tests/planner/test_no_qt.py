@@ -2,11 +2,19 @@
 import subprocess
 import sys
 
+import pytest
 
-def test_planner_imports_no_gui():
-    code = ("import sys, planner, planner.cli, planner.report, planner.bench; "
-            "bad = [m for m in sys.modules if m.split('.')[0] in "
-            "('PySide6', 'pyvista', 'pyvistaqt', 'vtk', 'vtkmodules')]; "
+GUI = "('PySide6', 'pyvista', 'pyvistaqt', 'vtk', 'vtkmodules')"
+
+
+@pytest.mark.parametrize("modules", [
+    "planner, planner.report, planner.editing, planner.identity, planner.summary",
+    "app.cli",  # the command line loads the GUI only for `pivotfeed gui`
+    "benchmarks.planner_bench",
+])
+def test_imports_no_gui(modules):
+    code = (f"import sys, {modules}; "
+            f"bad = [m for m in sys.modules if m.split('.')[0] in {GUI}]; "
             "print(','.join(bad)); sys.exit(1 if bad else 0)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert proc.returncode == 0, f"planner imported {proc.stdout.strip()} {proc.stderr}"
+    assert proc.returncode == 0, f"{modules} imported {proc.stdout.strip()} {proc.stderr}"

@@ -31,7 +31,7 @@ def planned():
 
 @pytest.fixture(scope="module")
 def report(planned, tmp_path_factory):
-    from app.report import build_report
+    from app.render.report import build_report
     out = tmp_path_factory.mktemp("report") / "angle_block.pdf"
     calls = []
     info = build_report(planned, 0.2, out, progress=lambda d, t, s: calls.append((d, t, s)))
@@ -69,7 +69,7 @@ def test_matrix_numbers_are_the_planners(report, planned):
 
 def test_grasp_numbers_for_feasible_cells(report, planned):
     text = _squash(report["text"])
-    from app.report import _decimals
+    from app.render.report import _decimals
     d = _decimals(planned.part.scale)
     feasible = planned.feasible(0.2)
     checked = 0
@@ -85,7 +85,7 @@ def test_grasp_numbers_for_feasible_cells(report, planned):
 
 
 def test_summary_and_plans(report, planned):
-    from app.report_data import summarize
+    from planner.summary import summarize
     s = summarize(planned, 0.2)
     text = _squash(report["text"])
     assert f"{s.single} of {s.pairs} re-orientations" in text
@@ -134,7 +134,7 @@ def test_pages_render_with_content(report, tmp_path):
 
 
 def test_letter_and_no_pictures(planned, tmp_path):
-    from app.report import build_report
+    from app.render.report import build_report
     out = tmp_path / "letter.pdf"
     info = build_report(planned, None, out, paper="letter", pictures=False)
     reader = pypdf.PdfReader(str(out))
@@ -145,7 +145,7 @@ def test_letter_and_no_pictures(planned, tmp_path):
 
 
 def test_cancel_from_progress_leaves_no_file(planned, tmp_path):
-    from app.report import build_report
+    from app.render.report import build_report
 
     class Stop(Exception):
         pass
@@ -162,9 +162,9 @@ def test_cancel_from_progress_leaves_no_file(planned, tmp_path):
 
 
 def test_cli_writes_report(tmp_path, capsys):
-    from app.report import report_main
+    from app.cli import main
     out = tmp_path / "cli.pdf"
-    code = report_main([str(PART), "--mu", "0.3", "--no-pictures", "--max-opening", "5",
+    code = main(["report", str(PART), "--mu", "0.3", "--no-pictures", "--max-opening", "5",
                         "-o", str(out)])
     assert code == 0
     assert out.is_file() and out.read_bytes()[:5] == b"%PDF-"
@@ -174,11 +174,11 @@ def test_cli_writes_report(tmp_path, capsys):
 
 
 def test_cli_bad_file_exit_2(tmp_path, capsys):
-    from app.report import report_main
+    from app.cli import main
     bad = tmp_path / "bad.stl"
     bad.write_text("this is not a mesh\n")
     out = tmp_path / "bad.pdf"
-    code = report_main([str(bad), "-o", str(out)])
+    code = main(["report", str(bad), "-o", str(out)])
     err = capsys.readouterr().err
     assert code == 2
     assert "bad.stl" in err and "Traceback" not in err
@@ -187,8 +187,8 @@ def test_cli_bad_file_exit_2(tmp_path, capsys):
 
 
 def test_cli_missing_file_exit_2(tmp_path, capsys):
-    from app.report import report_main
-    code = report_main([str(tmp_path / "nope.stl"), "-o", str(tmp_path / "x.pdf")])
+    from app.cli import main
+    code = main(["report", str(tmp_path / "nope.stl"), "-o", str(tmp_path / "x.pdf")])
     assert code == 2
     assert "does not exist" in capsys.readouterr().err
 
@@ -209,7 +209,7 @@ def test_headless_subprocess_without_display(tmp_path):
 
 
 def test_friction_colour_scale():
-    from app import scene
+    from app.render import scene
     assert scene.friction_color(None) == scene.NO_GRASP_COLOR
     assert scene.friction_color(math.inf) == scene.NO_GRASP_COLOR
     low, high = scene.friction_color(0.0), scene.friction_color(5.0)
@@ -220,7 +220,7 @@ def test_friction_colour_scale():
 
 
 def test_pose_transform_puts_part_on_table(planned):
-    from app import scene
+    from app.render import scene
     part = planned.part
     for pose in planned.poses:
         T = scene.pose_transform(part, pose)
@@ -232,7 +232,7 @@ def test_pose_transform_puts_part_on_table(planned):
 
 
 def test_cell_overlay_geometry(planned):
-    from app import scene
+    from app.render import scene
     part = planned.part
     cell = next(c for c in planned.cells.values() if c.grasp is not None)
     ov = scene.cell_overlay(part, planned, cell)
@@ -249,7 +249,7 @@ def test_cell_overlay_geometry(planned):
 
 
 def test_render_functions_shapes_and_content(planned):
-    from app import render
+    from app.render import offscreen as render
     r = render.Renderer()
     try:
         part = planned.part
@@ -276,7 +276,7 @@ def test_export_and_report_take_a_project_with_its_edits(tmp_path):
     import sys
 
     import planner
-    from app.project import Project, save_project
+    from app.service.project import Project, save_project
 
     base = planner.load_part(ROOT / "resources" / "parts" / "angle_block.STL")
     edit = {"op": "difference", "tool": {"kind": "box", "size": [0.4, 0.4, 3.0],

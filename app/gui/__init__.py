@@ -1,0 +1,1 @@
+"""The Qt window: the only floor that imports PySide6."""

@@ -1,0 +1,59 @@
+"""Paints a transition cell: colour, number, "needs more friction" hatch, change highlight."""
+from __future__ import annotations
+
+from PySide6.QtCore import QSize, Qt
+from PySide6.QtGui import QBrush, QColor, QFont, QPen
+from PySide6.QtWidgets import QStyle, QStyledItemDelegate
+
+from app.gui.models.transition_model import PaintRole
+
+__all__ = ["CellDelegate"]
+
+_RED = QColor(200, 0, 0)
+_CHANGED = QColor(255, 140, 0)
+
+
+class CellDelegate(QStyledItemDelegate):
+    def paint(self, painter, option, index):
+        cell = index.data(PaintRole)
+        painter.save()
+        rect = option.rect.adjusted(1, 1, -1, -1)
+        painter.fillRect(rect, cell.background)
+        picture = cell.picture
+        if picture is not None:
+            # Fig. 6 look: the grasp picture on a colour frame, the number in a corner.
+            inner = rect.adjusted(4, 4, -4, -4)
+            painter.drawPixmap(inner, picture.pixmap(inner.size()))
+        if cell.infeasible:
+            painter.fillRect(rect, QBrush(QColor(200, 0, 0, 90 if picture is not None else 150),
+                                          Qt.BDiagPattern))
+            painter.setPen(QPen(_RED, 2))
+            painter.drawRect(rect.adjusted(1, 1, -1, -1))
+        if cell.changed:
+            painter.setPen(QPen(_CHANGED, 3))
+            painter.drawRect(rect.adjusted(1, 1, -1, -1))
+        if option.state & QStyle.State_Selected:
+            painter.setPen(QPen(QColor("#1c7ed6"), 3))
+            painter.drawRect(rect.adjusted(1, 1, -1, -1))
+        text = cell.text
+        if text:
+            font = QFont(option.font)
+            font.setBold(cell.bold)
+            painter.setFont(font)
+            if cell.infeasible and picture is None:
+                # red on white plate, readable on any scale colour
+                fm = painter.fontMetrics()
+                tw, th = fm.horizontalAdvance(text) + 6, fm.height()
+                plate = rect.adjusted((rect.width() - tw) // 2, (rect.height() - th) // 2,
+                                      -(rect.width() - tw) // 2, -(rect.height() - th) // 2)
+                painter.fillRect(plate, QColor(255, 255, 255, 230))
+            painter.setPen(QPen(cell.foreground))
+            if picture is not None:
+                fm = painter.fontMetrics()
+                corner = rect.adjusted(4, 4, 0, 0)
+                corner.setSize(fm.size(0, text) + QSize(6, 2))
+                painter.fillRect(corner, cell.background)
+                painter.drawText(corner, Qt.AlignCenter, text)
+            else:
+                painter.drawText(rect, Qt.AlignCenter, text)
+        painter.restore()

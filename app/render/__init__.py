@@ -1,0 +1,1 @@
+"""Scene geometry (one palette for screen and paper), off-screen pictures, PDF reports: no Qt."""

@@ -1,0 +1,289 @@
+"""Off-screen pictures of a part, its poses and its cells (for the PDF report).
+
+Uses one ``pyvista.Plotter(off_screen=True)`` per :class:`Renderer` and reuses
+it for every picture: creating a plotter (an OpenGL context) costs about a
+second; a picture with a reused one (featuretype.STL, 3.5k triangles, Mesa
+llvmpipe on 2 CPU cores) ~20 ms at 96x80 px, ~60 ms at 300x240 and ~70 ms
+at 400x300. Actors are plain VTK actors (pyvista's ``add_mesh`` costs ~10 ms
+of Python each) and the part's mappers are kept between pictures.
+
+Display: under X (``DISPLAY`` set, e.g. ``xvfb-run -a``) VTK's default X window
+is used; with no ``DISPLAY`` at all VTK is told to render through EGL
+(``VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow``, needs ``libegl1``). That
+variable is read when VTK creates its first render window, so it is set at
+import time of this module (and of :mod:`app.render.report`) and only if the caller
+has not set it.
+
+Threads: a VTK/OpenGL context belongs to the thread that uses it. Create a
+:class:`Renderer` on the thread that renders and call it from that thread
+only; the module-level functions share one default renderer, so call them all
+from one thread. A worker thread with its own Renderer next to a main-thread
+plotter works (checked under Xvfb and EGL), sharing one Renderer does not.
+"""
+from __future__ import annotations
+
+import os
+
+if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+    # Headless: no X server to open a window on; EGL renders on the GPU or Mesa.
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+
+import numpy as np
+import pyvista as pv
+from vtkmodules.vtkCommonMath import vtkMatrix4x4
+from vtkmodules.vtkRenderingCore import vtkActor, vtkPolyDataMapper
+
+from . import scene
+
+__all__ = ["Renderer", "render_pose", "render_cell", "render_views", "default_renderer",
+           "PART_COLOR", "P1_COLOR", "P2_COLOR", "CONTACT_COLOR"]
+
+PART_COLOR = (0.72, 0.76, 0.82)  # light steel: neutral under the viridis overlays
+TABLE_COLOR = (0.90, 0.90, 0.90)
+P1_COLOR = (0.85, 0.15, 0.10)  # finger coming from +axis: red
+P2_COLOR = (0.10, 0.35, 0.85)  # finger coming from -axis: blue
+CONTACT_COLOR = (1.0, 0.60, 0.0)  # recommended contacts: orange disks
+AXIS_COLOR = (0.1, 0.1, 0.1)
+PLANE_COLOR = (0.98, 0.85, 0.30)
+EDGE_COLOR = (0.25, 0.27, 0.30)
+
+# View directions (from the focal point towards the camera), world frame.
+_ISO = np.array([1.0, -1.3, 0.9])
+_TOP = np.array([0.0, 0.0, 1.0])
+_FRONT = np.array([0.0, -1.0, 0.0])
+
+
+class Renderer:
+    """One reusable off-screen plotter; call from one thread only.
+
+    Parameters
+    ----------
+    size : (int, int)
+        Initial window size (width, height) in pixels; each call may change it.
+    """
+
+    def __init__(self, size=(400, 300)):
+        self._plotter = pv.Plotter(off_screen=True, window_size=list(size))
+        self._plotter.set_background("white")
+        self._plotter.render()  # the first frame initialises the context; not a picture
+        # No anti-aliasing: MSAA costs 4x the render time on software GL
+        # (llvmpipe), and VTK's EGL builds replace FXAA by SSAA (as costly). At
+        # print sizes the jaggies are below what the eye resolves.
+        self._plotter.render_window.SetMultiSamples(0)
+        self._cache: dict = {}
+        self._resized = False
+
+    def close(self) -> None:
+        """Release the OpenGL context."""
+        self._plotter.close()
+
+    # -- helpers ------------------------------------------------------------
+    def _add(self, pl, mesh, color, *, opacity=1.0, line_width=None, lighting=True,
+             specular=0.0, matrix=None, mapper=None):
+        """Add ``mesh`` as a plain VTK actor.
+
+        pyvista's ``add_mesh`` costs ~10 ms of Python per call (themes, argument
+        checks) and renders after each by default; a bare actor costs ~0.1 ms,
+        which is what makes thousands of small pictures affordable.
+        """
+        if mapper is None:
+            mapper = vtkPolyDataMapper()
+            mapper.SetInputData(mesh)
+            mapper.ScalarVisibilityOff()
+        actor = vtkActor()
+        actor.SetMapper(mapper)
+        prop = actor.GetProperty()
+        prop.SetColor(*color)
+        prop.SetOpacity(opacity)
+        prop.SetSpecular(specular)
+        if line_width is not None:
+            prop.SetLineWidth(line_width)
+        if not lighting:
+            prop.LightingOff()
+        if matrix is not None:
+            m = vtkMatrix4x4()
+            for i in range(4):
+                for j in range(4):
+                    m.SetElement(i, j, float(matrix[i, j]))
+            actor.SetUserMatrix(m)
+        pl.renderer.AddActor(actor)
+        return actor
+
+    def _begin(self, size):
+        pl = self._plotter
+        pl.renderer.RemoveAllViewProps()
+        if tuple(pl.window_size) != tuple(size):
+            pl.window_size = list(size)
+            # The first frame after a resize is drawn with the old viewport
+            # aspect; draw one throw-away frame so the real shot is framed right.
+            self._resized = True
+        return pl
+
+    def _part_mappers(self, part):
+        """Mappers of the part and its feature edges, cached for the last part:
+        the GPU buffers are then uploaded once for all pictures of a report.
+        Feature edges (between merged faces) make a machined part read as a
+        drawing rather than a blob."""
+        key = part.key
+        if key not in self._cache:
+            mesh = scene.part_polydata(part)
+            edges = mesh.extract_feature_edges(
+                feature_angle=20, boundary_edges=False, non_manifold_edges=False,
+                manifold_edges=False)
+            mappers = []
+            for data in (mesh, edges):
+                mapper = vtkPolyDataMapper()
+                mapper.SetInputData(data)
+                mapper.ScalarVisibilityOff()
+                mappers.append(mapper)
+            self._cache = {key: tuple(mappers)}
+        return self._cache[key]
+
+    def _add_part(self, pl, part, T, *, opacity=1.0, line_width=1.0, table=True):
+        part_mapper, edge_mapper = self._part_mappers(part)
+        self._add(pl, None, PART_COLOR, opacity=opacity, specular=0.15, matrix=T,
+                  mapper=part_mapper)
+        if line_width > 0:
+            self._add(pl, None, EDGE_COLOR, line_width=line_width, matrix=T,
+                      mapper=edge_mapper)
+        if table:
+            # Flat (unlit) so it reads as a neutral floor, not a tinted slab.
+            self._add(pl, scene.table_polydata(part), TABLE_COLOR, lighting=False)
+        self._add(pl, scene.cog_marker(part, T), (0.1, 0.1, 0.1))
+
+    def _shoot(self, pl, points, direction, view_up=(0, 0, 1), margin=1.1):
+        """Parallel projection along ``direction`` framing ``points`` tightly."""
+        direction = np.asarray(direction, float)
+        direction = direction / np.linalg.norm(direction)
+        up = np.asarray(view_up, float)
+        up = up - (up @ direction) * direction
+        up = up / np.linalg.norm(up)
+        right = np.cross(up, direction)
+        points = np.asarray(points, float)
+        x, y, z = points @ right, points @ up, points @ direction
+        cx, cy = (x.min() + x.max()) / 2, (y.min() + y.max()) / 2
+        center = cx * right + cy * up + ((z.min() + z.max()) / 2) * direction
+        w, h = pl.window_size
+        half_h = max((y.max() - y.min()) / 2, (x.max() - x.min()) / 2 * h / w, 1e-9)
+        depth = float(np.ptp(points, axis=0).max()) + 1e-9
+        cam = pl.camera
+        cam.parallel_projection = True  # a drawing: no perspective, sizes comparable
+        cam.focal_point = tuple(center)
+        cam.position = tuple(center + direction * depth * 4.0)
+        cam.up = tuple(up)
+        cam.parallel_scale = half_h * margin
+        # Keep pyvista from resetting our camera on the first render.
+        pl.camera_set = True
+        pl.renderer.ResetCameraClippingRange()
+        if self._resized:
+            pl.render()  # see _begin
+            self._resized = False
+        # screenshot() only grabs the frame buffer; actors were added with
+        # render=False, so draw exactly one frame here.
+        pl.render()
+        return np.asarray(pl.screenshot(return_img=True))[..., :3].copy()
+
+    @staticmethod
+    def _points(part, T, *extra):
+        """Hull-ish points to frame: the part's vertices in the world, plus extras."""
+        v = np.asarray(part.vertices, float) @ T[:3, :3].T + T[:3, 3]
+        pts = [v] + [np.asarray(e, float).reshape(-1, 3) for e in extra]
+        return np.vstack(pts)
+
+    # -- pictures -----------------------------------------------------------
+    def render_pose(self, part, pose, size=(400, 300)) -> np.ndarray:
+        """The part resting on the table in ``pose``, iso view.
+
+        Returns
+        -------
+        image : (h, w, 3) uint8
+        """
+        pl = self._begin(size)
+        T = scene.pose_transform(part, pose)
+        self._add_part(pl, part, T, line_width=_line_width(size, 1.0))
+        return self._shoot(pl, self._points(part, T), _ISO)
+
+    def render_cell(self, part, poses, cell, size=(300, 240)) -> np.ndarray:
+        """Cell (i, j) like the paper's Fig. 6: the part in pose ``cell.source``.
+
+        Drawn: the part (translucent so both fingers' envelopes show), the
+        accessible envelopes as thick lines (p1 red, p2 blue), the recommended
+        contacts as orange disks and the grasp axis. A cell without a grasp
+        shows the part alone, faded.
+
+        Parameters
+        ----------
+        poses : planner.TransitionMatrix or sequence of planner.Pose
+        """
+        pl = self._begin(size)
+        by_id = scene._poses_by_id(poses)
+        T = scene.pose_transform(part, by_id[cell.source])
+        overlay = scene.cell_overlay(part, poses, cell)
+        width = _line_width(size, 1.0)
+        self._add_part(pl, part, T, opacity=0.35 if overlay else 0.2,
+                       line_width=width * 0.8, table=False)
+        framing = ()
+        if overlay:
+            thick = _line_width(size, 7.0)
+            self._add(pl, overlay["plane"], PLANE_COLOR, opacity=0.18, matrix=T)
+            for name, color in (("envelope_p1", P1_COLOR), ("envelope_p2", P2_COLOR)):
+                if overlay[name].n_points:
+                    self._add(pl, overlay[name], color, line_width=thick, matrix=T)
+            # Unlit: the disks keep their orange under the translucent part.
+            self._add(pl, overlay["contacts"], CONTACT_COLOR, matrix=T, lighting=False)
+            self._add(pl, overlay["axis"], AXIS_COLOR, line_width=max(1.0, width), matrix=T)
+            # Look across the grasp axis from above and a little along it, so
+            # the axis reads as a line and both envelopes are seen.
+            a = T[:3, :3] @ np.asarray(cell.axis, float)
+            side = np.cross((0.0, 0.0, 1.0), a)
+            direction = side + 0.35 * a + np.array([0.0, 0.0, 0.8])
+            framing = (overlay["axis"].transform(T, inplace=False).points,)
+        else:
+            direction = _ISO
+        return self._shoot(pl, self._points(part, T, *framing), direction)
+
+    def render_views(self, part, size=(400, 300)) -> list[np.ndarray]:
+        """Iso, top and front views of the part in its file frame (z up).
+
+        Returns
+        -------
+        images : list of three (h, w, 3) uint8 arrays: [iso, top, front]
+        """
+        T = np.eye(4)
+        out = []
+        for direction, up in ((_ISO, (0, 0, 1)), (_TOP, (0, 1, 0)), (_FRONT, (0, 0, 1))):
+            pl = self._begin(size)
+            self._add_part(pl, part, T, line_width=_line_width(size, 1.0), table=False)
+            out.append(self._shoot(pl, self._points(part, T), direction, view_up=up))
+        return out
+
+
+def _line_width(size, base: float) -> float:
+    """Line width in pixels scaled with the picture: ``base`` at 300 px."""
+    return max(1.0, base * min(size) / 300.0)
+
+
+_DEFAULT: Renderer | None = None
+
+
+def default_renderer() -> Renderer:
+    """The shared renderer of the module-level functions (created on first use)."""
+    global _DEFAULT
+    if _DEFAULT is None:
+        _DEFAULT = Renderer()
+    return _DEFAULT
+
+
+def render_pose(part, pose, size=(400, 300)) -> np.ndarray:
+    """:meth:`Renderer.render_pose` on the shared renderer (one thread only)."""
+    return default_renderer().render_pose(part, pose, size)
+
+
+def render_cell(part, poses, cell, size=(300, 240)) -> np.ndarray:
+    """:meth:`Renderer.render_cell` on the shared renderer (one thread only)."""
+    return default_renderer().render_cell(part, poses, cell, size)
+
+
+def render_views(part, size=(400, 300)) -> list[np.ndarray]:
+    """:meth:`Renderer.render_views` on the shared renderer (one thread only)."""
+    return default_renderer().render_views(part, size)

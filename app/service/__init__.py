@@ -1,0 +1,1 @@
+"""The planner's process, its protocol, projects and autosave: no Qt, no renderer."""

@@ -1,0 +1,127 @@
+"""Pose identity across edits: which pose after an edit is which pose before it.
+
+A pose is its resting normal; an edit that keeps a face keeps the pose, so the
+numbers a designer has seen survive the edit. Nothing here imports Qt.
+"""
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["match_poses", "stable_order", "changed_cells"]
+
+def _angles(a, b) -> np.ndarray:
+    """(len(a), len(b)) angles between unit vectors; atan2 stays accurate near 0."""
+    a = np.asarray(a, float).reshape(-1, 3)
+    b = np.asarray(b, float).reshape(-1, 3)
+    cross = np.linalg.norm(np.cross(a[:, None, :], b[None, :, :]), axis=2)
+    return np.arctan2(cross, a @ b.T)
+
+
+def _match(old_ids, old_normals, new_ids, new_normals, angle) -> dict[int, int]:
+    """Greedy one-to-one matching, closest pairs first."""
+    if not len(old_ids) or not len(new_ids):
+        return {}
+    angles = _angles(new_normals, old_normals)
+    rows, cols = np.nonzero(angles <= angle)
+    order = np.argsort(angles[rows, cols], kind="stable")
+    mapping, used = {}, set()
+    for r, c in zip(rows[order], cols[order]):
+        if new_ids[r] not in mapping and old_ids[c] not in used:
+            mapping[new_ids[r]] = old_ids[c]
+            used.add(old_ids[c])
+    return mapping
+
+
+def match_poses(old_poses: Sequence, new_poses: Sequence, *, angle: float = 1e-6) -> dict[int, int]:
+    """Map the poses after an edit to the poses before it that rest on the same normal.
+
+    Parameters
+    ----------
+    old_poses, new_poses : sequence of Pose
+        Anything with ``id`` and a (3,) unit ``normal``.
+    angle : float
+        Radians within which two normals are the same.
+
+    Returns
+    -------
+    dict
+        ``{new_id: old_id}`` for the new poses whose normal survived (one to one).
+    """
+    return _match([p.id for p in old_poses], [p.normal for p in old_poses],
+                  [p.id for p in new_poses], [p.normal for p in new_poses], angle)
+
+
+def stable_order(old_ids_by_normal, new_poses: Sequence, *, angle: float = 1e-6) -> list[int]:
+    """Display numbers for the poses after an edit.
+
+    Parameters
+    ----------
+    old_ids_by_normal : mapping or sequence
+        The numbers shown before the edit: ``{number: normal}``, ``[(number,
+        normal), ...]``, or a sequence of poses (numbered by ``id``).
+    new_poses : sequence of Pose
+    angle : float
+        Radians.
+
+    Returns
+    -------
+    list of int
+        One number per new pose, in ``new_poses`` order: a surviving pose keeps
+        its old number, a new pose gets the next number above all old ones (a
+        vanished pose's number is not reused, so a number always means one face).
+    """
+    if isinstance(old_ids_by_normal, Mapping):
+        items = list(old_ids_by_normal.items())
+    else:
+        items = [(p.id, p.normal) if hasattr(p, "normal") else tuple(p) for p in old_ids_by_normal]
+    numbers = [int(n) for n, _ in items]
+    mapping = _match(numbers, [np.asarray(v, float) for _, v in items],
+                     list(range(len(new_poses))), [p.normal for p in new_poses], angle)
+    next_free = max(numbers, default=0) + 1
+    out = []
+    for i in range(len(new_poses)):
+        if i in mapping:
+            out.append(mapping[i])
+        else:
+            out.append(next_free)
+            next_free += 1
+    return out
+
+
+def changed_cells(old_matrix, new_matrix, mapping: Mapping[int, int], *,
+                  tol: float = 1e-9) -> set[tuple[int, int]]:
+    """Cells whose minimum friction changed in an edit, or that are new.
+
+    Parameters
+    ----------
+    old_matrix, new_matrix : TransitionMatrix or (m, m) float
+        ``min_mu`` indexed by pose id - 1 (inf: no grasp, nan: diagonal).
+    mapping : dict
+        ``{new_id: old_id}`` from :func:`match_poses`.
+    tol : float
+        Relative (and, below 1, absolute) tolerance on friction.
+
+    Returns
+    -------
+    set of (int, int)
+        ``(source, target)`` in new pose ids; the diagonal is never included.
+    """
+    old = np.asarray(getattr(old_matrix, "min_mu", old_matrix), float)
+    new = np.asarray(getattr(new_matrix, "min_mu", new_matrix), float)
+    n_old, n_new = len(old), len(new)
+    # Old index of each new pose, -1 where the pose is new.
+    back = np.array([mapping.get(i, 0) - 1 for i in range(1, n_new + 1)], int).reshape(-1)
+    back[(back < 0) | (back >= n_old)] = -1
+    known = (back[:, None] >= 0) & (back[None, :] >= 0)
+    before = np.full((n_new, n_new), np.nan)
+    rows, cols = np.nonzero(known)
+    before[rows, cols] = old[back[rows], back[cols]]
+    with np.errstate(invalid="ignore"):  # inf - inf
+        scale = np.maximum(1.0, np.maximum(np.abs(before), np.abs(new)))
+        same = (before == new) | (np.isfinite(before) & np.isfinite(new)
+                                  & (np.abs(before - new) <= tol * scale))
+    changed = ~known | ~same
+    np.fill_diagonal(changed, False)
+    return {(int(i) + 1, int(j) + 1) for i, j in zip(*np.nonzero(changed))}
