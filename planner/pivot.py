@@ -127,7 +127,8 @@ def pivot_cells(part: Part, pairs, options: GripperOptions = GripperOptions()) -
                 grasp = Grasp(axis=axis, lam=grasp[0], p1=readonly(grasp[1] + part.com),
                               p2=readonly(grasp[2] + part.com), mu=grasp[3])
             cells[k] = Cell(pairs[k][0].id, pairs[k][1].id, parallel=False,
-                            intervals=tuple(intervals), grasp=grasp, axis=axis)
+                            intervals=tuple(intervals), grasp=grasp, axis=axis,
+                            value=None if grasp is None else grasp.mu)
     return cells
 
 

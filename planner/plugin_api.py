@@ -90,6 +90,14 @@ class GraspCriterion(Protocol):
     is the number shown in the cell; ``higher_is_better`` says which way the
     colour scale runs. ``uses_mu`` is True when the choice depends on ``mu``
     (then ``mu`` is part of a cell's cache key).
+
+    The id names the choice: the planner caches re-picked cells under it, and
+    it treats the id ``"least-friction"`` as the paper's choice, which it
+    computes itself without calling ``choose``. Optional attribute ``unit``:
+    ``"length"`` when ``value`` is a length in the part's units, ``""`` (the
+    default) for a pure number; legends and reports say it. A grasp near an
+    end of an interval should keep :data:`planner.criteria.EDGE_INSET` of its
+    width away from it (at the end the contact lies on a face edge).
     """
 
     id: str

@@ -12,6 +12,7 @@ import scipy.sparse
 import scipy.sparse.csgraph
 
 from .caching import CACHE
+from .criteria import DEFAULT_INFO, CriterionInfo, info_of, is_default, pick
 from .part import Part
 from .pivot import grasp_axes, pivot_cells, prepare
 from .poses import marginal_poses, stable_poses
@@ -51,7 +52,10 @@ class TransitionMatrix:
     """All cells of a part, at every friction: feasibility is decided later.
 
     ``min_mu[i-1, j-1]`` is the least friction of cell (i, j): ``inf`` where no
-    exact pivot grasp exists, ``nan`` on the diagonal.
+    exact pivot grasp exists, ``nan`` on the diagonal. ``criterion_info`` says
+    which grasp criterion chose the cells' grasps (and at which friction);
+    ``values[i-1, j-1]`` is that criterion's value of cell (i, j)'s grasp,
+    ``nan`` where it recommends none (and on the diagonal).
     """
 
     part: Part
@@ -61,6 +65,13 @@ class TransitionMatrix:
     cells: types.MappingProxyType  # (source id, target id) -> Cell, read-only
     min_mu: np.ndarray
     seconds: float = 0.0
+    criterion_info: CriterionInfo = DEFAULT_INFO
+    values: np.ndarray | None = None
+
+    @property
+    def criterion(self) -> str:
+        """Id of the grasp criterion that chose the grasps (``"least-friction"`` by default)."""
+        return self.criterion_info.id
 
     @property
     def n_poses(self) -> int:
@@ -155,6 +166,7 @@ class TransitionMatrix:
 
 
 def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
+                      criterion=None, mu: float | None = None,
                       cancel: CancelToken | None = None, on_row: RowCallback | None = None,
                       on_cells=None, workers: int = 2) -> TransitionMatrix:
     """Every cell of ``part``'s m x m matrix.
@@ -168,8 +180,24 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
     on the calling thread. ``cancel.is_set()`` is checked between chunks and
     raises :class:`Cancelled`. Cells already known (same part content, COG,
     poses and options) come from the cache.
+
+    ``criterion`` (a :class:`planner.plugin_api.GraspCriterion`; None: least
+    friction, the paper's choice) picks each cell's grasp, at friction ``mu``
+    (None: infinite) when it uses friction; cells reach ``on_cells`` with that
+    grasp and its value. The default costs nothing extra: the solver picks
+    least friction while it builds the cells. Any other criterion re-picks
+    from the cells' intervals; both the plain cell and the re-picked one are
+    cached (the criterion's id, and ``mu`` when it uses it, in the key), so
+    switching criteria does not recompute geometry.
     """
     start_time = time.perf_counter()
+    fast = is_default(criterion)
+    info = info_of(criterion, mu)
+    choice = None if fast else (info.id, info.mu)  # in the picked cells' keys
+
+    def picked(cell):
+        return cell if fast else pick(part, cell, criterion, info.mu)
+
     prepare(part, workers)
     poses = stable_poses(part)
     m = len(poses)
@@ -183,7 +211,12 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
         for j, dst in enumerate(poses):
             if i == j:
                 continue
-            cell = CACHE.get(_cell_key(part, src, dst, options))
+            cell = CACHE.get(_cell_key(part, src, dst, options, choice))
+            if cell is None and not fast:
+                plain = CACHE.get(_cell_key(part, src, dst, options))
+                if plain is not None:
+                    cell = picked(plain)
+                    CACHE.put(_cell_key(part, src, dst, options, choice), cell)
             if cell is None and parallel[i, j]:
                 cell = Cell(src.id, dst.id, parallel=True)
             if cell is None:
@@ -196,7 +229,8 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
     def run(pairs):
         if cancel is not None and cancel.is_set():
             raise Cancelled()
-        return pivot_cells(part, [(poses[i], poses[j]) for i, j in pairs], options)
+        plain = pivot_cells(part, [(poses[i], poses[j]) for i, j in pairs], options)
+        return [(c, picked(c)) for c in plain]
 
     emitted = 0
 
@@ -210,16 +244,23 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
             emitted += 1
 
     def store(result):
-        for c in result:
+        for plain, c in result:
             cells[(c.source, c.target)] = c
-            CACHE.put(_cell_key(part, poses[c.source - 1], poses[c.target - 1], options), c)
+            src, dst = poses[c.source - 1], poses[c.target - 1]
+            CACHE.put(_cell_key(part, src, dst, options), plain)
+            if not fast:
+                CACHE.put(_cell_key(part, src, dst, options, choice), c)
         if on_cells is not None and result:
-            on_cells(list(result))
+            on_cells([c for _, c in result])
         emit_rows()
         if cancel is not None and cancel.is_set():
             raise Cancelled()
 
-    store(free)
+    if on_cells is not None and free:
+        on_cells(list(free))
+    emit_rows()
+    if cancel is not None and cancel.is_set():
+        raise Cancelled()
     if chunks and part.n_triangles * len(todo) < _INLINE_WORK * max(m - 1, 1):
         # Small jobs: a thread pool would cost more than it saves.
         for pairs in chunks:
@@ -237,16 +278,20 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
                 for fut in futures:
                     fut.cancel()
                 raise
-    return assemble_matrix(part, poses, options, cells, time.perf_counter() - start_time)
+    return assemble_matrix(part, poses, options, cells, time.perf_counter() - start_time,
+                           criterion=info)
 
 
 def assemble_matrix(part: Part, poses, options: GripperOptions, cells: dict,
-                    seconds: float = 0.0, marginal=None) -> TransitionMatrix:
+                    seconds: float = 0.0, marginal=None, *, criterion=None,
+                    mu: float | None = None) -> TransitionMatrix:
     """The matrix of ``cells`` (keyed by ``(source id, target id)``), all m(m-1) of them.
 
     For results computed elsewhere (another process): the same object
     :func:`transition_matrix` returns. ``marginal`` defaults to
-    :func:`marginal_poses` of the part.
+    :func:`marginal_poses` of the part. ``criterion`` is the criterion object
+    (or its :class:`planner.criteria.CriterionInfo`) that chose the cells'
+    grasps, ``mu`` the friction it chose at; None: least friction.
     """
     poses = tuple(poses)
     m = len(poses)
@@ -254,12 +299,16 @@ def assemble_matrix(part: Part, poses, options: GripperOptions, cells: dict,
         raise ValueError(f"{len(cells)} cells for {m} poses; expected {m * (m - 1)}")
     min_mu = np.full((m, m), np.inf)
     np.fill_diagonal(min_mu, np.nan)
+    values = np.full((m, m), np.nan)
     for (i, j), c in cells.items():
         if c.min_mu is not None:
             min_mu[i - 1, j - 1] = c.min_mu
+        if c.value is not None:
+            values[i - 1, j - 1] = c.value
     marginal = marginal_poses(part) if marginal is None else tuple(marginal)
     return TransitionMatrix(part, poses, marginal, options,
-                            types.MappingProxyType(dict(cells)), readonly(min_mu), seconds)
+                            types.MappingProxyType(dict(cells)), readonly(min_mu), seconds,
+                            info_of(criterion, mu), readonly(values))
 
 
 def _chunks(todo, m, workers):
@@ -282,6 +331,7 @@ def _chunks(todo, m, workers):
     return [c for c in [first, head_row, *tail] if c]
 
 
-def _cell_key(part: Part, src: Pose, dst: Pose, options: GripperOptions):
+def _cell_key(part: Part, src: Pose, dst: Pose, options: GripperOptions, choice=None):
+    """``choice``: None for the plain (least-friction) cell, else ``(criterion id, mu or None)``."""
     return ("cell", part.key, src.id, dst.id, src.normal.tobytes(), dst.normal.tobytes(),
-            src.distance, options)
+            src.distance, options, choice)

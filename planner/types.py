@@ -182,6 +182,9 @@ class Cell:
     intervals: tuple[Interval, ...] = ()
     grasp: Grasp | None = None
     axis: np.ndarray | None = None
+    value: float | None = None
+    """The grid's number for ``grasp`` under the matrix's grasp criterion (for the
+    default, least friction, the friction it needs); None where no grasp is recommended."""
 
     @property
     def accessible(self) -> bool:
@@ -202,6 +205,7 @@ class Cell:
                 "accessible": self.accessible, "min_mu": self.min_mu,
                 "feasible": self.feasible(mu),
                 "grasp": self.grasp.as_dict() if self.grasp else None,
+                "value": self.value,
                 "intervals": [iv.as_dict() for iv in self.intervals]}
 
 

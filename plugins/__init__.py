@@ -1,0 +1,1 @@
+"""Built-in PivotFeed plugins, registered through entry points like any other."""

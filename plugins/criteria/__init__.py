@@ -1,0 +1,1 @@
+"""Built-in grasp criteria (``pivotfeed.grasp_criteria``), one module each."""
