@@ -219,6 +219,9 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
                     CACHE.put(_cell_key(part, src, dst, options, choice), cell)
             if cell is None and parallel[i, j]:
                 cell = Cell(src.id, dst.id, parallel=True)
+                CACHE.put(_cell_key(part, src, dst, options), cell)
+                if not fast:
+                    CACHE.put(_cell_key(part, src, dst, options, choice), cell)
             if cell is None:
                 todo.append((i, j))
             else:
