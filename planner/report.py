@@ -23,7 +23,13 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
     connected components at ``mu``), ``plans`` (shortest plans of the pairs
     that need more than one grasp), ``feeding`` (per target pose, the share of
     dropped parts that can be brought to it and the mean number of grasps),
-    ``generator``.
+    ``generator``, ``criterion`` (the grasp criterion that chose each cell's
+    ``grasp``: ``id``, ``name``, ``value_label``, ``unit`` (``"length"`` for a
+    value in the part's units, ``""`` for a pure number), ``higher_is_better``
+    and the ``mu`` it chose at, null when it does not use friction), and per
+    cell ``value``: that criterion's number for the cell's grasp. Under a
+    criterion other than least friction a cell's ``grasp`` is null where no
+    interval is feasible at the criterion's ``mu``, though it is accessible.
     """
     part = matrix.part
     plans = matrix.plans(mu)
@@ -43,6 +49,7 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
         "plans": [p.as_dict() for key, p in sorted(plans.items()) if len(p.steps) > 1],
         "feeding": matrix.feeding(mu),
         "generator": "pivotfeed",
+        "criterion": matrix.criterion_info.as_dict(),
     }
     report["part"]["com_given"] = part.com_given
     report["part"]["notes"] = list(part.notes)
