@@ -4,6 +4,11 @@ Rows are source poses, columns target poses, both in the order of their
 display numbers (which survive edits where the pose's normal does). Cells
 stream in row by row while the planner works; changing the friction only
 re-evaluates feasibility (``dataChanged``), it never replans.
+
+The grasp criterion (``set_criterion``) says what the cells are coloured by:
+least friction (the default) keeps the friction scale; any other criterion
+colours each cell by its value (``Cell.value``) on a sequential scale over the
+values known, and shows the value as the cell's number.
 """
 from __future__ import annotations
 
@@ -14,10 +19,12 @@ import numpy as np
 from PySide6.QtCore import QAbstractTableModel, QModelIndex, Qt, QTimer
 from PySide6.QtGui import QBrush, QColor, QFont, QIcon
 
-from app.render.scene import NO_GRASP_COLOR, friction_color, text_color
+from planner.criteria import DEFAULT_INFO, LEAST_FRICTION, info_of
+from app.render.scene import NO_GRASP_COLOR, VIRIDIS, friction_color, text_color
 
 __all__ = ["TransitionModel", "CellRole", "MuRole", "InfeasibleRole", "ChangedRole",
-           "StateRole", "PoseIdRole", "PictureRole", "PaintRole", "CellPaint"]
+           "StateRole", "PoseIdRole", "PictureRole", "PaintRole", "ValueRole", "CellPaint",
+           "value_color"]
 
 CellRole = Qt.UserRole + 1        # planner.Cell or None (the "OverlayRole" of STYLE.md)
 MuRole = Qt.UserRole + 2          # minimum friction: float, inf (no grasp), None (unknown/diagonal)
@@ -27,6 +34,7 @@ StateRole = Qt.UserRole + 5       # "diagonal" | "pending" | "none" | "ok" | "in
 PoseIdRole = Qt.UserRole + 6      # header: planner pose id of the section
 PictureRole = Qt.UserRole + 7     # QIcon of the cell (Fig. 6 look) when pictures are on
 PaintRole = Qt.UserRole + 8       # CellPaint: all the delegate needs, cached per cell
+ValueRole = Qt.UserRole + 9       # the criterion's value of the cell's grasp: float or None
 
 PENDING_COLOR = QColor(245, 245, 245)
 DIAGONAL_COLOR = QColor(255, 255, 255)
@@ -52,6 +60,16 @@ def qcolor(rgb) -> QColor:
     return QColor.fromRgbF(float(rgb[0]), float(rgb[1]), float(rgb[2]))
 
 
+def value_color(value: float, low: float, high: float) -> tuple[float, float, float]:
+    """Colour of a criterion's value on viridis, from ``low`` (dark) to ``high`` (bright)."""
+    x = 0.0 if not high > low else min(max((value - low) / (high - low), 0.0), 1.0)
+    x *= len(VIRIDIS) - 1
+    k = min(int(x), len(VIRIDIS) - 2)
+    w = x - k
+    rgb = (1.0 - w) * VIRIDIS[k] + w * VIRIDIS[k + 1]
+    return (float(rgb[0]), float(rgb[1]), float(rgb[2]))
+
+
 class TransitionModel(QAbstractTableModel):
     """Cells of the current part; see the roles above."""
 
@@ -63,7 +81,10 @@ class TransitionModel(QAbstractTableModel):
         self._labels: list[int] = []  # display number of each row
         self._cells: dict = {}       # (row, col) -> Cell
         self._min_mu = np.zeros((0, 0))
+        self._values = np.zeros((0, 0))  # the criterion's value per cell, nan: none
         self._known = np.zeros((0, 0), bool)
+        self._criterion = DEFAULT_INFO  # planner.criteria.CriterionInfo
+        self._range = (0.0, 0.0)  # low and high of the values known
         self._mu: float | None = 0.5
         self._changed: set = set()
         self._thumbs: dict[int, QIcon] = {}
@@ -109,9 +130,10 @@ class TransitionModel(QAbstractTableModel):
                 return ""
             if state == "pending":
                 return "…"
-            if state == "none":
-                return "–"
-            return f"{self._min_mu[r, c]:.2f}"
+            return self._text(r, c, state)
+        if role == ValueRole:
+            value = self._values[r, c] if self._known[r, c] and r != c else math.nan
+            return None if math.isnan(value) else float(value)
         if role == MuRole:
             return None if state in ("diagonal", "pending") else float(self._min_mu[r, c])
         if role == PictureRole:
@@ -143,14 +165,7 @@ class TransitionModel(QAbstractTableModel):
         r, c = index.row(), index.column()
         state = self._state(r, c)
         background = self._background(r, c, state)
-        if state == "diagonal":
-            text = ""
-        elif state == "pending":
-            text = "…"
-        elif state == "none":
-            text = "–"
-        else:
-            text = f"{self._min_mu[r, c]:.2f}"
+        text = self._text(r, c, state)
         infeasible = state == "infeasible"
         foreground = (QColor(200, 0, 0) if infeasible
                       else qcolor(text_color(background.getRgbF()[:3])))
@@ -200,6 +215,33 @@ class TransitionModel(QAbstractTableModel):
     def mu(self) -> float | None:
         return self._mu
 
+    @property
+    def criterion(self):
+        """The :class:`planner.criteria.CriterionInfo` the cells are coloured by."""
+        return self._criterion
+
+    @property
+    def value_range(self) -> tuple[float, float]:
+        """Low and high of the criterion's values known (the colour scale's ends)."""
+        return self._range
+
+    def by_value(self) -> bool:
+        """True when cells are coloured by a criterion's value, not by friction."""
+        return self._criterion.id != LEAST_FRICTION
+
+    def set_criterion(self, criterion) -> None:
+        """Colour by ``criterion`` (an object or its CriterionInfo; None: least friction).
+
+        The values shown are the cells' own (``Cell.value``): plan with the same
+        criterion so that they match; cells that arrive later repaint.
+        """
+        info = info_of(criterion)
+        if info == self._criterion:
+            return
+        self._criterion = info
+        self._update_range()
+        self._emit_all()
+
     def label_of(self, pose_id: int) -> int:
         return self._labels[self._row_of_id[pose_id]]
 
@@ -245,6 +287,8 @@ class TransitionModel(QAbstractTableModel):
         self._row_of_id = {p.id: r for r, p in enumerate(order)}
         self._cells = {}
         self._min_mu = np.full((m, m), np.inf)
+        self._values = np.full((m, m), np.nan)
+        self._range = (0.0, 0.0)
         self._known = np.zeros((m, m), bool)
         self._thumbs = {}
         self._pictures = {}
@@ -266,6 +310,9 @@ class TransitionModel(QAbstractTableModel):
             self._put(r, c, cell)
             rows.add(r)
         m = len(self._poses)
+        if self._update_range() and self.by_value():
+            self._emit_all()  # the scale moved: every colour may change
+            return
         for r in sorted(rows):
             self.dataChanged.emit(self.index(r, 0), self.index(r, m - 1))
 
@@ -284,13 +331,24 @@ class TransitionModel(QAbstractTableModel):
             self.set_poses(matrix.poses, labels)
         for (s, t), cell in matrix.cells.items():
             self._put(self._row_of_id[s], self._row_of_id[t], cell)
+        self._update_range()
         self._emit_all()
 
     def _put(self, r, c, cell) -> None:
         self._cells[(r, c)] = cell
         mu = cell.min_mu
         self._min_mu[r, c] = np.inf if mu is None else float(mu)
+        value = getattr(cell, "value", None)
+        self._values[r, c] = np.nan if value is None else float(value)
         self._known[r, c] = True
+
+    def _update_range(self) -> bool:
+        """Recompute the values' low and high; True when they changed."""
+        known = self._values[np.isfinite(self._values)]
+        new = (float(known.min()), float(known.max())) if known.size else (0.0, 0.0)
+        changed = new != self._range
+        self._range = new
+        return changed
 
     def set_mu(self, mu: float | None) -> None:
         """Friction changed: only feasibility marks change."""
@@ -347,6 +405,18 @@ class TransitionModel(QAbstractTableModel):
             return "infeasible"
         return "ok"
 
+    def _text(self, r, c, state) -> str:
+        if state == "diagonal":
+            return ""
+        if state == "pending":
+            return "…"
+        if state == "none":
+            return "–"
+        if self.by_value():
+            value = self._values[r, c]
+            return "×" if math.isnan(value) else f"{value:.3g}"
+        return f"{self._min_mu[r, c]:.2f}"
+
     def _background(self, r, c, state) -> QColor:
         if state == "diagonal":
             return DIAGONAL_COLOR
@@ -354,6 +424,11 @@ class TransitionModel(QAbstractTableModel):
             return PENDING_COLOR
         if state == "none":
             return qcolor(NO_GRASP_COLOR)
+        if self.by_value():
+            value = self._values[r, c]
+            if math.isnan(value):  # accessible, but no grasp meets the criterion
+                return qcolor(NO_GRASP_COLOR)
+            return qcolor(value_color(float(value), *self._range))
         return qcolor(friction_color(float(self._min_mu[r, c])))
 
     def _tooltip(self, r, c, state) -> str:
@@ -368,6 +443,12 @@ class TransitionModel(QAbstractTableModel):
         text = f"{a} → {b}: needs μ ≥ {self._min_mu[r, c]:.3f}, {len(cell.intervals)} interval(s)"
         if cell.grasp is not None:
             text += f", jaw opening {cell.grasp.opening:.3g}"
+        if self.by_value():
+            info = self._criterion
+            value = self._values[r, c]
+            unit = " (a length, part units)" if info.unit == "length" else ""
+            text += (f"\n{info.name}: no grasp meets it" if math.isnan(value)
+                     else f"\n{info.name}: {info.value_label} {value:.4g}{unit}")
         if state == "infeasible":
             text += f"\nNOT possible at the current μ = {self._mu:.2f}"
         return text

@@ -1,4 +1,4 @@
-"""Colour legend of the transition grid: the viridis friction scale and the marks."""
+"""Colour legend of the transition grid: the viridis scale (friction, or a criterion's value) and the marks."""
 from __future__ import annotations
 
 from PySide6.QtCore import QRectF, QSize, Qt
@@ -15,12 +15,51 @@ def _q(rgb) -> QColor:
 
 
 class FrictionLegend(QWidget):
-    """A horizontal colour bar 0 … ≥1.5 plus swatches for "no grasp" and "needs more μ"."""
+    """A horizontal colour bar 0 … ≥1.5 plus swatches for "no grasp" and "needs more μ".
+
+    Under a criterion other than least friction (``set_value_scale``) the bar
+    runs from the lowest to the highest value known, and the caption says what
+    is measured and in which unit.
+    """
 
     def __init__(self, parent=None):
         super().__init__(parent)
         self.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Fixed)
         self.setMinimumHeight(54)
+        self._scale = None  # None: friction; else (label, unit, low, high, higher_is_better)
+
+    def set_friction_scale(self) -> None:
+        """Back to the friction scale (least friction)."""
+        if self._scale is not None:
+            self._scale = None
+            self.update()
+
+    def set_value_scale(self, label: str, unit: str, low: float, high: float,
+                        higher_is_better: bool = False) -> None:
+        """A value scale from ``low`` to ``high``; ``unit`` ``"length"`` or ``""``."""
+        scale = (label, unit, float(low), float(high), bool(higher_is_better))
+        if scale != self._scale:
+            self._scale = scale
+            self.update()
+
+    def caption(self) -> str:
+        """The line under the bar: what the colours measure."""
+        if self._scale is None:
+            return "minimum friction μ of the grasp (rows: from pose, columns: to pose)"
+        label, unit, _, _, higher = self._scale
+        unit_text = " (a length, in the part's units)" if unit == "length" else ""
+        better = "higher is better" if higher else "lower is better"
+        return f"{label}{unit_text} of the recommended grasp; {better}"
+
+    def ticks(self) -> list[tuple[float, str]]:
+        """``(position 0..1 along the bar, text)`` of the tick labels."""
+        if self._scale is None:
+            return [(mu / FRICTION_MU_MAX, f"≥{mu:g}" if mu >= FRICTION_MU_MAX else f"{mu:g}")
+                    for mu, _ in FRICTION_LEGEND]
+        _, _, low, high, _ = self._scale
+        if not high > low:
+            return [(0.0, f"{low:.3g}")]
+        return [(k / 4, f"{low + (high - low) * k / 4:.3g}") for k in range(5)]
 
     def sizeHint(self):
         return QSize(360, 54)
@@ -38,10 +77,9 @@ class FrictionLegend(QWidget):
         p.fillRect(bar, QBrush(grad))
         p.setPen(QPen(QColor("#444")))
         p.drawRect(bar)
-        for mu, _ in FRICTION_LEGEND:
-            x = bar.left() + bar.width() * mu / FRICTION_MU_MAX
+        for position, text in self.ticks():
+            x = bar.left() + bar.width() * position
             p.drawLine(int(x), int(bar.bottom()), int(x), int(bar.bottom()) + 3)
-            text = f"≥{mu:g}" if mu >= FRICTION_MU_MAX else f"{mu:g}"
             tw = fm.horizontalAdvance(text)
             p.drawText(int(min(max(x - tw / 2, 0), w - tw)), int(bar.bottom()) + 4 + fm.ascent(), text)
         x = bar.right() + 16
@@ -57,5 +95,5 @@ class FrictionLegend(QWidget):
         p.drawRect(box)
         p.setPen(QPen(QColor("#444")))
         p.drawText(int(box.right()) + 4, int(box.top()) + fm.ascent(), "needs > μ")
-        p.drawText(8, h - 2, "minimum friction μ of the grasp (rows: from pose, columns: to pose)")
+        p.drawText(8, h - 2, self.caption())
         p.end()
