@@ -204,6 +204,7 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
     cells: dict = {}
     free = []  # known without work
     todo = []  # (i, j) pose indices, in row order
+    repick = []  # plain cells known, their criterion's grasp not yet
     normals = np.array([p.normal for p in poses], float).reshape(-1, 3)
     parallel = grasp_axes(part, np.repeat(normals, m, axis=0),
                           np.tile(normals, (m, 1)))[1].reshape(m, m)
@@ -215,8 +216,8 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
             if cell is None and not fast:
                 plain = CACHE.get(_cell_key(part, src, dst, options))
                 if plain is not None:
-                    cell = picked(plain)
-                    CACHE.put(_cell_key(part, src, dst, options, choice), cell)
+                    repick.append(plain)
+                    continue
             if cell is None and parallel[i, j]:
                 cell = Cell(src.id, dst.id, parallel=True)
                 CACHE.put(_cell_key(part, src, dst, options), cell)
@@ -264,6 +265,10 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
     emit_rows()
     if cancel is not None and cancel.is_set():
         raise Cancelled()
+    # Re-picking is Python per cell (the GIL): on this thread, in chunks that
+    # stream and can be cancelled.
+    for k in range(0, len(repick), _CELLS_PER_CHUNK):
+        store([(c, picked(c)) for c in repick[k:k + _CELLS_PER_CHUNK]])
     if chunks and part.n_triangles * len(todo) < _INLINE_WORK * max(m - 1, 1):
         # Small jobs: a thread pool would cost more than it saves.
         for pairs in chunks:

@@ -1,7 +1,10 @@
 """The least jaw opening feasible at the chosen friction."""
 from __future__ import annotations
 
+import numpy as np
+
 from planner.criteria import feasible_intervals, inset
+from planner.pivot import contact_points
 from planner.plugin_api import grasp_at
 
 
@@ -25,15 +28,18 @@ class SmallestOpening:
     uses_mu = True
 
     def choose(self, part, cell, mu):
-        best = None
-        for k in feasible_intervals(cell, mu):
-            iv = cell.intervals[k]
-            for end in ("lo", "hi"):
-                grasp = grasp_at(part, cell, k, inset(iv.lo, iv.hi, end))
-                # Ties (an opening constant in lambda) keep the first: the lower end.
-                if best is None or grasp.opening < best.opening - 1e-12 * best.opening:
-                    best = grasp
-        return best
+        ok = feasible_intervals(cell, mu)
+        if not ok:
+            return None
+        # Both inset ends of every feasible interval, in one call per finger.
+        ivs = [cell.intervals[k] for k in ok]
+        lams = np.array([inset(iv.lo, iv.hi, end) for iv in ivs for end in ("lo", "hi")])
+        p1 = contact_points(part, cell, lams, np.repeat([iv.face_p1 for iv in ivs], 2))
+        p2 = contact_points(part, cell, lams, np.repeat([iv.face_p2 for iv in ivs], 2))
+        opening = np.linalg.norm(p1 - p2, axis=1)
+        # Ties (an opening constant in lambda) go to the first: the lower end.
+        best = int(np.flatnonzero(opening <= opening.min() * (1 + 1e-12))[0])
+        return grasp_at(part, cell, ok[best // 2], float(lams[best]))
 
     def value(self, part, cell, grasp):
         return grasp.opening

@@ -278,3 +278,28 @@ def test_checked_parts_have_accessible_cells():
     # Else the brute-force checks above would prove nothing.
     for name, part in PARTS:
         assert _cells(transition_matrix(part)), name
+
+
+def test_a_criterion_that_cancels_stops_the_matrix():
+    import threading
+
+    from planner import Cancelled
+
+    part = load_part(sample_part_path("angle_block.STL"))
+    stop = threading.Event()
+
+    class Cancelling(LargestLambda):
+        id = "cancelling"
+
+        def choose(self, part, cell, mu):
+            stop.set()  # the user cancelled while the first cell was re-picked
+            return super().choose(part, cell, mu)
+
+    for cached in (False, True):
+        if not cached:
+            CACHE.clear()
+        else:
+            transition_matrix(part)
+        stop.clear()
+        with pytest.raises(Cancelled):
+            transition_matrix(part, criterion=Cancelling(), mu=None, cancel=stop)
