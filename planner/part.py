@@ -280,6 +280,28 @@ class Part:
         d = np.bincount(self.face_ids, weights=along * weights, minlength=self.n_faces)
         return readonly(d / np.where(total > 0, total, 1.0))
 
+    def cached(self, name: str):
+        """The lazily computed property ``name`` if it is computed already, else None.
+
+        Never computes: for callers that must not stall (the GUI thread shows
+        "…" until the planner's process has computed, say, ``face_ids``).
+
+        Parameters
+        ----------
+        name : str
+            Name of a ``cached_property`` of :class:`Part` (``"face_ids"``,
+            ``"volume"``, ``"adjacency"``...).
+
+        Raises
+        ------
+        AttributeError
+            ``name`` is not a cached property (a typo would otherwise read as
+            "not computed yet" forever).
+        """
+        if not isinstance(getattr(type(self), name, None), cached_property):
+            raise AttributeError(f"Part has no cached property {name!r}")
+        return self.__dict__.get(name)
+
     _PRIMABLE = ("face_ids", "volume")
 
     def prime_cache(self, **derived) -> None:

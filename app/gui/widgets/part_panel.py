@@ -53,20 +53,19 @@ class PartPanel(QWidget):
         layout.addWidget(opts)
         layout.addStretch(1)
 
-    def set_part(self, part, path=None, n_poses=None, *, compute: bool = False) -> None:
+    def set_part(self, part, path=None, *, compute: bool = False) -> None:
         """Show ``part``; ``compute=False`` leaves out what is not computed yet."""
         name = str(path) if path is not None else (part.source or "(unsaved)")
         self.info["file"].setText(name)
         self.info["triangles"].setText(f"{part.n_triangles:,}")
         # Faces and volume are computed by the planner's worker; never on the GUI
         # thread (merging coplanar triangles of a big part takes tens of ms).
-        known = part.__dict__
-        self.info["faces"].setText(f"{part.n_faces:,}" if compute or "face_ids" in known else "…")
-        self.info["volume"].setText(f"{part.volume:.6g}" if compute or "volume" in known else "…")
+        faces_known = compute or part.cached("face_ids") is not None
+        volume_known = compute or part.cached("volume") is not None
+        self.info["faces"].setText(f"{part.n_faces:,}" if faces_known else "…")
+        self.info["volume"].setText(f"{part.volume:.6g}" if volume_known else "…")
         self.info["com"].setText("(" + ", ".join(f"{x:.4g}" for x in part.com) + ")"
                                  + ("  given" if part.com_given else "  uniform density"))
-        if n_poses is not None:
-            self.info["poses"].setText(str(n_poses))
         scale = float(part.scale) or 1.0
         for key, spin in self.spins.items():
             if not self.checks[key].isChecked():
