@@ -1,13 +1,13 @@
 """The edited part: current part, planner options, revision and undo stack."""
 from __future__ import annotations
 
-from collections import OrderedDict
 from pathlib import Path
 
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoStack
 
 from planner import GripperOptions, Part, TransitionMatrix
+from planner.caching import LRU
 
 __all__ = ["PartDocument"]
 
@@ -25,8 +25,6 @@ class PartDocument(QObject):
 
     part_changed = Signal(int)
     """The part or the options changed; argument: the new revision."""
-    path_changed = Signal(object)
-    """The file the document came from (Path or None)."""
 
     def __init__(self, parent=None):
         super().__init__(parent)
@@ -36,7 +34,9 @@ class PartDocument(QObject):
         self._revision = 0
         self._path: Path | None = None
         self.base_part: Part | None = None
-        self._matrices: OrderedDict = OrderedDict()
+        # Per document, not planner.caching.CACHE: whole matrices are big and only
+        # this document's undo/redo asks for them again.
+        self._matrices = LRU(maxsize=_MAX_MATRICES)
 
     # -- state --------------------------------------------------------------
     @property
@@ -57,7 +57,6 @@ class PartDocument(QObject):
 
     def set_path(self, path) -> None:
         self._path = Path(path) if path is not None else None
-        self.path_changed.emit(self._path)
 
     # -- changes (called by commands and by opening files) -------------------
     def set_part(self, part: Part) -> None:
@@ -68,10 +67,6 @@ class PartDocument(QObject):
         self._options = options
         self._bump()
 
-    def set_state(self, part: Part, options: GripperOptions) -> None:
-        self._part, self._options = part, options
-        self._bump()
-
     def load(self, part: Part, path=None, options: GripperOptions | None = None) -> None:
         """A new base part: the history starts again."""
         self.undo_stack.clear()
@@ -80,39 +75,23 @@ class PartDocument(QObject):
         self._part = part
         if options is not None:
             self._options = options
-        self.path_changed.emit(self._path)
         self._bump()
 
     def _bump(self) -> None:
         self._revision += 1
         self.part_changed.emit(self._revision)
 
-    # -- history ------------------------------------------------------------
-    def edits(self) -> list[dict]:
-        """Edit dicts of the commands that are applied now, oldest first."""
-        out = []
-        for k in range(self.undo_stack.index()):
-            edit = getattr(self.undo_stack.command(k), "edit", None)
-            if edit is not None:
-                out.append(edit)
-        return out
-
     # -- matrices -----------------------------------------------------------
-    def matrix_key(self, part: Part | None = None, options: GripperOptions | None = None):
+    def _matrix_key(self, part: Part | None = None, options: GripperOptions | None = None):
         part = self._part if part is None else part
         options = self._options if options is None else options
         return (part.key, options) if part is not None else None
 
     def cached_matrix(self) -> TransitionMatrix | None:
-        key = self.matrix_key()
-        matrix = self._matrices.get(key)
-        if matrix is not None:
-            self._matrices.move_to_end(key)
-        return matrix
+        """The matrix of the current part and options, if one was stored."""
+        key = self._matrix_key()
+        return None if key is None else self._matrices.get(key)
 
     def store_matrix(self, matrix: TransitionMatrix) -> None:
-        key = self.matrix_key(matrix.part, matrix.options)
-        self._matrices[key] = matrix
-        self._matrices.move_to_end(key)
-        while len(self._matrices) > _MAX_MATRICES:
-            self._matrices.popitem(last=False)
+        """Keep ``matrix`` for its own part and options (stale or not)."""
+        self._matrices.put(self._matrix_key(matrix.part, matrix.options), matrix)
