@@ -33,9 +33,6 @@ class Settings:
         files = [p for p in self.recent_files if p != path]
         self._s.setValue("files/recent", [str(p) for p in [path, *files][:MAX_RECENT]])
 
-    def clear_recent_files(self) -> None:
-        self._s.setValue("files/recent", [])
-
     @property
     def last_dir(self) -> str:
         return str(self._s.value("files/last_dir", "", type=str))
