@@ -33,19 +33,14 @@ import pyvista as pv
 from vtkmodules.vtkCommonMath import vtkMatrix4x4
 from vtkmodules.vtkRenderingCore import vtkActor, vtkPolyDataMapper
 
+from planner.caching import LRU
+
 from . import scene
 
-__all__ = ["Renderer", "render_pose", "render_cell", "render_views", "default_renderer",
-           "PART_COLOR", "P1_COLOR", "P2_COLOR", "CONTACT_COLOR"]
+__all__ = ["Renderer", "render_pose", "render_cell", "render_views", "default_renderer"]
 
-PART_COLOR = (0.72, 0.76, 0.82)  # light steel: neutral under the viridis overlays
-TABLE_COLOR = (0.90, 0.90, 0.90)
-P1_COLOR = (0.85, 0.15, 0.10)  # finger coming from +axis: red
-P2_COLOR = (0.10, 0.35, 0.85)  # finger coming from -axis: blue
-CONTACT_COLOR = (1.0, 0.60, 0.0)  # recommended contacts: orange disks
-AXIS_COLOR = (0.1, 0.1, 0.1)
-PLANE_COLOR = (0.98, 0.85, 0.30)
-EDGE_COLOR = (0.25, 0.27, 0.30)
+# Colours come from scene.PALETTE, the viewport's too: screen and paper agree.
+_C = scene.PALETTE
 
 # View directions (from the focal point towards the camera), world frame.
 _ISO = np.array([1.0, -1.3, 0.9])
@@ -70,7 +65,11 @@ class Renderer:
         # (llvmpipe), and VTK's EGL builds replace FXAA by SSAA (as costly). At
         # print sizes the jaggies are below what the eye resolves.
         self._plotter.render_window.SetMultiSamples(0)
-        self._cache: dict = {}
+        # Per renderer, not the process-wide planner.caching.CACHE: mappers hold
+        # buffers of this renderer's OpenGL context and are no use to another.
+        # Two: one report draws one part; a caller alternating between two parts
+        # does not re-upload either.
+        self._mappers = LRU(maxsize=2)
         self._resized = False
 
     def close(self) -> None:
@@ -120,36 +119,37 @@ class Renderer:
         return pl
 
     def _part_mappers(self, part):
-        """Mappers of the part and its feature edges, cached for the last part:
-        the GPU buffers are then uploaded once for all pictures of a report.
-        Feature edges (between merged faces) make a machined part read as a
-        drawing rather than a blob."""
-        key = part.key
-        if key not in self._cache:
-            mesh = scene.part_polydata(part)
-            edges = mesh.extract_feature_edges(
-                feature_angle=20, boundary_edges=False, non_manifold_edges=False,
-                manifold_edges=False)
-            mappers = []
-            for data in (mesh, edges):
-                mapper = vtkPolyDataMapper()
-                mapper.SetInputData(data)
-                mapper.ScalarVisibilityOff()
-                mappers.append(mapper)
-            self._cache = {key: tuple(mappers)}
-        return self._cache[key]
+        """Mappers of the part and its feature edges, cached by ``part.key``
+        (the mesh is all they depend on): the GPU buffers are then uploaded once
+        for all pictures of a report. Feature edges (between merged faces) make
+        a machined part read as a drawing rather than a blob."""
+        return self._mappers.get_or_compute(part.key, lambda: self._make_part_mappers(part))
+
+    @staticmethod
+    def _make_part_mappers(part):
+        mesh = scene.part_polydata(part)
+        edges = mesh.extract_feature_edges(
+            feature_angle=20, boundary_edges=False, non_manifold_edges=False,
+            manifold_edges=False)
+        mappers = []
+        for data in (mesh, edges):
+            mapper = vtkPolyDataMapper()
+            mapper.SetInputData(data)
+            mapper.ScalarVisibilityOff()
+            mappers.append(mapper)
+        return tuple(mappers)
 
     def _add_part(self, pl, part, T, *, opacity=1.0, line_width=1.0, table=True):
         part_mapper, edge_mapper = self._part_mappers(part)
-        self._add(pl, None, PART_COLOR, opacity=opacity, specular=0.15, matrix=T,
+        self._add(pl, None, _C["part"], opacity=opacity, specular=0.15, matrix=T,
                   mapper=part_mapper)
         if line_width > 0:
-            self._add(pl, None, EDGE_COLOR, line_width=line_width, matrix=T,
+            self._add(pl, None, _C["edges"], line_width=line_width, matrix=T,
                       mapper=edge_mapper)
         if table:
             # Flat (unlit) so it reads as a neutral floor, not a tinted slab.
-            self._add(pl, scene.table_polydata(part), TABLE_COLOR, lighting=False)
-        self._add(pl, scene.cog_marker(part, T), (0.1, 0.1, 0.1))
+            self._add(pl, scene.table_polydata(part), _C["table"], lighting=False)
+        self._add(pl, scene.cog_marker(part, T), _C["cog"])
 
     def _shoot(self, pl, points, direction, view_up=(0, 0, 1), margin=1.1):
         """Parallel projection along ``direction`` framing ``points`` tightly."""
@@ -225,13 +225,13 @@ class Renderer:
         framing = ()
         if overlay:
             thick = _line_width(size, 7.0)
-            self._add(pl, overlay["plane"], PLANE_COLOR, opacity=0.18, matrix=T)
-            for name, color in (("envelope_p1", P1_COLOR), ("envelope_p2", P2_COLOR)):
+            self._add(pl, overlay["plane"], _C["plane"], opacity=0.18, matrix=T)
+            for name in ("envelope_p1", "envelope_p2"):
                 if overlay[name].n_points:
-                    self._add(pl, overlay[name], color, line_width=thick, matrix=T)
+                    self._add(pl, overlay[name], _C[name], line_width=thick, matrix=T)
             # Unlit: the disks keep their orange under the translucent part.
-            self._add(pl, overlay["contacts"], CONTACT_COLOR, matrix=T, lighting=False)
-            self._add(pl, overlay["axis"], AXIS_COLOR, line_width=max(1.0, width), matrix=T)
+            self._add(pl, overlay["contacts"], _C["contacts"], matrix=T, lighting=False)
+            self._add(pl, overlay["axis"], _C["axis"], line_width=max(1.0, width), matrix=T)
             # Look across the grasp axis from above and a little along it, so
             # the axis reads as a line and both envelopes are seen.
             a = T[:3, :3] @ np.asarray(cell.axis, float)

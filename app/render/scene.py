@@ -17,10 +17,19 @@ colormap (perceptually uniform, colour-blind safe, readable in greyscale):
 dark blue-purple for ``mu = 0`` through teal and green to yellow at
 ``mu_max`` (1.5 by default) and above. Cells without a grasp are light grey
 (:data:`NO_GRASP_COLOR`). The same table is used on screen and on paper.
+
+Overlay colours
+---------------
+:data:`PALETTE` names the colour of every part of a picture (part, outline,
+table, COG, grasp plane, the two fingers' envelopes, contacts, grasp axis).
+The viewport and the off-screen renderer both read it, so a red envelope on
+screen is a red envelope in the report; only sizes and opacities differ
+between the two media.
 """
 from __future__ import annotations
 
 import math
+from types import MappingProxyType
 
 import numpy as np
 import pyvista as pv
@@ -28,7 +37,7 @@ import pyvista as pv
 __all__ = [
     "pose_transform", "part_polydata", "table_polydata", "cog_marker", "cell_overlay",
     "friction_color", "text_color", "FRICTION_LEGEND", "FRICTION_MU_MAX", "NO_GRASP_COLOR",
-    "VIRIDIS",
+    "VIRIDIS", "PALETTE",
 ]
 
 # Matplotlib's viridis sampled at 9 evenly spaced points; linear interpolation
@@ -51,6 +60,25 @@ FRICTION_MU_MAX = 1.5
 
 NO_GRASP_COLOR = (0.85, 0.85, 0.85)
 """Light grey: no exact pivot grasp in this cell (at any friction)."""
+
+
+PALETTE = MappingProxyType({
+    "part": (0.72, 0.76, 0.82),         # light steel: neutral under the viridis overlays
+    "edges": (0.25, 0.27, 0.30),        # outline, dark enough to read as a drawing
+    # A notch darker than the viewport's background (#e6ebf0), so the floor shows on
+    # screen as well as on white paper.
+    "table": (0.80, 0.83, 0.86),
+    "cog": (0.84, 0.20, 0.42),          # crimson: apart from the black axis and the fingers
+    "plane": (0.98, 0.85, 0.30),        # pale yellow grasp half-plane (translucent)
+    "envelope_p1": (0.85, 0.15, 0.10),  # finger coming from +axis: red
+    "envelope_p2": (0.10, 0.35, 0.85),  # finger coming from -axis: blue
+    "contacts": (1.0, 0.60, 0.0),       # recommended contacts: orange disks
+    "axis": (0.1, 0.1, 0.1),            # grasp axis: near black
+})
+"""RGB in [0, 1] of each part of a picture, by the name of its actor.
+
+Read-only (a mapping proxy): a widget that changed it would change the report.
+"""
 
 
 def friction_color(mu: float | None, mu_max: float = FRICTION_MU_MAX) -> tuple[float, float, float]:

@@ -7,27 +7,27 @@ animation only updates matrices.
 """
 from __future__ import annotations
 
-import threading
-from collections import OrderedDict
-
 import numpy as np
 from pyvistaqt import QtInteractor
 from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtWidgets import QHBoxLayout, QStyle, QToolButton, QVBoxLayout, QWidget
 
 from app.render import scene
+from app.render.scene import PALETTE
+from planner.caching import LRU
 
 __all__ = ["Viewport", "OVERLAY_NAMES"]
 
 OVERLAY_NAMES = ("plane", "envelope_p1", "envelope_p2", "contacts", "axis")
 _PART_FRAME = ("part", "edges", "cog", "tool", *OVERLAY_NAMES)
 
+# Colours from scene.PALETTE (the report's too); sizes and opacities are the screen's.
 _STYLE = {
-    "plane": dict(color="#4a90d9", opacity=0.25, show_edges=False, lighting=False),
-    "envelope_p1": dict(color="#e8590c", line_width=7, render_lines_as_tubes=True),
-    "envelope_p2": dict(color="#c2255c", line_width=7, render_lines_as_tubes=True),
-    "contacts": dict(color="#f8f9fa", show_edges=True, edge_color="#212529"),
-    "axis": dict(color="#212529", line_width=3),
+    "plane": dict(color=PALETTE["plane"], opacity=0.25, show_edges=False, lighting=False),
+    "envelope_p1": dict(color=PALETTE["envelope_p1"], line_width=7, render_lines_as_tubes=True),
+    "envelope_p2": dict(color=PALETTE["envelope_p2"], line_width=7, render_lines_as_tubes=True),
+    "contacts": dict(color=PALETTE["contacts"], show_edges=True, edge_color=PALETTE["axis"]),
+    "axis": dict(color=PALETTE["axis"], line_width=3),
 }
 
 
@@ -38,8 +38,12 @@ def _rotation(axis, angle) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
 
 
-_MESHES: "OrderedDict[str, tuple]" = OrderedDict()
-_MESHES_LOCK = threading.Lock()
+# Module-level: the window builds a part's meshes ahead (part_meshes with the
+# outline the planner's process sent) and the viewport picks them up. Keyed by
+# the part's content hash, all the meshes depend on (an outline given from
+# elsewhere is the same feature_edges of the same part). 16 parts cover a
+# stretch of undo history without holding every mesh ever opened.
+_MESHES = LRU(maxsize=16)
 
 
 def part_meshes(part, outline=None):
@@ -53,21 +57,17 @@ def part_meshes(part, outline=None):
 
     from planner.part import feature_edges
 
-    with _MESHES_LOCK:
-        hit = _MESHES.get(part.key)
-        if hit is not None:
-            _MESHES.move_to_end(part.key)
-            return hit
+    hit = _MESHES.get(part.key)
+    if hit is not None:
+        return hit
     mesh = scene.part_polydata(part)
     if outline is None:
         outline = feature_edges(part)
     lines = np.hstack([np.full((len(outline), 1), 2, np.int64), outline]).ravel()
     edges = pv.PolyData(np.asarray(part.vertices, float), lines=lines)
     meshes = (mesh, edges, scene.cog_marker(part), scene.table_polydata(part))
-    with _MESHES_LOCK:
-        _MESHES[part.key] = meshes
-        while len(_MESHES) > 16:
-            _MESHES.popitem(last=False)
+    # Two threads missing at once both build it; the second put wins, same content.
+    _MESHES.put(part.key, meshes)
     return meshes
 
 
@@ -254,14 +254,14 @@ class Viewport(QWidget):
             return
         # The part is closed and outward-wound: its back faces are never seen, and
         # culling them halves the part's share of a software-GL frame.
-        p.add_mesh(mesh, name="part", color="#c3ccd6", show_edges=False, ambient=0.25,
+        p.add_mesh(mesh, name="part", color=PALETTE["part"], show_edges=False, ambient=0.25,
                    diffuse=0.75, specular=0.0, smooth_shading=False, reset_camera=False,
                    render=False, culling="back")
-        p.add_mesh(edges, name="edges", color="#343a40", line_width=1.0,
+        p.add_mesh(edges, name="edges", color=PALETTE["edges"], line_width=1.0,
                    reset_camera=False, render=False, pickable=False)
-        p.add_mesh(cog, name="cog", color="#d6336c", reset_camera=False,
+        p.add_mesh(cog, name="cog", color=PALETTE["cog"], reset_camera=False,
                    render=False)
-        p.add_mesh(table, name="table", color="#c4ccd4", lighting=False,
+        p.add_mesh(table, name="table", color=PALETTE["table"], lighting=False,
                    show_edges=False, reset_camera=False, render=False, pickable=False)
 
     def render_if_needed(self) -> None:
