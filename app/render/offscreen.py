@@ -16,8 +16,7 @@ has not set it.
 
 Threads: a VTK/OpenGL context belongs to the thread that uses it. Create a
 :class:`Renderer` on the thread that renders and call it from that thread
-only; the module-level functions share one default renderer, so call them all
-from one thread. A worker thread with its own Renderer next to a main-thread
+only. A worker thread with its own Renderer next to a main-thread
 plotter works (checked under Xvfb and EGL), sharing one Renderer does not.
 """
 from __future__ import annotations
@@ -37,7 +36,7 @@ from planner.caching import LRU
 
 from . import scene
 
-__all__ = ["Renderer", "render_pose", "render_cell", "render_views", "default_renderer"]
+__all__ = ["Renderer"]
 
 # Colours come from scene.PALETTE, the viewport's too: screen and paper agree.
 _C = scene.PALETTE
@@ -261,29 +260,3 @@ class Renderer:
 def _line_width(size, base: float) -> float:
     """Line width in pixels scaled with the picture: ``base`` at 300 px."""
     return max(1.0, base * min(size) / 300.0)
-
-
-_DEFAULT: Renderer | None = None
-
-
-def default_renderer() -> Renderer:
-    """The shared renderer of the module-level functions (created on first use)."""
-    global _DEFAULT
-    if _DEFAULT is None:
-        _DEFAULT = Renderer()
-    return _DEFAULT
-
-
-def render_pose(part, pose, size=(400, 300)) -> np.ndarray:
-    """:meth:`Renderer.render_pose` on the shared renderer (one thread only)."""
-    return default_renderer().render_pose(part, pose, size)
-
-
-def render_cell(part, poses, cell, size=(300, 240)) -> np.ndarray:
-    """:meth:`Renderer.render_cell` on the shared renderer (one thread only)."""
-    return default_renderer().render_cell(part, poses, cell, size)
-
-
-def render_views(part, size=(400, 300)) -> list[np.ndarray]:
-    """:meth:`Renderer.render_views` on the shared renderer (one thread only)."""
-    return default_renderer().render_views(part, size)
