@@ -10,6 +10,13 @@ ROOT = Path(__file__).resolve().parents[1]
 PART_DIRS = (ROOT / "resources" / "parts", ROOT / "tests" / "data" / "parts")
 
 
+def pytest_addoption(parser):
+    parser.addoption(
+        "--update-baselines", action="store_true", default=False,
+        help="rewrite the pictures in tests/render/baseline/ from the current renderer "
+             "(after an intended visual change; review the diff before committing)")
+
+
 def planner_function(name):
     """``planner.<name>`` (a missing one fails the test)."""
     import planner
