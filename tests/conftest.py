@@ -1,9 +1,7 @@
-"""Shared helpers for the planner tests."""
+"""Shared helpers for the tests, and the ``--update-baselines`` option of tests/render."""
 from __future__ import annotations
 
 from pathlib import Path
-
-import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 # The bundled samples (shipped with the app), then the parts only tests need.
