@@ -10,7 +10,7 @@ from PySide6.QtGui import QColor, QDropEvent
 from PySide6.QtWidgets import QApplication
 
 from app.gui.models.transition_model import MuRole, StateRole
-from app.render.scene import NO_GRASP_COLOR, friction_color
+from app.render.scene import NO_GRASP_COLOR, PALETTE, friction_color
 
 from .conftest import open_and_wait
 
@@ -67,12 +67,12 @@ def test_viewport_screenshot_has_part_and_overlay(qtbot, sample_window):
     corner = img[5, 5].astype(int)
     centre = img[h // 2 - 20:h // 2 + 20, wd // 2 - 20:wd // 2 + 20].reshape(-1, img.shape[2])
     assert np.abs(centre.astype(int) - corner).max() > 30, "nothing drawn in the middle"
-    # The envelopes (orange/pink tubes) or contacts are visible somewhere.
-    orange = (np.abs(img[..., 0].astype(int) - 0xE8) < 40) & (np.abs(img[..., 1].astype(int) - 0x59) < 40) \
-        & (img[..., 2] < 80)
-    pink = (np.abs(img[..., 0].astype(int) - 0xC2) < 40) & (img[..., 1] < 80) & \
-        (np.abs(img[..., 2].astype(int) - 0x5C) < 40)
-    assert (orange | pink).sum() > 20
+    # The envelopes (tubes in the palette's finger colours) are visible somewhere.
+    near = np.zeros((h, wd), bool)
+    for name in ("envelope_p1", "envelope_p2"):
+        want = np.round(np.asarray(PALETTE[name]) * 255).astype(int)
+        near |= (np.abs(img[..., :3].astype(int) - want) < 40).all(axis=-1)
+    assert near.sum() > 20
 
 
 def test_drop_and_recent_files(qtbot, sample_window, tmp_path):
