@@ -1,13 +1,18 @@
-"""Shared helpers for the planner tests."""
+"""Shared helpers for the tests, and the ``--update-baselines`` option of tests/render."""
 from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 # The bundled samples (shipped with the app), then the parts only tests need.
 PART_DIRS = (ROOT / "resources" / "parts", ROOT / "tests" / "data" / "parts")
+
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--update-baselines", action="store_true", default=False,
+        help="rewrite the pictures in tests/render/baseline/ from the current renderer "
+             "(after an intended visual change; review the diff before committing)")
 
 
 def planner_function(name):
