@@ -69,7 +69,7 @@ def test_matrix_numbers_are_the_planners(report, planned):
 
 def test_grasp_numbers_for_feasible_cells(report, planned):
     text = _squash(report["text"])
-    from app.render.report import _decimals
+    from app.render.report.formatting import decimals as _decimals
     d = _decimals(planned.part.scale)
     feasible = planned.feasible(0.2)
     checked = 0

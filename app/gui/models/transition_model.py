@@ -242,9 +242,6 @@ class TransitionModel(QAbstractTableModel):
         self._update_range()
         self._emit_all()
 
-    def label_of(self, pose_id: int) -> int:
-        return self._labels[self._row_of_id[pose_id]]
-
     def row_of(self, pose_id: int) -> int:
         return self._row_of_id[pose_id]
 

@@ -1,236 +1,24 @@
-"""The PDF grasp report behind ``pivotfeed report`` and File -> Export report.
-
-Real text (reportlab, DejaVu fonts embedded when installed), page numbers
-"page i of n", A4 or Letter. Pictures come from :mod:`app.render` (off-screen
-pyvista, works with no display). The PDF is written to a temporary file beside
-the target and renamed, so a crash or a cancel never leaves half a report.
-
-Contents, in order: title block and the friction note; a summary a manager can
-read; three views of the part; one picture per stable pose; the transition
-matrix as a coloured table; the paper's Fig. 6 as a matrix of pictures; per
-feasible cell the grasp in numbers; the plans that need several grasps.
-"""
+"""The report's story: one method per section, flowables in reading order."""
 from __future__ import annotations
 
 import datetime as _dt
 import io
 import math
-import os
-import time
-from pathlib import Path
-
-if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
-    # As in app.render, and before app.render.scene imports pyvista/VTK: with no
-    # display, VTK must open EGL windows, whoever creates the first one.
-    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
 import numpy as np
 
-from planner.fileio import atomic_path
-
-from . import scene
 from planner.summary import FRAGILE_TIP_DEG, MARGIN, chosen_interval, summarize
 
-__all__ = ["build_report", "DEFAULT_MAX_PICTURES"]
+from .. import scene
+from .formatting import decimals, esc, fmt_mu, hex_color, ranges, tint, unit_vector, vec
+from .pictures import PictureFactory
 
-DEFAULT_MAX_PICTURES = 400
-"""Cap on the cell pictures of the Fig. 6 matrix (each ~0.07 s to render)."""
+__all__ = ["Builder", "numbered_canvas", "MM"]
 
-_FONT_DIRS = ("/usr/share/fonts/truetype/dejavu", "/usr/share/fonts/dejavu",
-              "/usr/share/fonts/TTF", "/usr/local/share/fonts")
-
-
-# ---------------------------------------------------------------------------
-# Fonts and symbols
-# ---------------------------------------------------------------------------
-
-class _Fonts:
-    """Registered font names, and symbols the fonts can show.
-
-    DejaVu (embedded as a subset) has the Greek letters and arrows; without it
-    the standard PDF fonts are used and the text falls back to ASCII words.
-    """
-
-    def __init__(self):
-        from reportlab.pdfbase import pdfmetrics
-        from reportlab.pdfbase.ttfonts import TTFont
-        files = {"PF-Sans": "DejaVuSans.ttf", "PF-Sans-Bold": "DejaVuSans-Bold.ttf",
-                 "PF-Cond": "DejaVuSansCondensed.ttf", "PF-Cond-Bold": "DejaVuSansCondensed-Bold.ttf"}
-        found = {}
-        for name, fname in files.items():
-            for folder in _FONT_DIRS:
-                path = os.path.join(folder, fname)
-                if os.path.isfile(path):
-                    found[name] = path
-                    break
-        self.unicode = len(found) == len(files)
-        if self.unicode:
-            for name, path in found.items():
-                if name not in pdfmetrics.getRegisteredFontNames():
-                    pdfmetrics.registerFont(TTFont(name, path))
-            self.regular, self.bold = "PF-Sans", "PF-Sans-Bold"
-            self.cond, self.cond_bold = "PF-Cond", "PF-Cond-Bold"
-        else:
-            self.regular, self.bold = "Helvetica", "Helvetica-Bold"
-            self.cond, self.cond_bold = "Helvetica", "Helvetica-Bold"
-        u = self.unicode
-        self.mu = "μ" if u else "mu"
-        self.lam = "λ" if u else "lambda"
-        self.arrow = "→" if u else "->"
-        self.ge = "≥" if u else ">="
-        self.deg = "°" if u else " deg"
-        self.times = "×" if u else "x"
-        self.dash = "–" if u else "-"
-        self.minus = "−" if u else "-"
+MM = 72.0 / 25.4  # points per millimetre
 
 
-# ---------------------------------------------------------------------------
-# Number formatting
-# ---------------------------------------------------------------------------
-
-def _fmt_mu(value) -> str:
-    """Friction numbers as the planner's tables print them (3 decimals)."""
-    return "-" if value is None or not math.isfinite(value) else f"{value:.3f}"
-
-
-def _decimals(scale: float) -> int:
-    """Decimals for lengths: about 1e-5 of the part size, 2 to 6 of them
-    (0.01 mm on a 400 mm part, 0.0001 in on a 6 in part): enough to teach a
-    robot from the page."""
-    if not (scale > 0 and math.isfinite(scale)):
-        return 3
-    return int(min(6, max(2, 5 - math.ceil(math.log10(scale)))))
-
-
-def _vec(v, d: int) -> str:
-    return ", ".join(f"{float(x):.{d}f}" for x in v)
-
-
-def _unit(v, d: int = 4) -> str:
-    """A unit vector with signs; -0 printed as +0 (rounding noise, not a direction)."""
-    out = []
-    for x in v:
-        x = float(x)
-        if abs(x) < 0.5 * 10 ** -d:
-            x = 0.0
-        out.append(f"{x:+.{d}f}")
-    return ", ".join(out)
-
-
-def _hex(rgb) -> str:
-    return "#%02x%02x%02x" % tuple(int(round(255 * float(c))) for c in rgb[:3])
-
-
-def _tint(rgb, w: float = 0.6):
-    """``rgb`` mixed with white (weight ``w`` of white)."""
-    return tuple((1 - w) * float(c) + w for c in rgb)
-
-
-def _ranges(ids) -> str:
-    """[1, 2, 3, 7] -> '1-3, 7' (compact lists of pose ids)."""
-    ids = sorted(ids)
-    out, start, prev = [], None, None
-    for i in ids:
-        if start is None:
-            start = prev = i
-        elif i == prev + 1:
-            prev = i
-        else:
-            out.append(f"{start}" if start == prev else f"{start}-{prev}")
-            start = prev = i
-    if start is not None:
-        out.append(f"{start}" if start == prev else f"{start}-{prev}")
-    return ", ".join(out)
-
-
-# ---------------------------------------------------------------------------
-# The document
-# ---------------------------------------------------------------------------
-
-def build_report(matrix, mu, path, paper: str = "a4", progress=None, *,
-                 pictures: bool = True, max_pictures: int | None = DEFAULT_MAX_PICTURES,
-                 renderer=None, part_name: str | None = None) -> dict:
-    """Write the PDF grasp report of ``matrix`` at finger friction ``mu``.
-
-    Parameters
-    ----------
-    matrix : planner.TransitionMatrix
-    mu : float or None
-        Static friction coefficient of the fingers; None means infinite.
-    path : str or os.PathLike
-        Where to write the PDF (atomically: temporary file + rename).
-    paper : {"a4", "letter"}
-    progress : callable, optional
-        ``progress(done, total, text)``, called on the calling thread between
-        steps (pictures, sections). An exception raised from it (e.g.
-        ``planner.Cancelled``) aborts the report and leaves no file.
-    pictures : bool
-        False: text and tables only (fast; no renderer needed).
-    max_pictures : int or None
-        Cap on the cell pictures of the Fig. 6 matrix; when the part has more
-        accessible cells, the picture matrix covers the first poses only and
-        the PDF says so. None: no cap.
-    renderer : app.render.offscreen.Renderer, optional
-        Reused if given; otherwise one is created and closed here. Rendering
-        happens on the calling thread only.
-
-    Notes
-    -----
-    Threads: the report may be built on a worker thread (the GUI's File ->
-    Export report): it then creates its own off-screen Renderer (its own
-    OpenGL context) and uses it only on that thread; this was checked with
-    a main-thread plotter rendering at the same time, under X (Xvfb) and
-    EGL. Do not pass a ``renderer`` created on another thread. ``progress``
-    is called on the worker thread: emit a Qt signal from it, do not touch
-    widgets.
-    part_name : str, optional
-        Shown in the title; default: the part's file name.
-
-    Returns
-    -------
-    info : dict
-        ``pages``, ``seconds``, ``pictures`` (images rendered), ``picture_poses``
-        (poses covered by the Fig. 6 matrix) and ``path``.
-    """
-    from reportlab.lib.pagesizes import A4, letter
-    from reportlab.platypus import SimpleDocTemplate
-
-    start = time.perf_counter()
-    paper = str(paper).lower()
-    if paper not in ("a4", "letter"):
-        raise ValueError(f"paper must be 'a4' or 'letter', got {paper!r}")
-    pagesize = A4 if paper == "a4" else letter
-    part = matrix.part
-    name = part_name or (Path(part.source).name if part.source else "(unsaved part)")
-    fonts = _Fonts()
-    _PictureFactory.font, _PictureFactory.font_bold = fonts.cond, fonts.cond_bold
-    builder = _Builder(matrix, mu, name, fonts, pagesize, progress, pictures, max_pictures,
-                       renderer)
-    try:
-        story = builder.story()
-    finally:
-        builder.close()
-
-    with atomic_path(path, suffix=".pdf.tmp") as tmp:
-        margin = 14 * _MM
-        doc = SimpleDocTemplate(
-            tmp, pagesize=pagesize, leftMargin=margin, rightMargin=margin,
-            topMargin=margin, bottomMargin=margin + 4 * _MM,
-            title=f"PivotFeed grasp report: {name}", author="PivotFeed",
-            subject="Exact pivot grasps and transition plans", creator="PivotFeed")
-        canvasmaker = _numbered_canvas(fonts, f"PivotFeed grasp report {fonts.dash} {name}",
-                                       builder.date)
-        builder.step("laying out pages")
-        doc.build(story, canvasmaker=canvasmaker)
-    return {"pages": canvasmaker.pages, "seconds": time.perf_counter() - start,
-            "pictures": builder.rendered, "picture_poses": builder.picture_poses,
-            "path": str(path)}
-
-
-_MM = 72.0 / 25.4
-
-
-def _numbered_canvas(fonts, footer: str, date: str):
+def numbered_canvas(fonts, footer: str, date: str):
     """A canvas class that writes "page i of n" once n is known (two passes
     over the saved page states, the standard reportlab recipe)."""
     from reportlab.pdfgen import canvas
@@ -260,16 +48,16 @@ def _numbered_canvas(fonts, footer: str, date: str):
             self.saveState()
             self.setFont(fonts.regular, 7.5)
             self.setFillColorRGB(0.35, 0.35, 0.35)
-            y = 10 * _MM
-            self.drawString(14 * _MM, y, footer[:110])
-            self.drawRightString(w - 14 * _MM, y, f"page {self._pageNumber} of {n}")
-            self.drawCentredString(w / 2, y - 3.5 * _MM, date)
+            y = 10 * MM
+            self.drawString(14 * MM, y, footer[:110])
+            self.drawRightString(w - 14 * MM, y, f"page {self._pageNumber} of {n}")
+            self.drawCentredString(w / 2, y - 3.5 * MM, date)
             self.restoreState()
 
     return NumberedCanvas
 
 
-class _Builder:
+class Builder:
     """Assembles the story (list of flowables) section by section."""
 
     def __init__(self, matrix, mu, name, fonts, pagesize, progress, pictures, max_pictures,
@@ -277,18 +65,19 @@ class _Builder:
         from reportlab.lib.styles import ParagraphStyle
 
         self.matrix, self.mu, self.name, self.f = matrix, mu, name, fonts
+        self.picture_box = PictureFactory(fonts.cond, fonts.cond_bold)
         self.part = matrix.part
         self.poses = matrix.poses
         self.m = matrix.n_poses
-        self.width = pagesize[0] - 28 * _MM
-        self.height = pagesize[1] - 32 * _MM
+        self.width = pagesize[0] - 28 * MM
+        self.height = pagesize[1] - 32 * MM
         self.progress = progress
         self.pictures = pictures
         self.max_pictures = max_pictures
         self.rendered = 0
         self.picture_poses = 0
         self.date = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z").strip()
-        self.dec = _decimals(self.part.scale)
+        self.dec = decimals(self.part.scale)
         self.summary = summarize(matrix, mu)
         self._renderer = renderer
         self._own_renderer = False
@@ -328,7 +117,7 @@ class _Builder:
     @property
     def renderer(self):
         if self._renderer is None:
-            from .offscreen import Renderer
+            from ..offscreen import Renderer
             self._renderer = Renderer()
             self._own_renderer = True
         return self._renderer
@@ -391,7 +180,7 @@ class _Builder:
         def opt(v):
             return "off" if v is None else f"{v:g}"
 
-        com = _vec(part.com, self.dec)
+        com = vec(part.com, self.dec)
         com_src = "given" if part.com_given else "uniform density"
         tol = part.tol.as_dict()
         tol_text = ", ".join(f"{k} {v:g}" for k, v in tol.items() if isinstance(v, (int, float)))
@@ -417,8 +206,8 @@ class _Builder:
         ]
         for note in part.notes:
             rows.append(("Note", note))
-        data = [[self.P(f"<b>{k}</b>", "cell"), self.P(_esc(v), "cell")] for k, v in rows]
-        table = Table(data, colWidths=[32 * _MM, self.width - 32 * _MM])
+        data = [[self.P(f"<b>{k}</b>", "cell"), self.P(esc(v), "cell")] for k, v in rows]
+        table = Table(data, colWidths=[32 * MM, self.width - 32 * MM])
         table.setStyle(TableStyle([
             ("VALIGN", (0, 0), (-1, -1), "TOP"),
             ("LINEBELOW", (0, 0), (-1, -1), 0.25, "#cccccc"),
@@ -436,7 +225,7 @@ class _Builder:
                 f"grasps of equal friction a larger {F.lam} (axis further from the COG) is more "
                 f"robust. Poses with a tip angle under {FRAGILE_TIP_DEG:g}{F.deg} may roll off at "
                 f"set-down. Lengths are in the units of the part file.")
-        return [self.P(f"PivotFeed grasp report: {_esc(self.name)}", "title"),
+        return [self.P(f"PivotFeed grasp report: {esc(self.name)}", "title"),
                 self.P("Exact pivot grasps for a 4-axis robot with a passively pivoting "
                        "parallel-jaw gripper (Rao, Kriegman and Goldberg).", "small"),
                 Spacer(1, 4), table, self.P(note, "note")]
@@ -464,7 +253,7 @@ class _Builder:
             items.append("Every pose can be turned into every other (one strongly connected "
                          "component).")
         else:
-            groups = "; ".join("{" + _ranges(c) + "}" for c in s.components[:12])
+            groups = "; ".join("{" + ranges(c) + "}" for c in s.components[:12])
             more = f" and {len(s.components) - 12} more" if len(s.components) > 12 else ""
             items.append(f"The poses fall into <b>{len(s.components)} groups</b> that can "
                          f"reach each other only within the group (strongly connected "
@@ -477,7 +266,7 @@ class _Builder:
                          "reached by exact pivot grasps.")
         else:
             items.append(f"Friction needed to connect all poses (possibly with several grasps): "
-                         f"<b>{F.mu} = {_fmt_mu(s.mu_all)}</b>; with the {MARGIN:g}{F.times} "
+                         f"<b>{F.mu} = {fmt_mu(s.mu_all)}</b>; with the {MARGIN:g}{F.times} "
                          f"margin, pads of {F.mu} {F.ge} {MARGIN * s.mu_all:.2f}.")
         few = "fewer than a quarter of the other poses"
 
@@ -500,7 +289,7 @@ class _Builder:
                          f"one-grasp ways in.")
         if s.fragile:
             items.append(f"<b>Fragile set-down</b> (tip angle under {FRAGILE_TIP_DEG:g}{F.deg}): "
-                         f"poses {_ranges(s.fragile)}.")
+                         f"poses {ranges(s.fragile)}.")
         from reportlab.platypus import Paragraph
         bullet = "•" if self.f.unicode else "-"
         out += [Paragraph(t, self.st["bullet"], bulletText=bullet) for t in items]
@@ -517,14 +306,14 @@ class _Builder:
     def views_section(self):
         from reportlab.platypus import Table, TableStyle
         self.step("views")
-        w = (self.width - 6 * _MM) / 3
+        w = (self.width - 6 * MM) / 3
         h = w * 0.75
         px = (int(w / 72 * 170), int(h / 72 * 170))  # ~170 dpi on paper
         images = self.renderer.render_views(self.part, px)
         self.rendered += 3
         caps = ["Isometric", f"Top (looking down {self.f.minus}z)", "Front (looking along +y)"]
-        cells = [_Picture(self._png(im), w, h) for im in images]
-        table = Table([cells, [self.P(c, "caption") for c in caps]], colWidths=[w + 2 * _MM] * 3)
+        cells = [self.picture_box(self._png(im), w, h) for im in images]
+        table = Table([cells, [self.P(c, "caption") for c in caps]], colWidths=[w + 2 * MM] * 3)
         table.setStyle(TableStyle([("ALIGN", (0, 0), (-1, -1), "CENTER"),
                                    ("LEFTPADDING", (0, 0), (-1, -1), 1),
                                    ("RIGHTPADDING", (0, 0), (-1, -1), 1)]))
@@ -542,7 +331,7 @@ class _Builder:
     def poses_section(self):
         from reportlab.platypus import CondPageBreak, Table, TableStyle
         F = self.f
-        out = [CondPageBreak(90 * _MM), self.P(f"Stable poses ({self.m})", "h1"),
+        out = [CondPageBreak(90 * MM), self.P(f"Stable poses ({self.m})", "h1"),
                self.P("Each picture shows the part resting on the table (grey). Normal: the "
                       "direction of gravity in the part frame (the outward normal of the face "
                       "on the table). Tip angle: how far the part can tilt before it tips "
@@ -550,7 +339,7 @@ class _Builder:
         if not self.m:
             return out
         per_row = 3 if self.m <= 9 else 4
-        w = (self.width - per_row * 2 * _MM) / per_row
+        w = (self.width - per_row * 2 * MM) / per_row
         h = w * 0.75
         rows, row = [], []
         if self.pictures:
@@ -560,12 +349,12 @@ class _Builder:
             lines = [f"<b>Pose {pose.id}</b> {F.dash} tip angle {tip:.2f}{F.deg}"
                      + ("  <font color='#c00000'>(fragile)</font>" if tip < FRAGILE_TIP_DEG else ""),
                      f"COG height {pose.distance:.{self.dec}f}",
-                     f"normal ({_unit(pose.normal, 4 if per_row == 3 else 3)})"]
+                     f"normal ({unit_vector(pose.normal, 4 if per_row == 3 else 3)})"]
             if pose.probability is not None:
                 lines.append(f"probability {100 * pose.probability:.1f}%")
             caption = self.P("<br/>".join(lines), "caption")
             if self.pictures:
-                row.append([_Picture(pngs[pose.id], w, h), caption])
+                row.append([self.picture_box(pngs[pose.id], w, h), caption])
             else:
                 row.append(caption)
             if len(row) == per_row:
@@ -573,7 +362,7 @@ class _Builder:
                 row = []
         if row:
             rows.append(row + [""] * (per_row - len(row)))
-        table = Table(rows, colWidths=[w + 2 * _MM] * per_row)
+        table = Table(rows, colWidths=[w + 2 * MM] * per_row)
         table.setStyle(TableStyle([("ALIGN", (0, 0), (-1, -1), "CENTER"),
                                    ("VALIGN", (0, 0), (-1, -1), "TOP"),
                                    ("LEFTPADDING", (0, 0), (-1, -1), 1),
@@ -592,7 +381,7 @@ class _Builder:
         )
         F, m = self.f, self.m
         # Small matrices share the page with the poses; big ones start a page.
-        out = [CondPageBreak(min(self.height, (40 + 5.5 * m) * _MM)),
+        out = [CondPageBreak(min(self.height, (40 + 5.5 * m) * MM)),
                self.P("Transition matrix: minimum friction", "h1"),
                self.P(f"Cell (row i, column j): the least finger friction {F.mu} of an exact "
                       f"pivot grasp that turns the part from pose i to pose j. "
@@ -604,14 +393,14 @@ class _Builder:
         if m < 2:
             return out
         feasible = self.matrix.feasible(self.mu)
-        head_w = 14 * _MM
-        col_w = max(10.5 * _MM, min(22 * _MM, (self.width - head_w) / m))
+        head_w = 14 * MM
+        col_w = max(10.5 * MM, min(22 * MM, (self.width - head_w) / m))
         per_block = max(1, int((self.width - head_w) // col_w))
         blocks = [list(range(k, min(m, k + per_block))) for k in range(0, m, per_block)]
-        font = 8 if col_w >= 12 * _MM else 7.5
+        font = 8 if col_w >= 12 * MM else 7.5
         for b, cols in enumerate(blocks):
             if len(blocks) > 1:
-                out.append(CondPageBreak(40 * _MM))
+                out.append(CondPageBreak(40 * MM))
                 out.append(self.P(f"Columns (to poses) {self.poses[cols[0]].id}{F.dash}"
                                   f"{self.poses[cols[-1]].id} (part {b + 1} of {len(blocks)})",
                                   "h2"))
@@ -638,14 +427,14 @@ class _Builder:
                         continue
                     finite = math.isfinite(value)
                     rgb = scene.friction_color(value if finite else None)
-                    text = _fmt_mu(value) if finite else F.dash
+                    text = fmt_mu(value) if finite else F.dash
                     if finite and not feasible[r, j]:
                         text += "*"
-                        rgb = _tint(rgb)
+                        rgb = tint(rgb)
                     row.append(text)
-                    style.append(("BACKGROUND", (c + 1, r + 1), (c + 1, r + 1), _hex(rgb)))
+                    style.append(("BACKGROUND", (c + 1, r + 1), (c + 1, r + 1), hex_color(rgb)))
                     style.append(("TEXTCOLOR", (c + 1, r + 1), (c + 1, r + 1),
-                                  _hex(scene.text_color(rgb))))
+                                  hex_color(scene.text_color(rgb))))
                 data.append(row)
             table = Table(data, colWidths=[head_w] + [col_w] * len(cols), repeatRows=1,
                           hAlign="LEFT")
@@ -666,10 +455,10 @@ class _Builder:
                  ("GRID", (1, 0), (-1, -1), 0.4, "#ffffff"),
                  ("TOPPADDING", (0, 0), (-1, -1), 1.5), ("BOTTOMPADDING", (0, 0), (-1, -1), 1.5)]
         for k, (_, rgb) in enumerate(ticks):
-            style.append(("BACKGROUND", (k + 1, 0), (k + 1, 0), _hex(rgb)))
-            style.append(("TEXTCOLOR", (k + 1, 0), (k + 1, 0), _hex(scene.text_color(rgb))))
-        style.append(("BACKGROUND", (-1, 0), (-1, 0), _hex(scene.NO_GRASP_COLOR)))
-        table = Table(data, colWidths=[16 * _MM] + [13 * _MM] * len(ticks) + [16 * _MM],
+            style.append(("BACKGROUND", (k + 1, 0), (k + 1, 0), hex_color(rgb)))
+            style.append(("TEXTCOLOR", (k + 1, 0), (k + 1, 0), hex_color(scene.text_color(rgb))))
+        style.append(("BACKGROUND", (-1, 0), (-1, 0), hex_color(scene.NO_GRASP_COLOR)))
+        table = Table(data, colWidths=[16 * MM] + [13 * MM] * len(ticks) + [16 * MM],
                       hAlign="LEFT")
         table.setStyle(TableStyle(style))
         return table
@@ -704,10 +493,10 @@ class _Builder:
         if k < 2:
             return out
         feasible = self.matrix.feasible(self.mu)
-        head = 13 * _MM
-        min_w = 24 * _MM
+        head = 13 * MM
+        min_w = 24 * MM
         n_cols = max(1, min(k, int((self.width - head) // min_w)))
-        cw = min(38 * _MM, (self.width - head) / n_cols)
+        cw = min(38 * MM, (self.width - head) / n_cols)
         ch = cw * 0.8
         # Rows per page: the first page also holds the heading, the intro and
         # maybe the cap note; later pages only a one-line block heading.
@@ -744,12 +533,12 @@ class _Builder:
                         f"columns (to) {self.poses[cols[0]].id}{F.dash}{self.poses[cols[-1]].id} "
                         f"(block {b} of {n_blocks})", "h2"))
                 data = [[self.P(f"from{F.arrow}to", "cellb")]
-                        + [_Picture(pose_png[self.poses[j].id], cw - 4, ch * 0.55,
+                        + [self.picture_box(pose_png[self.poses[j].id], cw - 4, ch * 0.55,
                                     label=f"{self.poses[j].id}", border=False)
                            for j in cols]]
                 for i in rows:
                     src = self.poses[i]
-                    row = [_Picture(pose_png[src.id], head - 4, (head - 4) * 0.75,
+                    row = [self.picture_box(pose_png[src.id], head - 4, (head - 4) * 0.75,
                                     label=f"{src.id}", border=False)]
                     for j in cols:
                         dst = self.poses[j]
@@ -759,17 +548,17 @@ class _Builder:
                         cell = self.matrix.cell(src.id, dst.id)
                         value = self.matrix.min_mu[i, j]
                         if not math.isfinite(value):
-                            row.append(_Picture(None, cw - 3, ch - 3, label=F.dash,
+                            row.append(self.picture_box(None, cw - 3, ch - 3, label=F.dash,
                                                 label_rgb=scene.NO_GRASP_COLOR,
                                                 empty_text="no grasp"))
                             continue
                         image = self.renderer.render_cell(self.part, self.matrix, cell, px)
                         self.rendered += 1
                         self.step(f"cell {src.id}{F.arrow}{dst.id}")
-                        text = _fmt_mu(value) + ("" if feasible[i, j] else "*")
+                        text = fmt_mu(value) + ("" if feasible[i, j] else "*")
                         rgb = scene.friction_color(value)
-                        row.append(_Picture(self._png(image), cw - 3, ch - 3, label=text,
-                                            label_rgb=rgb if feasible[i, j] else _tint(rgb)))
+                        row.append(self.picture_box(self._png(image), cw - 3, ch - 3, label=text,
+                                            label_rgb=rgb if feasible[i, j] else tint(rgb)))
                     data.append(row)
                 table = Table(data, colWidths=[head] + [cw] * len(cols),
                               rowHeights=[ch * 0.55 + 4] + [ch] * len(rows), hAlign="LEFT")
@@ -803,7 +592,7 @@ class _Builder:
         out = [PageBreak(), self.P("Grasps in numbers", "h1"),
                self.P(f"For every cell possible at {F.mu} = {self.mu_text()}: the recommended "
                       f"grasp (least friction; among equals the most robust). Coordinates are in "
-                      f"the part file's frame and units; COG = ({_vec(self.part.com, d)}). "
+                      f"the part file's frame and units; COG = ({vec(self.part.com, d)}). "
                       f"p1 is touched by the finger coming from +axis, p2 by the one from "
                       f"{F.minus}axis; the axis a is horizontal in the start pose. Height: the "
                       f"height of the grasp axis (both contacts) above the table in the start "
@@ -819,7 +608,7 @@ class _Builder:
         header = ["To", f"{F.mu} min", "Contacts p1 / p2 (x, y, z)", "Face", "Axis a (unit)",
                   "Height", F.lam, f"{F.lam} interval", "Opening"]
         widths = np.array([8, 11, 46, 9, 31, 15, 12, 27, 13], float)
-        widths = widths * (self.width / _MM) / widths.sum() * _MM
+        widths = widths * (self.width / MM) / widths.sum() * MM
         any_rows = False
         for i, src in enumerate(self.poses):
             T = scene.pose_transform(self.part, src)
@@ -839,16 +628,16 @@ class _Builder:
                 # The axis is horizontal in the start pose: one height for both.
                 height = 0.5 * ((T @ np.append(g.p1, 1.0))[2] + (T @ np.append(g.p2, 1.0))[2])
                 rows.append([
-                    str(dst.id), _fmt_mu(cell.min_mu),
-                    f"p1  {_vec(g.p1, d)}\np2  {_vec(g.p2, d)}",
+                    str(dst.id), fmt_mu(cell.min_mu),
+                    f"p1  {vec(g.p1, d)}\np2  {vec(g.p2, d)}",
                     f"{iv.face_p1}\n{iv.face_p2}",
-                    _unit(g.axis, 3), f"{height:.{d}f}", f"{g.lam:.{d}f}" + (" !" if g.lam < 0.01 * self.part.scale else ""),
+                    unit_vector(g.axis, 3), f"{height:.{d}f}", f"{g.lam:.{d}f}" + (" !" if g.lam < 0.01 * self.part.scale else ""),
                     f"{iv.lo:.{d}f} {F.dash} {iv.hi:.{d}f}", f"{g.opening:.{d}f}",
                 ])
             if len(rows) == 1 and not skipped:
                 continue
             any_rows = True
-            out.append(CondPageBreak(30 * _MM))
+            out.append(CondPageBreak(30 * MM))
             tip = math.degrees(src.tip_angle)
             out.append(self.P(f"From pose {src.id}", "h2"))
             out.append(self.P(f"Tip angle {tip:.2f}{F.deg}, COG height {src.distance:.{d}f}."
@@ -874,8 +663,8 @@ class _Builder:
             ]
             for r in range(1, len(rows)):
                 rgb = scene.friction_color(float(rows[r][1]))
-                style.append(("BACKGROUND", (1, r), (1, r), _hex(rgb)))
-                style.append(("TEXTCOLOR", (1, r), (1, r), _hex(scene.text_color(rgb))))
+                style.append(("BACKGROUND", (1, r), (1, r), hex_color(rgb)))
+                style.append(("TEXTCOLOR", (1, r), (1, r), hex_color(scene.text_color(rgb))))
             table.setStyle(TableStyle(style))
             out.append(table)
         if not any_rows:
@@ -885,7 +674,7 @@ class _Builder:
     def plans_section(self):
         from reportlab.platypus import CondPageBreak, Table, TableStyle
         F, m = self.f, self.m
-        out = [CondPageBreak(50 * _MM), self.P("Plans that need several grasps", "h1")]
+        out = [CondPageBreak(50 * MM), self.P("Plans that need several grasps", "h1")]
         if m < 2:
             return out + [self.P("None.")]
         plans = self.matrix.plans(self.mu)
@@ -902,9 +691,9 @@ class _Builder:
             rows = [["From", "To", "Grasps", "Poses on the way", f"{F.mu} needed"]]
             for p in multi[:cap]:
                 rows.append([str(p.start), str(p.goal), str(len(p.steps)),
-                             f" {F.arrow} ".join(map(str, p.poses)), _fmt_mu(p.mu)])
-            table = Table(rows, colWidths=[14 * _MM, 14 * _MM, 16 * _MM,
-                                           self.width - 66 * _MM, 22 * _MM],
+                             f" {F.arrow} ".join(map(str, p.poses)), fmt_mu(p.mu)])
+            table = Table(rows, colWidths=[14 * MM, 14 * MM, 16 * MM,
+                                           self.width - 66 * MM, 22 * MM],
                           repeatRows=1, hAlign="LEFT")
             table.setStyle(TableStyle([
                 ("FONT", (0, 0), (-1, -1), F.cond, 8),
@@ -926,72 +715,3 @@ class _Builder:
             out.append(self.P(f"<b>Not possible at all at this friction ({len(missing)} pairs):"
                               f"</b> {shown}{more}.", "body"))
         return out
-
-
-def _esc(text) -> str:
-    """Escape text for a reportlab Paragraph (its mini-markup is XML)."""
-    return (str(text).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;"))
-
-
-def _picture_class():
-    from reportlab.lib.utils import ImageReader
-    from reportlab.platypus import Flowable
-
-    class Picture(Flowable):
-        """An image with an optional label box in its top-right corner (real text)."""
-
-        def __init__(self, png, width, height, label=None, label_rgb=None, border=True,
-                     empty_text=None):
-            super().__init__()
-            self.png, self.width, self.height = png, width, height
-            self.label, self.label_rgb, self.border = label, label_rgb, border
-            self.empty_text = empty_text
-
-        def wrap(self, *_):
-            return self.width, self.height
-
-        def draw(self):
-            c = self.canv
-            if self.png is not None:
-                c.drawImage(ImageReader(io.BytesIO(self.png)), 0, 0, self.width, self.height,
-                            preserveAspectRatio=True, anchor="c")
-            else:
-                c.setFillColorRGB(0.96, 0.96, 0.96)
-                c.rect(0, 0, self.width, self.height, stroke=0, fill=1)
-                if self.empty_text:
-                    c.setFillColorRGB(0.45, 0.45, 0.45)
-                    c.setFont(_Picture.font, 7)
-                    c.drawCentredString(self.width / 2, self.height / 2 - 2, self.empty_text)
-            if self.border:
-                c.setStrokeColorRGB(0.8, 0.8, 0.8)
-                c.setLineWidth(0.4)
-                c.rect(0, 0, self.width, self.height, stroke=1, fill=0)
-            if self.label:
-                size = 7.5 if self.width > 50 else 7
-                c.setFont(_Picture.font_bold, size)
-                tw = c.stringWidth(self.label, _Picture.font_bold, size)
-                bw, bh = tw + 4, size + 3
-                x, y = self.width - bw, self.height - bh
-                rgb = self.label_rgb or (1, 1, 1)
-                c.setFillColorRGB(*rgb)
-                c.rect(x, y, bw, bh, stroke=0, fill=1)
-                c.setFillColorRGB(*scene.text_color(rgb))
-                c.drawString(x + 2, y + 2.3, self.label)
-
-    return Picture
-
-
-class _PictureFactory:
-    """Builds the reportlab Flowable lazily (reportlab is imported on first use)."""
-
-    font = "Helvetica"
-    font_bold = "Helvetica-Bold"
-    _cls = None
-
-    def __call__(self, *args, **kwargs):
-        if _PictureFactory._cls is None:
-            _PictureFactory._cls = _picture_class()
-        return _PictureFactory._cls(*args, **kwargs)
-
-
-_Picture = _PictureFactory()
