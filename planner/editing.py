@@ -1,4 +1,4 @@
-"""Boolean edits of a part with manifold3d.
+"""Boolean edits of a part with manifold3d: the generic machinery.
 
 An edit is a plain JSON-able dict, so it can live in a project file and on an
 undo stack::
@@ -6,56 +6,39 @@ undo stack::
     {"op": "difference", "tool": {"kind": "cylinder", "radius": 2, "height": 10,
                                    "center": [1, 2, 3], "rotation": [0, 90, 0]}}
 
-``op`` is ``"difference"``, ``"union"`` or ``"intersection"``. Tool kinds and
-their fields (lengths in the part's units, angles in degrees, rotations are
-Euler angles about the global X, then Y, then Z axis, applied about the tool's
-centre):
+``op`` is ``"difference"``, ``"union"`` or ``"intersection"``. What a tool
+``kind`` means (its fields, their validation, its solid, its preview and its
+history text) belongs to one :class:`planner.plugin_api.EditTool` object per
+kind; the built-ins (box, cylinder, sphere, prism, mesh) are in
+``plugins/edit_tools/`` and documented there. The planner never imports them:
+every function here takes ``tools`` (kind -> EditTool), which the application
+gets from ``app.plugins.edit_tools()`` (``app.editing`` binds it).
 
-- ``box``: ``size`` (3,), ``center`` (3,), ``rotation`` (3,)
-- ``cylinder``: ``radius``, ``height``, ``center``, ``rotation``, ``segments``
-  (along Z before rotation)
-- ``sphere``: ``radius``, ``center``, ``segments``
-- ``prism``: ``sides``, ``radius`` (circumradius), ``height``, ``center``,
-  ``rotation`` (a regular polygon extruded along Z, first corner on +X)
-- ``mesh``: ``name`` (file name, its suffix gives the format), ``sha256`` (of
-  the file's bytes, which are passed separately), ``rotation`` (about the
-  tool's bounding-box centre) and optionally ``center``: where the bounding-box
-  centre goes; omitted or null keeps the file's placement.
-
-``rotation`` defaults to ``[0, 0, 0]``, ``segments`` to 64 (cylinder) and 48
-(sphere). Nothing here imports Qt.
+Here: the op, the boolean, its error wrapping, the part's cached solid
+(:func:`warm_up`) and the field checks tools share (:func:`validate_fields`).
+Nothing here imports Qt.
 """
 from __future__ import annotations
 
-import hashlib
 import math
-import tempfile
 import threading
 import weakref
-from pathlib import Path
 from typing import Mapping, Sequence
 
 import manifold3d
 import numpy as np
 
-from .loading import PartError, load_part, make_part
+from .loading import PartError, make_part
 from .part import Part
+from .plugin_api import Field
 from .types import UserError
 
-__all__ = ["EditError", "OPS", "TOOL_KINDS", "validate_edit", "apply_edit", "warm_up", "describe_edit"]
+__all__ = ["EditError", "OPS", "MAX_SEGMENTS", "validate_edit", "validate_fields",
+           "apply_edit", "warm_up", "describe_edit", "part_manifold", "manifold_arrays"]
 
 OPS = ("difference", "union", "intersection")
-TOOL_KINDS = ("box", "cylinder", "sphere", "prism", "mesh")
+MAX_SEGMENTS = 4096  # beyond this a tool only costs time, it looks no rounder
 
-_MAX_SEGMENTS = 4096  # beyond this a tool only costs time, it looks no rounder
-_DEFAULT_SEGMENTS = {"cylinder": 64, "sphere": 48}
-_FIELDS = {  # kind -> (required, optional)
-    "box": (("size", "center"), ("rotation",)),
-    "cylinder": (("radius", "height", "center"), ("rotation", "segments")),
-    "sphere": (("radius", "center"), ("segments",)),
-    "prism": (("sides", "radius", "height", "center"), ("rotation",)),
-    "mesh": (("name", "sha256"), ("center", "rotation")),
-}
 _OP_TYPES = {"difference": manifold3d.OpType.Subtract, "union": manifold3d.OpType.Add,
              "intersection": manifold3d.OpType.Intersect}
 _SINGLE_BODY = "PivotFeed plans one part at a time"
@@ -70,8 +53,14 @@ class EditError(UserError):
 
 # --------------------------------------------------------------------------- validation
 
-def validate_edit(edit) -> dict:
+def validate_edit(edit, *, tools: Mapping) -> dict:
     """Check an edit and return a normalised copy (floats, lists, defaults filled in).
+
+    Parameters
+    ----------
+    edit : dict
+    tools : mapping of str to EditTool
+        Tool kind -> the tool that validates its parameters.
 
     Raises
     ------
@@ -95,47 +84,69 @@ def validate_edit(edit) -> dict:
                         f"The edit's tool must be a dictionary, not {type(tool).__name__}.",
                         'Give a tool such as {"kind": "box", "size": [...], "center": [...]}.')
     kind = tool.get("kind")
-    if kind not in TOOL_KINDS:
-        raise EditError(f"Unknown tool kind {kind!r}.", "Use one of " + ", ".join(TOOL_KINDS) + ".")
-    required, optional = _FIELDS[kind]
+    if not isinstance(kind, str) or kind not in tools:
+        raise EditError(f"Unknown tool kind {kind!r}.", "Use one of " + ", ".join(tools)
+                        + " (a plugin can add more).")
+    params = tools[kind].validate(tool)
+    return {"op": op, "tool": {**params, "kind": kind}}
+
+
+def validate_fields(kind: str, fields: Sequence[Field], params: Mapping, *,
+                    extra: Sequence[str] = ()) -> dict:
+    """The generic check of a tool's parameters against its fields.
+
+    Parameters
+    ----------
+    kind : str
+        For the messages ("The box tool's size ...").
+    fields : sequence of Field
+    params : mapping
+        The tool dict; ``"kind"`` and the names in ``extra`` are allowed
+        besides the fields (and left to the caller to check).
+
+    Returns
+    -------
+    dict
+        ``kind`` and every field: floats, lists of floats, ints, the default
+        where a field is missing (``None`` stays ``None`` for a field whose
+        default is ``None``). ``"file"`` fields are returned as given.
+
+    Raises
+    ------
+    EditError
+    """
+    required = [f.name for f in fields if f.required] + [n for n in extra]
     for name in required:
-        if tool.get(name) is None:
+        if params.get(name) is None:
             raise EditError(f"The {kind} tool has no {name!r}.",
                             f"A {kind} tool needs " + ", ".join(required) + ".")
-    extra = sorted(set(tool) - {"kind", *required, *optional})
-    if extra:
-        raise EditError(f"Unknown field {extra[0]!r} in the {kind} tool.",
-                        f"A {kind} tool has " + ", ".join(required + optional) + ".")
-
+    names = [f.name for f in fields] + list(extra)
+    unknown = sorted(set(params) - {"kind", *names})
+    if unknown:
+        raise EditError(f"Unknown field {unknown[0]!r} in the {kind} tool.",
+                        f"A {kind} tool has " + ", ".join(names) + ".")
     out = {"kind": kind}
-    if kind == "box":
-        out["size"] = _vector(tool["size"], "size", kind, positive=True)
-    if kind in ("cylinder", "sphere", "prism"):
-        out["radius"] = _number(tool["radius"], "radius", kind)
-    if kind in ("cylinder", "prism"):
-        out["height"] = _number(tool["height"], "height", kind)
-    if kind == "prism":
-        out["sides"] = _count(tool["sides"], "sides", kind)
-    if kind in ("cylinder", "sphere"):
-        out["segments"] = _count(tool.get("segments", _DEFAULT_SEGMENTS[kind]), "segments", kind)
-    if kind == "mesh":
-        name, sha = tool["name"], tool["sha256"]
-        if (not isinstance(name, str) or not name.strip() or len(name) > 255
-                or "\x00" in name or "\\" in name or Path(name).name != name):
-            raise EditError(f"The mesh tool's name must be a file name, not {name!r:.60}.",
-                            "Give the tool file's base name, such as cutter.stl.")
-        if not (isinstance(sha, str) and len(sha) == 64
-                and all(c in "0123456789abcdef" for c in sha.lower())):
-            raise EditError(f"The mesh tool's sha256 is not a SHA-256 digest: {sha!r:.80}.",
-                            "Give the 64 hexadecimal digits of the file's SHA-256.")
-        out["name"], out["sha256"] = name, sha.lower()
-        center = tool.get("center")
-        out["center"] = None if center is None else _vector(center, "center", kind)
-    else:
-        out["center"] = _vector(tool["center"], "center", kind)
-    if kind != "sphere":
-        out["rotation"] = _vector(tool.get("rotation", (0, 0, 0)), "rotation", kind)
-    return {"op": op, "tool": out}
+    for f in fields:
+        value = params.get(f.name)
+        if value is None:
+            value = f.default
+        out[f.name] = None if value is None else _convert(f, value, kind)
+    return out
+
+
+def _convert(f: Field, value, kind: str):
+    if f.kind == "length":
+        return _number(value, f.name, kind)
+    if f.kind == "number":
+        return _number(value, f.name, kind, positive=False)
+    if f.kind == "count":
+        return _count(value, f.name, kind, 3 if f.minimum is None else int(f.minimum),
+                      MAX_SEGMENTS if f.maximum is None else int(f.maximum))
+    if f.kind in ("point", "angles"):
+        return _vector(value, f.name, kind)
+    if f.kind == "size":
+        return _vector(value, f.name, kind, positive=True)
+    return value  # "file" and kinds of plugins: the tool checks them
 
 
 def _number(value, name, kind, *, positive=True) -> float:
@@ -159,20 +170,21 @@ def _vector(value, name, kind, *, positive=False) -> list[float]:
     return [_number(v, name, kind, positive=positive) for v in value]
 
 
-def _count(value, name, kind) -> int:
+def _count(value, name, kind, lo=3, hi=MAX_SEGMENTS) -> int:
     if (isinstance(value, bool) or not isinstance(value, (int, float, np.number))
             or not float(value).is_integer()):
         raise EditError(f"The {kind} tool's {name} must be a whole number, not {value!r:.60}.",
                         f"Enter the number of {name} as an integer.")
-    if not 3 <= value <= _MAX_SEGMENTS:
-        raise EditError(f"The {kind} tool's {name} must be between 3 and {_MAX_SEGMENTS}, "
-                        f"not {int(value)}.", f"Enter between 3 and {_MAX_SEGMENTS} {name}.")
+    if not lo <= value <= hi:
+        raise EditError(f"The {kind} tool's {name} must be between {lo} and {hi}, "
+                        f"not {int(value)}.", f"Enter between {lo} and {hi} {name}.")
     return int(value)
 
 
 # --------------------------------------------------------------------------- applying
 
-def apply_edit(part: Part, edit, meshes: Mapping[str, bytes] | None = None) -> Part:
+def apply_edit(part: Part, edit, meshes: Mapping[str, bytes] | None = None, *,
+               tools: Mapping) -> Part:
     """Apply a boolean edit to a part and return the new part.
 
     Parameters
@@ -182,6 +194,8 @@ def apply_edit(part: Part, edit, meshes: Mapping[str, bytes] | None = None) -> P
         See the module docstring; validated with :func:`validate_edit`.
     meshes : dict, optional
         The bytes of mesh tools, keyed by their ``sha256`` (or by ``name``).
+    tools : mapping of str to EditTool
+        Tool kind -> tool (``app.plugins.edit_tools()``).
 
     Returns
     -------
@@ -196,10 +210,17 @@ def apply_edit(part: Part, edit, meshes: Mapping[str, bytes] | None = None) -> P
         into several bodies, equals the part, or is refused by ``make_part``.
         ``part`` itself is never changed.
     """
-    edit = validate_edit(edit)
+    edit = validate_edit(edit, tools=tools)
     op, kind = edit["op"], edit["tool"]["kind"]
-    solid = _part_manifold(part)
-    tool = _tool_manifold(edit["tool"], meshes, part)
+    solid = part_manifold(part)
+    try:
+        tool = tools[kind].solid(edit["tool"], part, meshes or {})
+    except UserError as err:
+        raise EditError(err.message, err.hint) from err
+    except Exception as err:  # a tool plugin's bug must not take the planner's process down
+        raise EditError(f"The {kind} tool failed to build its solid ({type(err).__name__}: "
+                        f"{err}).", "Change the tool's parameters, or report the plugin's "
+                        "bug.") from err
     try:
         result = manifold3d.Manifold.batch_boolean([solid, tool], _OP_TYPES[op])
         status = result.status()
@@ -257,12 +278,12 @@ def warm_up(part: Part) -> None:
     the same part must give the same edit result whatever came before.
     """
     try:
-        _part_manifold(part)
+        part_manifold(part)
     except EditError:
         pass  # the edit itself reports it
 
 
-def _part_manifold(part: Part) -> manifold3d.Manifold:
+def part_manifold(part: Part) -> manifold3d.Manifold:
     """The part as a manifold3d solid, cached per part (parts are immutable)."""
     with _MANIFOLDS_LOCK:
         solid = _MANIFOLDS.get(part)
@@ -282,53 +303,11 @@ def _part_manifold(part: Part) -> manifold3d.Manifold:
     return solid
 
 
-def _tool_manifold(tool: dict, meshes, part: Part) -> manifold3d.Manifold:
-    kind = tool["kind"]
-    M = manifold3d.Manifold
-    if kind == "box":
-        solid = M.cube(tool["size"], center=True)
-    elif kind == "cylinder":
-        solid = M.cylinder(tool["height"], tool["radius"], tool["radius"], tool["segments"],
-                           center=True)
-    elif kind == "sphere":
-        solid = M.sphere(tool["radius"], tool["segments"])
-    elif kind == "prism":
-        section = manifold3d.CrossSection.circle(tool["radius"], tool["sides"])
-        solid = M.extrude(section, tool["height"]).translate([0, 0, -tool["height"] / 2])
-    else:
-        return _mesh_tool(tool, meshes, part)
-    if any(tool.get("rotation", (0, 0, 0))):
-        solid = solid.rotate(tool["rotation"])
-    return solid.translate(tool["center"])
-
-
-def _mesh_tool(tool: dict, meshes, part: Part) -> manifold3d.Manifold:
-    data = (meshes or {}).get(tool["sha256"])
-    if data is None:
-        data = (meshes or {}).get(tool["name"])
-    if data is None:
-        raise EditError(f"The tool mesh {tool['name']} is missing.",
-                        "Load the tool file again.")
-    if hashlib.sha256(data).hexdigest() != tool["sha256"]:
-        raise EditError(f"The tool mesh {tool['name']} does not match its checksum.",
-                        "The file changed or is damaged; load the tool file again.")
-    with tempfile.TemporaryDirectory(prefix="pivotfeed-tool-") as folder:
-        path = Path(folder) / tool["name"]
-        path.write_bytes(data)
-        try:
-            tool_part = load_part(path, tol=part.tol)
-        except PartError as err:
-            raise EditError(f"The tool mesh {tool['name']} cannot be used: {err.message}",
-                            err.hint) from err
-    solid = _part_manifold(tool_part)
-    lo, hi = np.asarray(tool_part.vertices).min(axis=0), np.asarray(tool_part.vertices).max(axis=0)
-    middle = 0.5 * (lo + hi)
-    target = middle if tool.get("center") is None else np.asarray(tool["center"])
-    if any(tool.get("rotation", (0, 0, 0))):
-        solid = solid.translate(-middle).rotate(tool["rotation"]).translate(target)
-    elif tool.get("center") is not None:
-        solid = solid.translate(target - middle)
-    return solid
+def manifold_arrays(solid: manifold3d.Manifold):
+    """``(vertices (n, 3) float64, triangles (k, 3) int64)`` of a solid (for previews)."""
+    mesh = solid.to_mesh64()
+    return (np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3],
+            np.asarray(mesh.tri_verts, dtype=np.int64))
 
 
 # --------------------------------------------------------------------------- history text
@@ -336,35 +315,15 @@ def _mesh_tool(tool: dict, meshes, part: Part) -> manifold3d.Manifold:
 _VERBS = {"difference": "Cut", "union": "Add", "intersection": "Intersect with"}
 
 
-def describe_edit(edit) -> str:
-    """Short text for the undo history, e.g. ``"Cut cylinder r=2 h=10 at (1, 2, 3)"``."""
+def describe_edit(edit, *, tools: Mapping) -> str:
+    """Short text for the undo history, e.g. ``"Cut cylinder r=2 h=10 at (1, 2, 3)"``.
+
+    The verb is the op's; the rest is the tool's ``describe``.
+    """
     try:
-        edit = validate_edit(edit)
+        edit = validate_edit(edit, tools=tools)
+        return f"{_VERBS[edit['op']]} {tools[edit['tool']['kind']].describe(edit['tool'])}"
     except EditError:
         return "Invalid edit"
-    tool = edit["tool"]
-    kind = tool["kind"]
-    if kind == "box":
-        shape = "box " + "×".join(_g(x) for x in tool["size"])
-    elif kind == "cylinder":
-        shape = f"cylinder r={_g(tool['radius'])} h={_g(tool['height'])}"
-    elif kind == "sphere":
-        shape = f"sphere r={_g(tool['radius'])}"
-    elif kind == "prism":
-        shape = f"{tool['sides']}-sided prism r={_g(tool['radius'])} h={_g(tool['height'])}"
-    else:
-        shape = f"mesh {tool['name']}"
-    text = f"{_VERBS[edit['op']]} {shape}"
-    if tool.get("center") is not None:
-        text += " at " + _point(tool["center"])
-    if any(tool.get("rotation", (0, 0, 0))):
-        text += " rotated " + _point(tool["rotation"])
-    return text
-
-
-def _g(x: float) -> str:
-    return f"{x:.4g}"
-
-
-def _point(p) -> str:
-    return "(" + ", ".join(_g(x) for x in p) + ")"
+    except Exception:  # a plugin's describe must not break the history
+        return f"{_VERBS[edit['op']]} {edit['tool']['kind']}"

@@ -1,0 +1,6 @@
+"""PivotFeed's built-in plugins: the mesh importers, the exporters and the edit tools.
+
+They are registered through the same entry points as third-party plugins (see
+``pyproject.toml`` and :mod:`app.plugins`) and are the examples to copy. They
+use ``planner`` and ``app.render``, never ``app.gui`` or ``app.service``.
+"""

@@ -1,0 +1,1 @@
+"""Built-in importers: the mesh formats :func:`planner.load_part` reads."""
