@@ -126,9 +126,11 @@ def build_parser() -> argparse.ArgumentParser:
                              f"{DEFAULT_MAX_PICTURES}; 'all' for no cap)")
 
     export = sub.add_parser(
-        "export", help="edited mesh (.stl .3mf .ply .obj) or plan data (.json .csv)",
+        "export", help="edited mesh (.stl .3mf .ply .obj), plan data (.json .csv), report (.pdf) "
+                       "or a plugin's format",
         description="Write the part (with a project's edits) as a mesh, or its plan as JSON (the "
-                    "pivotfeed.plan/1 report) or CSV (the matrix), by the suffix of OUT.")
+                    "pivotfeed.plan/1 report) or CSV (the matrix), or its report, by the suffix "
+                    "of OUT; plugins add formats.")
     _add_part(export)
     export.add_argument("-o", "--output", type=Path, required=True, metavar="OUT")
     _add_mu(export, "friction for the JSON report's feasibility")
@@ -216,16 +218,26 @@ def _report(args) -> int:
     part, options = _load(args, "report on")
     if isinstance(part, int):
         return part
-    matrix = transition_matrix(part, options)
-    from app.render.report import build_report
+    from app import plugins
+    from planner.types import UserError
     try:
-        info = build_report(matrix, args.mu, out, paper=args.paper,
-                            pictures=not args.no_pictures, max_pictures=args.max_pictures)
+        exporter = plugins.exporter_for(out, "report")
+    except UserError as err:
+        return _say_error(f"cannot write the report {out}", err)
+    matrix = transition_matrix(part, options)
+    try:
+        info = exporter.export(matrix, out, mu=args.mu, paper=args.paper,
+                               pictures=not args.no_pictures, max_pictures=args.max_pictures)
+    except UserError as err:
+        return _say_error(f"cannot write the report {out}", err)
     except OSError as err:
         print(f"pivotfeed: cannot write the report {out}: {err.strerror or err}", file=sys.stderr)
         print("  Check that the folder exists and is writable, or choose another -o.",
               file=sys.stderr)
         return 2
+    if not isinstance(info, dict):  # a plugin's report format need not count its pages
+        print(f"wrote {out}, {time.perf_counter() - start:.1f} s")
+        return 0
     note = ""
     if not args.no_pictures and info["picture_poses"] < matrix.n_poses and matrix.n_poses > 1:
         note = ("; picture matrix left out (--max-pictures)" if info["picture_poses"] < 2 else
@@ -237,26 +249,27 @@ def _report(args) -> int:
 
 
 def _export(args, parser) -> int:
-    """The (edited) mesh or the plan data, by the suffix of ``-o``."""
-    from app.service.project import EXPORT_FORMATS, export_mesh
+    """The (edited) mesh, the plan data or the report, by the suffix of ``-o``.
+
+    Every format is an exporter of ``app.plugins`` (built-in or a plugin's).
+    """
+    from app import plugins
     from planner.types import UserError
 
-    suffix = args.output.suffix.lower()
-    if suffix not in (*EXPORT_FORMATS, ".json", ".csv"):
-        parser.error(f"cannot write {suffix or 'files without a suffix'}: use one of "
-                     + ", ".join((*EXPORT_FORMATS, ".json", ".csv")))
+    try:
+        exporter = plugins.exporter_for(args.output)
+    except UserError as err:
+        parser.error(f"{err.message} {err.hint}")
     part, options = _load(args, "export")
     if isinstance(part, int):
         return part
     try:
-        if suffix in EXPORT_FORMATS:
-            export_mesh(part, args.output)
+        if exporter.subject == "mesh":
+            exporter.export(part, args.output)
         else:
             from planner import transition_matrix
-            from planner.report import write_csv, write_json
             matrix = transition_matrix(part, options)
-            (write_json(matrix, args.mu, args.output) if suffix == ".json"
-             else write_csv(matrix, args.output))
+            exporter.export(matrix, args.output, mu=args.mu)
     except UserError as err:
         return _say_error(f"cannot export {args.part}", err)
     except OSError as err:

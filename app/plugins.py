@@ -108,9 +108,9 @@ class Registry:
             name = _normalise(dist.metadata["Name"] or "") if dist is not None else ""
             version = dist.version if dist is not None else ""
             found.append((name != BUILTIN_DISTRIBUTION, name or "", ep.name, ep, version))
-        # Built-ins first (they win duplicates), then by distribution; a stable sort
-        # keeps each distribution's own order (the edit panel lists tools in it).
-        found.sort(key=lambda f: f[:2])
+        # Built-ins first (they win duplicates), then by distribution and name:
+        # the same order on every machine, whatever sys.path's order.
+        found.sort(key=lambda f: f[:3])
         plugins, records, owners = {}, [], {}
         for _, dist, name, ep, version in found:
             record = dict(name=name, group=point, value=ep.value, distribution=dist,
@@ -226,7 +226,7 @@ class Registry:
         if exporter is None:
             what = {"mesh": "a mesh", "plan": "plan data", "report": "a report"}.get(
                 subject, "anything")
-            raise UserError(f"PivotFeed cannot write {what} as "
+            raise UserError(f"PivotFeed cannot export {what} as "
                             f"{path.suffix or 'a file without a suffix'} ({path.name}).",
                             f"Choose a name ending in {', '.join(choices) or '(none)'}; a "
                             f"plugin can add more.")

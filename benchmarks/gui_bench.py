@@ -56,7 +56,7 @@ def main(argv=None) -> int:
     import planner
     from tests.generated import plate_with_holes
 
-    from planner.editing import apply_edit
+    from app.editing import apply_edit
     from app.gui.main_window import MainWindow
     from app.gui.settings import Settings
 

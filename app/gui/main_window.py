@@ -19,11 +19,11 @@ from planner import GripperOptions, PartError
 from app.service.autosave import Autosaver
 from app.gui.commands import BooleanCommand
 from app.gui.document import PartDocument
-from planner.editing import EditError, describe_edit
+from app.editing import EditError, describe_edit
 from planner.identity import changed_cells, match_poses, stable_order
 from app.gui.jobs import CANCELLED, AutosaveJob, PlannerClient, PlanScheduler, ThumbnailJob
 from app.gui.models.transition_model import TransitionModel
-from app.service.project import (EXPORT_FORMATS, SUFFIX, Project, ProjectError, export_mesh,
+from app.service.project import (SUFFIX, Project, ProjectError, export_mesh,
                          load_project, save_project)
 from app.gui.settings import Settings
 from app.gui.widgets.edit_panel import EditPanel
@@ -32,10 +32,11 @@ from app.gui.widgets.plan_panel import PlanPanel
 from app.gui.widgets.poses_strip import ICON as POSE_ICON, PosesStrip
 from app.gui.widgets.transition_grid import TransitionGrid
 from app.gui.widgets.viewport import Viewport, part_meshes
+from app import plugins  # plugins: the registry behind open, export and edit tools
+from app.gui.plugins_dialog import PluginsDialog, export_filters, mesh_filter
 
 __all__ = ["MainWindow"]
 
-MESH_FILTER = "Meshes (" + " ".join(f"*{s}" for s in planner.MESH_FORMATS) + ")"
 PROJECT_FILTER = f"PivotFeed projects (*{SUFFIX})"
 
 
@@ -207,6 +208,8 @@ class MainWindow(QMainWindow):
         v.addSeparator()
         for dock in self.docks.values():
             v.addAction(dock.toggleViewAction())
+        h = self.menuBar().addMenu("&Help")  # Help → Plugins
+        self.plugins_action = h.addAction("&Plugins…")
         tb = self.addToolBar("Main")
         tb.setObjectName("toolbar_main")
         tb.setIconSize(QSize(18, 18))
@@ -233,7 +236,7 @@ class MainWindow(QMainWindow):
         self.edit_panel.edit_requested.connect(self.apply_edit)
         self.edit_panel.edit_changed.connect(self.viewport.show_tool)
         self.viewport.tool_moved.connect(self.edit_panel.set_center)
-        self.viewport.tool_mesh_paths = self.edit_panel.mesh_paths
+        self.viewport.tool_meshes = self.edit_panel.meshes  # the preview of mesh tools
         self.plan_panel.step_selected.connect(self._on_plan_step_selected)
         self.part_panel.options_changed.connect(self._on_part_panel_options_changed)
         doc.undo_stack.indexChanged.connect(self._on_undo_stack_index_changed)
@@ -245,6 +248,7 @@ class MainWindow(QMainWindow):
         self.export_report_action.triggered.connect(self._on_export_report_action_triggered)
         self.export_data_action.triggered.connect(self._on_export_data_action_triggered)
         self.quit_action.triggered.connect(self.close)
+        self.plugins_action.triggered.connect(self.show_plugins)
 
     # ------------------------------------------------------------------ public API
     @property
@@ -268,13 +272,20 @@ class MainWindow(QMainWindow):
         if path.suffix.lower() == SUFFIX:
             return self.open_project(path)
         try:
-            part = planner.load_part(path)
+            part = plugins.load_part(path)  # the importer of the suffix
         except PartError as err:
+            self.show_error(f"Cannot open {path.name}", err.message, err.hint)
+            return False
+        except planner.UserError as err:  # a plugin's importer may raise its own kind
             self.show_error(f"Cannot open {path.name}", err.message, err.hint)
             return False
         except OSError as err:
             self.show_error(f"Cannot open {path.name}", f"{path} could not be read "
                             f"({err.strerror or err}).", "Check the path and permissions.")
+            return False
+        except Exception as err:  # a plugin's bug must not take the window down
+            self.show_error(f"Cannot open {path.name}", f"The importer failed: {err}",
+                            "Help → Plugins lists the importers; report the plugin's bug.")
             return False
         self._numbers = {}
         self._project_meshes = {}
@@ -804,7 +815,7 @@ class MainWindow(QMainWindow):
 
     def _on_open_action_triggered(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Open part", self.settings.last_dir,
-                                              f"{MESH_FILTER};;{PROJECT_FILTER};;All files (*)")
+                                              f"{mesh_filter()};;{PROJECT_FILTER};;All files (*)")
         if path:
             self.open_part(path)
 
@@ -829,10 +840,17 @@ class MainWindow(QMainWindow):
 
     def _on_export_mesh_action_triggered(self) -> None:
         start = self.document.path.with_suffix(".stl") if self.document.path else Path("part.stl")
-        filters = ";;".join(f"{s[1:].upper()} (*{s})" for s in EXPORT_FORMATS)
+        filters = export_filters("mesh")
         path, _ = QFileDialog.getSaveFileName(self, "Export mesh", str(start), filters)
         if path:
             self.export_mesh(path)
+
+    def show_plugins(self) -> PluginsDialog:
+        """Help → Plugins: every plugin found, its version, and why a failed one failed."""
+        dialog = PluginsDialog(self)
+        dialog.setAttribute(Qt.WA_DeleteOnClose)
+        dialog.show()
+        return dialog
 
     def export_mesh(self, path) -> bool:
         """Write the edited part (STL, 3MF, PLY or OBJ by suffix)."""
@@ -849,7 +867,8 @@ class MainWindow(QMainWindow):
             self._status("Wait until the grid is complete, then export the report.")
             return
         start = self.document.path.with_suffix(".pdf") if self.document.path else Path("report.pdf")
-        path, _ = QFileDialog.getSaveFileName(self, "Export report", str(start), "PDF (*.pdf)")
+        path, _ = QFileDialog.getSaveFileName(self, "Export report", str(start),
+                                              export_filters("report"))
         if path:
             self.export_report(path)
 
@@ -860,20 +879,20 @@ class MainWindow(QMainWindow):
         start = self.document.path.with_suffix(".json") if self.document.path else Path("plan.json")
         path, _ = QFileDialog.getSaveFileName(
             self, "Export plan data", str(start),
-            "Plan report, pivotfeed.plan/1 (*.json);;Matrix of minimum friction (*.csv)")
+            export_filters("plan"))
         if path:
             self.export_data(path)
 
     def export_data(self, path) -> bool:
         """The plan report (JSON contract) or the matrix (CSV), by suffix."""
-        from planner.report import write_csv, write_json
         path = Path(path)
+        if path.suffix.lower() not in plugins.exporters("plan"):
+            path = path.with_suffix(".json")
         try:
-            if path.suffix.lower() == ".csv":
-                write_csv(self.matrix, path)
-            else:
-                write_json(self.matrix, self.mu, path.with_suffix(".json")
-                           if path.suffix.lower() != ".json" else path)
+            plugins.exporter_for(path, "plan").export(self.matrix, path, mu=self.mu)
+        except planner.UserError as err:
+            self.show_error("Cannot export the plan data", err.message, err.hint)
+            return False
         except OSError as err:
             self.show_error("Cannot export the plan data", err.strerror or str(err),
                             "Check that the folder exists and is writable.")
@@ -889,8 +908,11 @@ class MainWindow(QMainWindow):
         """
         from PySide6.QtWidgets import QProgressDialog
 
-        from app.render.report import build_report
-
+        try:
+            exporter = plugins.exporter_for(path, "report")
+        except planner.UserError as err:
+            self.show_error("Cannot write the report", err.message, err.hint)
+            return False
         dialog = QProgressDialog("Writing the report…", "Cancel", 0, 100, self)
         dialog.setWindowTitle("Export report")
         dialog.setWindowModality(Qt.WindowModal)
@@ -909,8 +931,8 @@ class MainWindow(QMainWindow):
 
         try:
             name = self.document.path.name if self.document.path else None
-            build_report(self.matrix, self.mu, Path(path), paper="a4", part_name=name,
-                         progress=progress)
+            exporter.export(self.matrix, Path(path), mu=self.mu, paper="a4", part_name=name,
+                            progress=progress)
         except _Stop:
             self._status("Report cancelled; nothing was written.")
             return False

@@ -106,7 +106,7 @@ def serve(incoming, outgoing) -> None:
     """Answer requests from ``incoming`` on ``outgoing``; exits when the GUI closes its end."""
     import planner
 
-    from planner.editing import apply_edit, warm_up
+    from app.editing import apply_edit, warm_up  # with the installed edit tools
 
     parts = _Parts()
     state = {"cancelled": 0}

@@ -34,7 +34,8 @@ from planner import GripperOptions, Part, PartError, make_part
 from planner.fileio import atomic_write
 from planner.types import UserError
 
-from planner.editing import EditError, apply_edit, validate_edit
+from app import plugins
+from app.editing import EditError, apply_edit, validate_edit
 
 __all__ = ["FORMAT", "SUFFIX", "EXPORT_FORMATS", "ProjectError", "Project", "save_project",
            "load_project", "load_input", "export_mesh", "atomic_write", "app_version"]
@@ -202,7 +203,7 @@ def _ply_bytes(part: Part) -> bytes:
 
 
 def export_mesh(part: Part, path) -> None:
-    """Write a part as STL, 3MF, PLY or OBJ (by the suffix of ``path``), atomically.
+    """Write a part as STL, 3MF, PLY, OBJ or a plugin's format (by suffix), atomically.
 
     Raises
     ------
@@ -210,27 +211,13 @@ def export_mesh(part: Part, path) -> None:
         For another suffix or a write failure.
     """
     path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in EXPORT_FORMATS:
-        raise ProjectError(f"PivotFeed cannot export {suffix or 'files without a suffix'} "
-                           f"({path.name}).", "Choose a name ending in .stl, .3mf, .ply or .obj.")
-    mesh = trimesh.Trimesh(np.array(part.vertices), np.array(part.triangles), process=False,
-                           validate=False)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            data = mesh.export(file_type=suffix[1:])
-    except Exception as err:
-        raise ProjectError(f"The part could not be written as {suffix[1:].upper()} ({err}).",
-                           "Try another format, such as STL.") from err
-    if isinstance(data, str):
-        data = data.encode()
-    try:
-        atomic_write(path, data)
-    except OSError as err:
-        raise ProjectError(f"{path.name} could not be written ({err.strerror or err}).",
-                           "Check that the folder exists, that you may write to it and that "
-                           "the disk is not full.") from err
+        # The registry's mesh exporters (the built-ins write EXPORT_FORMATS).
+        plugins.exporter_for(path, "mesh").export(part, path)
+    except ProjectError:
+        raise
+    except UserError as err:
+        raise ProjectError(err.message, err.hint) from err
 
 
 # --------------------------------------------------------------------------- reading
@@ -435,7 +422,7 @@ def _mesh_part(data: bytes, file_type: str, com, source: str, what: str) -> Part
 
 
 def load_input(path, com=None):
-    """A mesh file or a project file, as the command line takes them.
+    """A mesh file (any importer's suffix) or a project file, as the command line takes them.
 
     Returns
     -------
@@ -448,8 +435,6 @@ def load_input(path, com=None):
     PartError, ProjectError
         Both carry ``message`` and ``hint``.
     """
-    from planner import load_part
-
     path = Path(path)
     if path.suffix.lower() == SUFFIX:
         if com is not None:
@@ -461,4 +446,4 @@ def load_input(path, com=None):
         except EditError as err:
             raise ProjectError(f"{path.name}: an edit of the project fails: {err.message}",
                                err.hint or "Open the project in the app and undo that edit.") from err
-    return load_part(path, com=com), None
+    return plugins.load_part(path, com=com), None  # the importer of the suffix

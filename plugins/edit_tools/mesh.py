@@ -54,11 +54,6 @@ class MeshTool:
         return out
 
     def _tool_part(self, params, meshes, tol):
-        key = (params["sha256"], tol)
-        with self._lock:
-            if key in self._parts:
-                self._parts.move_to_end(key)
-                return self._parts[key]
         data = meshes.get(params["sha256"])
         if data is None:
             data = meshes.get(params["name"])
@@ -68,6 +63,13 @@ class MeshTool:
         if hashlib.sha256(data).hexdigest() != params["sha256"]:
             raise EditError(f"The tool mesh {params['name']} does not match its checksum.",
                             "The file changed or is damaged; load the tool file again.")
+        # Checked above on every call: what an edit gives must not depend on what came
+        # before; only the parsing is cached.
+        key = (params["sha256"], tol)
+        with self._lock:
+            if key in self._parts:
+                self._parts.move_to_end(key)
+                return self._parts[key]
         with tempfile.TemporaryDirectory(prefix="pivotfeed-tool-") as folder:
             path = Path(folder) / params["name"]
             path.write_bytes(data)

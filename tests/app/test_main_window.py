@@ -11,7 +11,7 @@ from PySide6.QtGui import QColor
 import planner
 from app.resources import sample_part
 
-from planner.editing import apply_edit
+from app.editing import apply_edit
 from app.gui.models.transition_model import InfeasibleRole, StateRole
 from app.render.scene import NO_GRASP_COLOR
 from app.gui.widgets.viewport import OVERLAY_NAMES

@@ -12,7 +12,7 @@ import planner
 from tests.generated import plate_with_holes
 from app.resources import sample_part
 
-from planner.editing import apply_edit
+from app.editing import apply_edit
 from app.gui.jobs import PlannerClient
 
 EDIT = {"op": "difference", "tool": {"kind": "cylinder", "radius": 0.12, "height": 3.0,

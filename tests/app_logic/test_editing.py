@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from planner.editing import EditError, apply_edit, describe_edit, validate_edit
+from app.editing import EditError, apply_edit, describe_edit, validate_edit
 
 from .conftest import box_part
 

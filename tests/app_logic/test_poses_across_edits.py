@@ -7,7 +7,7 @@ import numpy as np
 
 from planner import stable_poses, transition_matrix
 
-from planner.editing import apply_edit
+from app.editing import apply_edit
 from planner.identity import changed_cells, match_poses, stable_order
 
 POCKET = {"op": "difference", "tool": {"kind": "cylinder", "radius": 1, "height": 2,

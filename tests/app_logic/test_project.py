@@ -12,7 +12,7 @@ import trimesh
 
 from planner import GripperOptions, load_part
 
-from planner.editing import apply_edit
+from app.editing import apply_edit
 from app.service.project import (FORMAT, Project, ProjectError, export_mesh, load_project,
                          save_project)
 

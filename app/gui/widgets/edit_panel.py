@@ -1,22 +1,19 @@
-"""Boolean edit panel: operation, primitive and its numeric placement."""
+"""Boolean edit panel: the operation, the tool kind and a form built from the tool's fields."""
 from __future__ import annotations
+
+import hashlib
+from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import Signal
-from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout, QHBoxLayout, QPushButton,
-                               QSpinBox, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout, QHBoxLayout,
+                               QPushButton, QSpinBox, QVBoxLayout, QWidget)
 
 __all__ = ["EditPanel"]
 
 OPS = (("difference", "Difference (cut)"), ("union", "Union (add)"),
        ("intersection", "Intersection (keep common)"))
-KINDS = (("box", "Box"), ("cylinder", "Cylinder"), ("sphere", "Sphere"), ("prism", "Prism"),
-         ("mesh", "Mesh file"))
-_FIELDS = {"box": ("size", "center", "rotation"),
-           "cylinder": ("radius", "height", "center", "rotation"),
-           "sphere": ("radius", "center"),
-           "prism": ("sides", "radius", "height", "center", "rotation"),
-           "mesh": ("file", "place", "center", "rotation")}
+_VECTORS = ("point", "size", "angles")
 
 
 def _spin(lo=-1e6, hi=1e6, value=0.0, decimals=3, step=1.0, suffix=""):
@@ -48,46 +45,71 @@ class _Vector(QWidget):
             s.setValue(float(x))
 
 
+def _widget(field):
+    """The form widget of a :class:`planner.plugin_api.Field`."""
+    lo = -1e6 if field.minimum is None else float(field.minimum)
+    hi = 1e6 if field.maximum is None else float(field.maximum)
+    if field.kind in _VECTORS:
+        w = _Vector(lo=0.0 if field.kind == "size" else -360.0 if field.kind == "angles" else lo,
+                    suffix="°" if field.kind == "angles" else "")
+        if field.default is not None:
+            w.set_value(field.default)
+    elif field.kind == "count":
+        w = QSpinBox()
+        w.setRange(int(lo) if field.minimum is not None else 0,
+                   int(hi) if field.maximum is not None else 1_000_000)
+        if field.default is not None:
+            w.setValue(int(field.default))
+    elif field.kind == "file":
+        w = QPushButton("Choose a mesh file…")
+    else:  # "length", "number" and kinds of plugins: a number
+        w = _spin(lo=0.0 if field.kind == "length" else lo, hi=hi,
+                  value=float(field.default or 0.0))
+    if field.tooltip:
+        w.setToolTip(field.tooltip)
+    return w
+
+
+def _spins(w):
+    return w.spins if isinstance(w, _Vector) else [w] if isinstance(w, (QSpinBox, QDoubleSpinBox)) else []
+
+
 class EditPanel(QWidget):
-    """Emits ``edit_requested(edit_dict)`` (the format of :mod:`planner.editing`)."""
+    """Emits ``edit_requested(edit_dict)`` (the format of :mod:`planner.editing`).
+
+    The form is built from the edit tools' fields (``app.plugins.edit_tools()``
+    unless ``tools`` is given): a plugin's tool appears among the kinds with
+    its own fields. Widgets are shared between kinds where a field's name, kind
+    and default agree (the centre stays put when the kind changes).
+    """
 
     edit_requested = Signal(dict)
     edit_changed = Signal(object)
     """The fields changed: the edit dict, or None when the preview is off."""
 
-    def __init__(self, parent=None):
+    def __init__(self, parent=None, tools=None):
         super().__init__(parent)
+        from app import plugins
+        self.tools = plugins.edit_tools() if tools is None else dict(tools)
+        self._quiet = False
         self.op = QComboBox(self)
         for key, text in OPS:
             self.op.addItem(text, key)
         self.kind = QComboBox(self)
-        for key, text in KINDS:
-            self.kind.addItem(text, key)
-        self.fields = {
-            "size": _Vector(lo=0.0),
-            "radius": _spin(lo=0.0, value=5.0),
-            "height": _spin(lo=0.0, value=10.0),
-            "sides": QSpinBox(),
-            "center": _Vector(),
-            "rotation": _Vector(lo=-360.0, suffix="°"),
-            "file": QPushButton("Choose a mesh file…"),
-            "place": QCheckBox("centre it at the point below (else keep its placement)"),
-        }
-        self.fields["file"].clicked.connect(self._on_file_button_clicked)
-        self.meshes: dict[str, bytes] = {}      # sha256 -> bytes of the tool files chosen
-        self.mesh_paths: dict[str, str] = {}    # sha256 -> path (for the preview)
-        self._mesh: tuple[str, str] | None = None  # (name, sha256) of the current tool file
-        self.fields["sides"].setRange(3, 64)
-        self.fields["sides"].setValue(6)
-        self.fields["size"].set_value([10, 10, 10])
+        for key, tool in self.tools.items():
+            self.kind.addItem(tool.name, key)
         self.form = QFormLayout()
         self.form.addRow("Operation", self.op)
         self.form.addRow("Primitive", self.kind)
-        labels = {"size": "Size X Y Z", "radius": "Radius", "height": "Height", "sides": "Sides",
-                  "center": "Centre X Y Z", "rotation": "Rotation X Y Z", "file": "Tool file",
-                  "place": ""}
-        for key, widget in self.fields.items():
-            self.form.addRow(labels[key], widget)
+        self.fields: dict[str, QWidget] = {}   # field name -> its (first) widget
+        self._widgets: dict[tuple, QWidget] = {}  # (name, kind, default) -> widget
+        self._toggles: dict[tuple, QCheckBox] = {}  # optional fields whose default is unset
+        self._rows: dict[str, list[tuple]] = {}  # tool kind -> its widgets' keys
+        self.meshes: dict[str, bytes] = {}      # sha256 -> bytes of the tool files chosen
+        self.mesh_paths: dict[str, str] = {}    # sha256 -> path
+        self._mesh: tuple[str, str] | None = None  # (name, sha256) of the current tool file
+        for kind, tool in self.tools.items():
+            self._rows[kind] = [self._add_field(f) for f in tool.fields]
         self.preview = QCheckBox("Show the tool in the viewport", self)
         self.preview.setChecked(True)
         self.form.addRow("", self.preview)
@@ -100,24 +122,43 @@ class EditPanel(QWidget):
         layout.addStretch(1)
         self.kind.currentIndexChanged.connect(self._on_kind_current_index_changed)
         self.apply_button.clicked.connect(self._on_apply_button_clicked)
-        self.kind.setCurrentIndex(self.kind.findData("cylinder"))  # a drilled hole: the usual first edit
+        start = self.kind.findData("cylinder")  # a drilled hole: the usual first edit
+        self.kind.setCurrentIndex(max(start, 0))
         self._on_kind_current_index_changed()
         self.op.currentIndexChanged.connect(self._emit_changed)
         self.kind.currentIndexChanged.connect(self._emit_changed)
         self.preview.toggled.connect(self._emit_changed)
-        self.fields["place"].toggled.connect(self._emit_changed)
-        for w in self.fields.values():
-            if isinstance(w, (QPushButton, QCheckBox)):
-                continue
-            for spin in (w.spins if isinstance(w, _Vector) else [w]):
+        for toggle in self._toggles.values():
+            toggle.toggled.connect(self._emit_changed)
+        for w in self._widgets.values():
+            for spin in _spins(w):
                 spin.valueChanged.connect(self._emit_changed)
 
-    _quiet = False
+    def _add_field(self, field) -> tuple:
+        key = (field.name, field.kind, repr(field.default))
+        if key in self._widgets:
+            return key
+        w = self._widgets[key] = _widget(field)
+        if field.kind == "file":
+            w.clicked.connect(self._on_file_button_clicked)
+        if not field.required and field.default is None:
+            toggle = self._toggles[key] = QCheckBox(
+                f"use the {field.label.split(' X')[0].lower()} below "
+                f"(else keep the tool's own placement)")
+            self.form.addRow("", toggle)
+            if field.name == "center":
+                self.fields.setdefault("place", toggle)  # the mesh tool's name for it
+        self.fields.setdefault(field.name, w)
+        self.form.addRow(field.label, w)
+        return key
 
     def _emit_changed(self, *_):
         if self._quiet:
             return
         self.edit_changed.emit(self.edit() if self.preview.isChecked() else None)
+
+    def _tool_keys(self, kind=None) -> list[tuple]:
+        return self._rows.get(kind or self.kind.currentData(), [])
 
     def set_part(self, part) -> None:
         """Defaults sized and placed for ``part`` (tool centred on the COG)."""
@@ -130,15 +171,20 @@ class EditPanel(QWidget):
 
     def _set_part(self, part) -> None:
         scale = float(part.scale) or 1.0
-        self.fields["center"].set_value(np.round(np.asarray(part.com, float), 3))
         r = float(f"{0.1 * scale:.2g}")
-        self.fields["radius"].setValue(r)
         extent = np.ptp(np.asarray(part.vertices, float), axis=0)
-        self.fields["height"].setValue(float(f"{1.2 * extent[2]:.2g}"))  # through the part along Z
-        self.fields["size"].set_value([2 * r] * 3)
-        for w in (self.fields["radius"], self.fields["height"], *self.fields["size"].spins,
-                  *self.fields["center"].spins):
-            w.setSingleStep(float(f"{0.02 * scale:.1g}"))
+        step = float(f"{0.02 * scale:.1g}")
+        for (name, kind, _), w in self._widgets.items():
+            if kind == "point" and name == "center":
+                w.set_value(np.round(np.asarray(part.com, float), 3))
+            elif kind == "length":
+                # Through the part along Z for a height, a tenth of its size otherwise.
+                w.setValue(float(f"{1.2 * extent[2]:.2g}") if name == "height" else r)
+            elif kind == "size":
+                w.set_value([2 * r] * 3)
+            if kind in ("point", "size", "length"):
+                for spin in _spins(w):
+                    spin.setSingleStep(step)
 
     def set_edit(self, edit: dict) -> None:
         self._quiet = True
@@ -152,66 +198,94 @@ class EditPanel(QWidget):
         self.op.setCurrentIndex(self.op.findData(edit["op"]))
         tool = edit["tool"]
         self.kind.setCurrentIndex(self.kind.findData(tool["kind"]))
-        if tool["kind"] == "mesh":
-            self.fields["place"].setChecked(tool.get("center") is not None)
-        for key in _FIELDS.get(tool["kind"], ()):
-            if key in ("file", "place"):
+        for key in self._tool_keys(tool["kind"]):
+            name, kind, _ = key
+            value = tool.get(name)
+            if key in self._toggles:
+                self._toggles[key].setChecked(value is not None)
+            if value is None:
                 continue
-            if tool.get(key) is not None:
-                w = self.fields[key]
-                w.set_value(tool[key]) if isinstance(w, _Vector) else w.setValue(tool[key])
+            w = self._widgets[key]
+            if kind == "file":
+                self._set_file(name=value, sha=tool.get("sha256", ""), button=w)
+            elif isinstance(w, _Vector):
+                w.set_value(value)
+            else:
+                w.setValue(value)
 
     def set_center(self, center) -> None:
         """Move the tool (from the viewport handle); emits one ``edit_changed``."""
         self._quiet = True
         try:
-            self.fields["center"].set_value([round(float(x), 4) for x in center])
+            for (name, kind, _), w in self._widgets.items():
+                if name == "center" and kind == "point":
+                    w.set_value([round(float(x), 4) for x in center])
         finally:
             self._quiet = False
         self._emit_changed()
 
     def set_mesh_file(self, path) -> None:
         """Use a mesh file as the tool (its bytes go into the edit's project)."""
-        import hashlib
-        from pathlib import Path
         path = Path(path)
         data = path.read_bytes()
         sha = hashlib.sha256(data).hexdigest()
         self.meshes[sha] = data
         self.mesh_paths[sha] = str(path)
-        self._mesh = (path.name, sha)
-        self.fields["file"].setText(path.name)
-        self.fields["file"].setToolTip(str(path))
-        self.kind.setCurrentIndex(self.kind.findData("mesh"))
+        kind = self.kind.currentData()
+        if not any(k[1] == "file" for k in self._tool_keys(kind)):
+            kind = "mesh" if "mesh" in self._rows else next(
+                (k for k, keys in self._rows.items() if any(x[1] == "file" for x in keys)), kind)
+        self._quiet = True
+        try:
+            self.kind.setCurrentIndex(self.kind.findData(kind))
+        finally:
+            self._quiet = False
+        button = next((self._widgets[k] for k in self._tool_keys(kind) if k[1] == "file"), None)
+        self._set_file(path.name, sha, button, tooltip=str(path))
         self._emit_changed()
+
+    def _set_file(self, name: str, sha: str, button, tooltip: str = "") -> None:
+        self._mesh = (name, sha)
+        if button is not None:
+            button.setText(name)
+            button.setToolTip(tooltip or name)
 
     def _on_file_button_clicked(self) -> None:
         from PySide6.QtWidgets import QFileDialog
-        import planner
-        pattern = " ".join(f"*{s}" for s in planner.MESH_FORMATS)
+
+        from app import plugins
+        pattern = " ".join(f"*{s}" for s in plugins.mesh_suffixes())
         path, _ = QFileDialog.getOpenFileName(self, "Tool mesh", "", f"Meshes ({pattern})")
         if path:
             self.set_mesh_file(path)
 
     def edit(self) -> dict:
+        """The edit the form shows (validated only when applied)."""
         kind = self.kind.currentData()
-        if kind == "mesh":
-            name, sha = self._mesh or ("", "")
-            return {"op": self.op.currentData(), "tool": {
-                "kind": "mesh", "name": name, "sha256": sha,
-                "center": self.fields["center"].value() if self.fields["place"].isChecked() else None,
-                "rotation": self.fields["rotation"].value()}}
         tool = {"kind": kind}
-        for key in _FIELDS[kind]:
-            w = self.fields[key]
-            tool[key] = w.value() if isinstance(w, _Vector) else (
-                int(w.value()) if key == "sides" else float(w.value()))
+        for key in self._tool_keys(kind):
+            name, fkind, _ = key
+            w = self._widgets[key]
+            if key in self._toggles and not self._toggles[key].isChecked():
+                tool[name] = None
+            elif fkind == "file":
+                # A file field gives the file's name and, under "sha256", its digest
+                # (the bytes travel in ``meshes``).
+                tool[name], tool["sha256"] = self._mesh or ("", "")
+            elif isinstance(w, _Vector):
+                tool[name] = w.value()
+            elif isinstance(w, QSpinBox):
+                tool[name] = int(w.value())
+            else:
+                tool[name] = float(w.value())
         return {"op": self.op.currentData(), "tool": tool}
 
     def _on_kind_current_index_changed(self, *_):
-        kind = self.kind.currentData()
-        for key, widget in self.fields.items():
-            self.form.setRowVisible(widget, key in _FIELDS[kind])
+        shown = set(self._tool_keys())
+        for key, widget in self._widgets.items():
+            self.form.setRowVisible(widget, key in shown)
+        for key, toggle in self._toggles.items():
+            self.form.setRowVisible(toggle, key in shown)
 
     def _on_apply_button_clicked(self):
         self.edit_requested.emit(self.edit())

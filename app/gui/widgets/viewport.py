@@ -71,60 +71,35 @@ def part_meshes(part, outline=None):
     return meshes
 
 
-def _euler_xyz(degrees) -> np.ndarray:
-    """Rotation about global X, then Y, then Z (the convention of ``planner.editing``)."""
-    rx, ry, rz = (np.radians(float(a)) for a in degrees)
-    return _rotation((0, 0, 1), rz) @ _rotation((0, 1, 0), ry) @ _rotation((1, 0, 0), rx)
+def tool_polydata(edit: dict, tools, meshes=None, part=None):
+    """Preview mesh of an edit's tool, in the part frame (None when it cannot be built).
 
+    The tool's own ``preview`` (its solid's mesh): the preview and the boolean
+    use one convention and can never disagree.
+    """
+    import logging
 
-def tool_polydata(edit: dict, mesh_paths: dict | None = None):
-    """Preview mesh of an edit's tool, in the part frame (None when unknown)."""
     import pyvista as pv
 
-    tool = edit.get("tool", {})
-    kind = tool.get("kind")
+    from planner.types import UserError
+
+    tool = edit.get("tool") or {}
+    plugin = tools.get(tool.get("kind"))
+    if plugin is None:
+        return None
     try:
-        if kind == "mesh":
-            path = (mesh_paths or {}).get(tool.get("sha256"))
-            if path is None:
-                return None
-            mesh = pv.read(path)
-            if not isinstance(mesh, pv.PolyData):
-                mesh = mesh.extract_surface(algorithm=None)
-            mesh = mesh.triangulate()
-            b = np.asarray(mesh.bounds, float)
-            middle = 0.5 * (b[0::2] + b[1::2])
-            T = np.eye(4)
-            T[:3, :3] = _euler_xyz(tool.get("rotation") or (0, 0, 0))
-            target = middle if tool.get("center") is None else np.asarray(tool["center"], float)
-            T[:3, 3] = target - T[:3, :3] @ middle
-            return mesh.transform(T, inplace=False)
-        if kind == "box":
-            sx, sy, sz = (float(x) for x in tool["size"])
-            mesh = pv.Cube(center=(0, 0, 0), x_length=sx, y_length=sy, z_length=sz)
-        elif kind == "cylinder":
-            mesh = pv.Cylinder(center=(0, 0, 0), direction=(0, 0, 1), radius=float(tool["radius"]),
-                               height=float(tool["height"]), resolution=48)
-        elif kind == "sphere":
-            mesh = pv.Sphere(radius=float(tool["radius"]), center=(0, 0, 0))
-        elif kind == "prism":
-            h = float(tool["height"])
-            n = int(tool["sides"])
-            angles = 2 * np.pi * np.arange(n) / n  # first corner on +X
-            r = float(tool["radius"])
-            ring = np.c_[r * np.cos(angles), r * np.sin(angles), np.full(n, -h / 2)]
-            mesh = pv.PolyData(ring, faces=np.r_[n, np.arange(n)]).extrude((0, 0, h), capping=True)
-        else:
-            return None
-    except (KeyError, TypeError, ValueError, OSError):
+        vertices, triangles = plugin.preview(tool, part, meshes or {})
+    except UserError:
+        return None  # fields being typed; Apply says what is wrong
+    except Exception:  # a plugin's bug must not take the window down
+        logging.getLogger(__name__).exception("preview of the %s tool failed", tool.get("kind"))
         return None
-    if min(mesh.bounds[1] - mesh.bounds[0], mesh.bounds[3] - mesh.bounds[2],
-           mesh.bounds[5] - mesh.bounds[4]) <= 0:
+    vertices = np.asarray(vertices, float)
+    triangles = np.asarray(triangles, np.int64)
+    if len(triangles) == 0 or np.ptp(vertices, axis=0).min() <= 0:
         return None
-    T = np.eye(4)
-    T[:3, :3] = _euler_xyz(tool.get("rotation", (0, 0, 0)))
-    T[:3, 3] = np.asarray(tool.get("center", (0, 0, 0)), float)
-    return mesh.transform(T, inplace=False)
+    faces = np.hstack([np.full((len(triangles), 1), 3, np.int64), triangles]).ravel()
+    return pv.PolyData(vertices, faces=faces)
 
 
 class Viewport(QWidget):
@@ -135,8 +110,11 @@ class Viewport(QWidget):
     """The user dragged the tool handle: new tool centre, (3,) in the part frame."""
     animation_frames = 72  # at 30 ms: lift, pivot and set-down in about 2 s
 
-    def __init__(self, parent=None):
+    def __init__(self, parent=None, edit_tools=None):
         super().__init__(parent)
+        from app import plugins
+        self.edit_tools = plugins.edit_tools() if edit_tools is None else edit_tools
+        self.tool_meshes: dict[str, bytes] = {}  # sha256 -> bytes: mesh tools' files
         self.plotter = QtInteractor(self, auto_update=False)
         # Flat, not a gradient: on software GL the gradient pass costs ~4 ms a frame.
         self.plotter.set_background("#e6ebf0")
@@ -288,14 +266,14 @@ class Viewport(QWidget):
 
     _handle = None
     _tool_center = None
-    tool_mesh_paths: dict = {}
 
     def show_tool(self, edit: dict | None, render: bool = True) -> None:
         """Translucent preview of the boolean tool where the edit would put it.
 
         A sphere handle at the tool's centre can be dragged to place it.
         """
-        mesh = tool_polydata(edit, self.tool_mesh_paths) if edit else None
+        mesh = (tool_polydata(edit, self.edit_tools, self.tool_meshes, self._part)
+                if edit else None)
         if mesh is None:
             self.plotter.remove_actor("tool", render=False)
             self._tool_center = None
