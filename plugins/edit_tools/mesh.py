@@ -8,9 +8,10 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import Mapping
 
+import manifold3d
 import numpy as np
 
-from planner.editing import EditError, manifold_arrays, part_manifold, validate_fields
+from planner.editing import EditError, manifold_arrays, validate_fields
 from planner.loading import PartError, load_part
 from planner.plugin_api import Field
 from planner.tolerances import TOL
@@ -86,7 +87,15 @@ class MeshTool:
 
     def solid(self, params: Mapping, part, meshes: Mapping[str, bytes]):
         tool_part = self._tool_part(params, meshes, part.tol if part is not None else TOL)
-        solid = part_manifold(tool_part)
+        # A fresh solid from the arrays every time: manifold3d evaluates lazily and a
+        # solid reused after a preview's evaluation gives a (slightly) different boolean.
+        solid = manifold3d.Manifold(manifold3d.Mesh64(
+            vert_properties=np.array(tool_part.vertices, np.float64, order="C"),
+            tri_verts=np.array(tool_part.triangles, np.uint64, order="C")))
+        if solid.status() != manifold3d.Error.NoError:
+            raise EditError(f"The tool mesh {params['name']} cannot be used: the geometry "
+                            f"kernel rejects it ({solid.status().name}).",
+                            "Repair the tool mesh and load it again.")
         vertices = np.asarray(tool_part.vertices)
         middle = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
         target = middle if params.get("center") is None else np.asarray(params["center"])

@@ -103,13 +103,13 @@ class EditPanel(QWidget):
         self.form.addRow("Primitive", self.kind)
         self.fields: dict[str, QWidget] = {}   # field name -> its (first) widget
         self._widgets: dict[tuple, QWidget] = {}  # (name, kind, default) -> widget
-        self._toggles: dict[tuple, QCheckBox] = {}  # optional fields whose default is unset
+        self._toggles: dict[tuple, QCheckBox] = {}  # (tool kind, widget key): unset by default
         self._rows: dict[str, list[tuple]] = {}  # tool kind -> its widgets' keys
         self.meshes: dict[str, bytes] = {}      # sha256 -> bytes of the tool files chosen
         self.mesh_paths: dict[str, str] = {}    # sha256 -> path
         self._mesh: tuple[str, str] | None = None  # (name, sha256) of the current tool file
         for kind, tool in self.tools.items():
-            self._rows[kind] = [self._add_field(f) for f in tool.fields]
+            self._rows[kind] = [self._add_field(kind, f) for f in tool.fields]
         self.preview = QCheckBox("Show the tool in the viewport", self)
         self.preview.setChecked(True)
         self.form.addRow("", self.preview)
@@ -134,23 +134,33 @@ class EditPanel(QWidget):
             for spin in _spins(w):
                 spin.valueChanged.connect(self._emit_changed)
 
-    def _add_field(self, field) -> tuple:
+    def _add_field(self, tool_kind: str, field) -> tuple:
         key = (field.name, field.kind, repr(field.default))
-        if key in self._widgets:
-            return key
+        for other in self._widgets:
+            # Shared where name and kind agree and the defaults do not contradict each
+            # other (the mesh tool's unset centre is the box's centre).
+            if other[:2] == key[:2] and "None" in (other[2], key[2]) or other == key:
+                if not field.required and field.default is None:
+                    self._add_toggle(tool_kind, other, field)
+                return other
         w = self._widgets[key] = _widget(field)
         if field.kind == "file":
             w.clicked.connect(self._on_file_button_clicked)
-        if not field.required and field.default is None:
-            toggle = self._toggles[key] = QCheckBox(
-                f"use the {field.label.split(' X')[0].lower()} below "
-                f"(else keep the tool's own placement)")
-            self.form.addRow("", toggle)
-            if field.name == "center":
-                self.fields.setdefault("place", toggle)  # the mesh tool's name for it
         self.fields.setdefault(field.name, w)
         self.form.addRow(field.label, w)
+        if not field.required and field.default is None:
+            self._add_toggle(tool_kind, key, field)
         return key
+
+    def _add_toggle(self, tool_kind: str, key: tuple, field) -> None:
+        """A check box before an optional field whose default is unset: checked, it is used."""
+        toggle = self._toggles[tool_kind, key] = QCheckBox(
+            f"use the {field.label.split(' X')[0].lower()} below "
+            f"(else keep the tool's own placement)")
+        row = self.form.getWidgetPosition(self._widgets[key])[0]
+        self.form.insertRow(max(row, 0), "", toggle)
+        if field.name == "center":
+            self.fields.setdefault("place", toggle)  # the mesh tool's name for it
 
     def _emit_changed(self, *_):
         if self._quiet:
@@ -201,8 +211,8 @@ class EditPanel(QWidget):
         for key in self._tool_keys(tool["kind"]):
             name, kind, _ = key
             value = tool.get(name)
-            if key in self._toggles:
-                self._toggles[key].setChecked(value is not None)
+            if (tool["kind"], key) in self._toggles:
+                self._toggles[tool["kind"], key].setChecked(value is not None)
             if value is None:
                 continue
             w = self._widgets[key]
@@ -266,7 +276,8 @@ class EditPanel(QWidget):
         for key in self._tool_keys(kind):
             name, fkind, _ = key
             w = self._widgets[key]
-            if key in self._toggles and not self._toggles[key].isChecked():
+            toggle = self._toggles.get((kind, key))
+            if toggle is not None and not toggle.isChecked():
                 tool[name] = None
             elif fkind == "file":
                 # A file field gives the file's name and, under "sha256", its digest
@@ -284,8 +295,9 @@ class EditPanel(QWidget):
         shown = set(self._tool_keys())
         for key, widget in self._widgets.items():
             self.form.setRowVisible(widget, key in shown)
-        for key, toggle in self._toggles.items():
-            self.form.setRowVisible(toggle, key in shown)
+        kind = self.kind.currentData()
+        for (tool_kind, _), toggle in self._toggles.items():
+            self.form.setRowVisible(toggle, tool_kind == kind)
 
     def _on_apply_button_clicked(self):
         self.edit_requested.emit(self.edit())
