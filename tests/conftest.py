@@ -23,3 +23,21 @@ def sample_part_path(name) -> Path:
         if (folder / name).is_file():
             return folder / name
     raise FileNotFoundError(f"sample part {name} not found in {', '.join(map(str, PART_DIRS))}")
+
+
+@pytest.fixture
+def installed_plugins(tmp_path, monkeypatch):
+    """The throw-away plugins of ``tests/plugin_kit.py``, installed for one test.
+
+    The registry's cache is cleared before and after, so other tests see only
+    the built-ins.
+    """
+    from app import plugins
+
+    from .plugin_kit import install
+
+    folder = install(tmp_path / "site", monkeypatch)
+    plugins.clear_cache()
+    yield folder
+    monkeypatch.undo()
+    plugins.clear_cache()
