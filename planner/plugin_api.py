@@ -67,9 +67,12 @@ class Exporter(Protocol):
 
     ``subject`` is ``"mesh"`` (``export(part, path)``), ``"plan"``
     (``export(matrix, path, mu=...)``) or ``"report"`` (``export(matrix, path,
-    mu=..., part_name=..., progress=...)``). ``export`` raises
+    mu=..., part_name=..., progress=...)``; the built-in PDF exporter also takes
+    ``paper``, ``pictures`` and ``max_pictures``). ``export`` raises
     :class:`planner.types.UserError` for what the user can fix, ``OSError`` for
-    a file that cannot be written.
+    a file that cannot be written. It may return a dict of facts about what it
+    wrote (the PDF exporter: ``pages``, ``pictures``, ``picture_poses``), which
+    the command line prints; None is fine.
     """
 
     id: str
@@ -77,7 +80,7 @@ class Exporter(Protocol):
     suffixes: tuple[str, ...]
     subject: str
 
-    def export(self, obj, path: Path, **options) -> None: ...
+    def export(self, obj, path: Path, **options) -> dict | None: ...
 
 
 @runtime_checkable
@@ -111,7 +114,13 @@ class Field:
     ``kind`` is ``"length"`` (a positive number in the part's units), ``"number"``,
     ``"count"`` (an integer), ``"point"`` (3 numbers, the part's units),
     ``"size"`` (3 positive lengths), ``"angles"`` (3 angles in degrees, about
-    X then Y then Z) or ``"file"`` (a mesh file).
+    X then Y then Z) or ``"file"`` (a mesh file: the edit panel puts the file's
+    base name under the field's name and its SHA-256 under ``"sha256"``; the
+    bytes reach ``solid`` in ``meshes``, keyed by that digest).
+
+    An optional field (``required=False``) with ``default=None`` gets a check
+    box in the form; unchecked, the edit holds None. Generic validation of
+    fields: :func:`planner.editing.validate_fields`.
     """
 
     name: str
@@ -131,13 +140,20 @@ class EditTool(Protocol):
     - ``fields``: the parameters, in form order (the edit panel builds its form
       from them).
     - ``validate(params)``: a normalised copy (floats, defaults filled in), or
-      :class:`planner.editing.EditError` with a message and a hint.
+      :class:`planner.editing.EditError` with a message and a hint
+      (:func:`planner.editing.validate_fields` does it for plain fields).
     - ``solid(params, part, meshes)``: a ``manifold3d.Manifold`` in the part's
       frame; ``meshes`` maps sha256 -> bytes for tools that embed a file.
     - ``preview(params, part, meshes)``: ``(vertices (n, 3), triangles (k, 3))``
       the viewport draws while the user edits: the solid's own mesh, so the
       preview and the boolean can never disagree.
-    - ``describe(params)``: the history text ("box 10 × 5 × 2 at (0, 0, 1)").
+    - ``describe(params)``: the history text ("box 10×5×2 at (0, 0, 1)"); the
+      op's verb ("Cut") is put before it.
+
+    ``params`` is the edit's ``tool`` dict (with ``"kind"``); ``solid`` and
+    ``describe`` get it validated, ``preview`` as the form has it (validate it
+    first: an ``EditError`` there just hides the preview). ``part`` may be None in a
+    preview before a part is open.
     """
 
     kind: str
