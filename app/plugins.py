@@ -31,7 +31,6 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
-from planner.loading import PartError
 from planner.plugin_api import GROUPS, EditTool, Exporter, GraspCriterion, Importer, _check
 from planner.types import UserError
 
@@ -183,6 +182,8 @@ class Registry:
         planner.PartError
             For a suffix no importer reads: the message lists the formats.
         """
+        from planner.loading import PartError  # trimesh: only when a part is read
+
         path = Path(path)
         importer = self._group("importers").get(path.suffix.lower())
         if importer is None:
@@ -193,6 +194,8 @@ class Registry:
 
     def load_part(self, path, com=None):
         """Read a part with the importer of its suffix (see :meth:`importer_for`)."""
+        from planner.loading import PartError
+
         path = Path(path)
         if not path.exists():
             raise PartError(f"{path} does not exist.", "Check the path and choose the part "

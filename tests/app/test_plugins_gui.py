@@ -10,13 +10,26 @@ from ..plugin_kit import write_madeup
 from .conftest import open_and_wait
 
 
+@pytest.fixture
+def fresh_planner(installed_plugins, qapp):
+    """The planner's process restarted, before and after, to see the plugins installed now.
+
+    The process is shared by the application's windows and reads the entry
+    points when it starts (as the window does: install plugins, then start).
+    """
+    from app.gui.jobs import PlannerClient
+    PlannerClient.instance().close()  # the next request starts it again
+    yield
+    PlannerClient.instance().close()
+
+
 def _rows(dialog):
     tree = dialog.tree
     return [{COLUMNS[c]: tree.topLevelItem(i).text(c) for c in range(len(COLUMNS))}
             for i in range(tree.topLevelItemCount())]
 
 
-def test_window_opens_a_plugins_format_and_offers_its_tool(qtbot, installed_plugins,
+def test_window_opens_a_plugins_format_and_offers_its_tool(qtbot, fresh_planner,
                                                            make_window, tmp_path):
     w = make_window()  # opens although a plugin is broken
     assert "*.madeup" in mesh_filter()
