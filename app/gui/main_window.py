@@ -273,10 +273,7 @@ class MainWindow(QMainWindow):
             return self.open_project(path)
         try:
             part = plugins.load_part(path)  # the importer of the suffix
-        except PartError as err:
-            self.show_error(f"Cannot open {path.name}", err.message, err.hint)
-            return False
-        except planner.UserError as err:  # a plugin's importer may raise its own kind
+        except planner.UserError as err:  # PartError, or a plugin importer's own kind
             self.show_error(f"Cannot open {path.name}", err.message, err.hint)
             return False
         except OSError as err:
