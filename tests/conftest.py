@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 # The bundled samples (shipped with the app), then the parts only tests need.
 PART_DIRS = (ROOT / "resources" / "parts", ROOT / "tests" / "data" / "parts")
