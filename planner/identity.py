@@ -9,7 +9,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["match_poses", "stable_order", "changed_cells"]
+__all__ = ["match_poses", "stable_order", "changed_cells", "PoseNumbering"]
+
 
 def _angles(a, b) -> np.ndarray:
     """(len(a), len(b)) angles between unit vectors; atan2 stays accurate near 0."""
@@ -125,3 +126,53 @@ def changed_cells(old_matrix, new_matrix, mapping: Mapping[int, int], *,
     changed = ~known | ~same
     np.fill_diagonal(changed, False)
     return {(int(i) + 1, int(j) + 1) for i, j in zip(*np.nonzero(changed))}
+
+
+class PoseNumbering:
+    """Display numbers of poses, kept across edits while a pose's normal survives.
+
+    Every number ever given is remembered with its normal, so a pose that an
+    edit removes and a later edit (or an undo) brings back gets its old number,
+    and a number always means one face. :meth:`reset` forgets them (a newly
+    opened part).
+
+    Attributes
+    ----------
+    labels : dict
+        ``{pose id: display number}`` of the poses numbered last.
+    """
+
+    def __init__(self, *, angle: float = 1e-6):
+        self.angle = angle
+        self.labels: dict[int, int] = {}
+        self._normals: dict[int, np.ndarray] = {}  # every number given -> its normal
+
+    def reset(self) -> None:
+        self.labels = {}
+        self._normals = {}
+
+    def number(self, poses: Sequence) -> dict[int, int]:
+        """Number ``poses`` (see :func:`stable_order`); also kept as :attr:`labels`.
+
+        Returns
+        -------
+        dict
+            ``{pose id: display number}``.
+        """
+        poses = list(poses)
+        numbers = stable_order(list(self._normals.items()), poses, angle=self.angle)
+        for pose, n in zip(poses, numbers):
+            self._normals.setdefault(n, np.asarray(pose.normal, float))
+        self.labels = {p.id: n for p, n in zip(poses, numbers)}
+        return self.labels
+
+    def pose(self, poses: Sequence, number: int | None):
+        """The pose of ``poses`` shown as ``number``, or None."""
+        for p in poses:
+            if self.labels.get(p.id) == number:
+                return p
+        return None
+
+    def ids(self) -> dict[int, int]:
+        """``{display number: pose id}``."""
+        return {v: k for k, v in self.labels.items()}

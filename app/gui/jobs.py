@@ -1,63 +1,110 @@
-"""Background work: planning and edits in the planner's process, pictures, autosave.
+"""Background work: the worker processes' client, the plan scheduler, autosave.
 
-:class:`PlannerClient` talks to :mod:`app.service.process` (a child process,
-so the planner never competes with the GUI thread for the GIL).
+:class:`PlannerClient` talks to a worker process through the dataclasses of
+:mod:`app.service.protocol`: the planner's process (:mod:`app.service.process`:
+edits and plans) and the render lane (:mod:`app.gui.render_lane`: pictures
+and reports) are two instances of it, so the planner never competes with the
+GUI thread for the GIL and an edit never queues behind a picture.
 :class:`PlanScheduler` debounces document changes, cancels superseded jobs and
-drops results whose revision is no longer the document's. Jobs on thread pools
-(autosave, pictures) talk back only through queued signals and never touch widgets.
+drops results whose revision is no longer the document's. The autosave runs on
+a thread pool and talks back only through queued signals.
 """
 from __future__ import annotations
 
 import threading
 import time
 
-from PySide6.QtCore import QObject, QRunnable, QTimer, Signal
+from PySide6.QtCore import QObject, QRunnable, QThreadPool, QTimer, Signal
 
 import planner
 from planner import GripperOptions, Part
 
-__all__ = ["PlannerClient", "PlanScheduler", "ThumbnailJob", "AutosaveJob"]
+from app.service import protocol as p
 
-CANCELLED = "cancelled"
+__all__ = ["PlannerClient", "PlanScheduler", "AutosaveJob", "Autosaving", "PLANNER", "RENDER_LANE"]
+
+PLANNER = "app.service.process"
+"""Entry module of the planner's process (edits and plans)."""
+RENDER_LANE = "app.gui.render_lane"
+"""Entry module of the render lane (pictures and reports)."""
 
 
 class PlannerClient(QObject):
-    """The GUI's side of :mod:`app.service.process`: one child process per application.
+    """The GUI's side of one worker process (:data:`PLANNER` or :data:`RENDER_LANE`).
 
     Requests go down a pipe at once; replies come up on a reader thread and
-    are re-emitted on the GUI thread as :attr:`message`. Parts are sent once
-    (the service keeps recent ones by key; it says ``missing`` when it has
-    dropped one, and the request is sent again with the part). If the process
-    dies, every request it had is answered ``failed`` / ``edit_failed`` and the
-    next request starts a new one: the window never waits for it and never
-    goes down with it.
+    are re-emitted on the GUI thread as one typed signal per reply class (and
+    all of them as :attr:`replied`). Parts are sent once (the worker keeps
+    recent ones by key; it answers :class:`~app.service.protocol.Missing` when
+    it has dropped one, and that request is sent again with the part). If the
+    process dies, every request it had gets its failure reply and the next
+    request starts a new one: the window never waits for it and never goes
+    down with it.
+
+    Parameters
+    ----------
+    entry : str
+        Module whose ``main(argv)`` serves (``READ_FD WRITE_FD``).
+    start : bool
+        Start the process now (the planner: its imports take a second);
+        otherwise with the first request.
     """
 
-    message = Signal(object)  # a reply tuple, on the GUI thread
-    _received = Signal(int, object)  # generation, reply (from the reader thread)
+    replied = Signal(object)          # every reply, after its own signal
+    edit_done = Signal(int, object, object, object)  # ticket, part before, edit, part after
+    edit_failed = Signal(object)      # EditFailed
+    prepared = Signal(object)         # Prepared
+    poses_ready = Signal(object)      # PosesReady
+    cells_ready = Signal(object)      # CellsReady
+    plan_finished = Signal(object)    # PlanFinished
+    plan_cancelled = Signal(object)   # PlanCancelled
+    plan_failed = Signal(object)      # PlanFailed
+    picture_ready = Signal(object)    # PictureReady
+    pictures_done = Signal(object)    # PicturesDone
+    pictures_failed = Signal(object)  # PicturesFailed
+    report_progress = Signal(object)  # ReportProgress
+    report_done = Signal(object)      # ReportDone
+    report_failed = Signal(object)    # ReportFailed
+    lost = Signal(object)             # ProcessLost
+    _received = Signal(int, object)   # generation, reply (from the reader thread)
 
-    _instance = None
+    _instances: dict = {}  # entry -> the application's client (class-wide on purpose)
 
     @classmethod
-    def instance(cls) -> "PlannerClient":
-        """The application's client (created, and its process started, on first use)."""
-        if cls._instance is None:
+    def instance(cls, entry: str = PLANNER) -> "PlannerClient":
+        """The application's client of ``entry`` (created on first use)."""
+        client = cls._instances.get(entry)
+        if client is None:
             from PySide6.QtCore import QCoreApplication
-            cls._instance = cls(QCoreApplication.instance())
-        return cls._instance
+            client = cls._instances[entry] = cls(QCoreApplication.instance(), entry=entry,
+                                                 start=entry == PLANNER)
+        return client
 
-    def __init__(self, parent=None):
+    def __init__(self, parent=None, *, entry: str = PLANNER, start: bool = True):
         super().__init__(parent)
+        self.entry = entry
         self._received.connect(self._on_received)
+        self._signals = {
+            p.EditFailed: self.edit_failed, p.Prepared: self.prepared,
+            p.PosesReady: self.poses_ready, p.CellsReady: self.cells_ready,
+            p.PlanFinished: self.plan_finished, p.PlanCancelled: self.plan_cancelled,
+            p.PlanFailed: self.plan_failed, p.PictureReady: self.picture_ready,
+            p.PicturesDone: self.pictures_done, p.PicturesFailed: self.pictures_failed,
+            p.ReportProgress: self.report_progress, p.ReportDone: self.report_done,
+            p.ReportFailed: self.report_failed, p.ProcessLost: self.lost,
+        }
         self._proc = None
         self._out = None
         self._generation = 0
         self._known: set[str] = set()
         self._lock = threading.Lock()
         self._next_id = 0
-        self.pending: dict[int, tuple] = {}  # request id -> the request, with its part
+        # request id -> (request, its part: sent again if the worker dropped it)
+        self.pending: dict[int, tuple] = {}
         self.starts = 0
-        self.start()
+        self.start_error: str | None = None
+        if start:
+            self.start()
 
     # -- process ------------------------------------------------------------
     @property
@@ -65,7 +112,7 @@ class PlannerClient(QObject):
         return self._proc is not None and self._proc.poll() is None
 
     def start(self) -> None:
-        """Start the service process unless it runs."""
+        """Start the worker process unless it runs."""
         import os
         import subprocess
         import sys
@@ -77,13 +124,13 @@ class PlannerClient(QObject):
         up_r, up_w = os.pipe()
         try:
             proc = subprocess.Popen(
-                [sys.executable, "-c", "import sys; from app.service.process import main; "
+                [sys.executable, "-c", f"import sys; from {self.entry} import main; "
                  "sys.exit(main())", str(down_r), str(up_w)],
                 pass_fds=(down_r, up_w), stdin=subprocess.DEVNULL)
         except OSError as exc:
             for fd in (down_w, up_r):
                 os.close(fd)
-            self.start_error = f"The planner process could not start ({exc})."
+            self.start_error = f"The {self._name} process could not start ({exc})."
             return
         finally:
             os.close(down_r)
@@ -97,68 +144,76 @@ class PlannerClient(QObject):
         incoming = Connection(up_r, writable=False)
         generation = self._generation
         threading.Thread(target=self._read, args=(incoming, generation, proc),
-                         name="pivotfeed-planner-reader", daemon=True).start()
+                         name=f"pivotfeed-{self._name}-reader", daemon=True).start()
+
+    @property
+    def _name(self) -> str:
+        return "planner" if self.entry == PLANNER else "render"
 
     def _read(self, incoming, generation, proc) -> None:
         try:
+            lost = None
             while True:
                 try:
                     reply = incoming.recv()
                 except (EOFError, OSError):
                     break
                 except Exception as exc:  # an unreadable reply: treat the process as lost
-                    self._received.emit(generation,
-                                        ("protocol_error", f"{type(exc).__name__}: {exc}"))
+                    lost = p.ProcessLost(f"The {self._name} process sent an unreadable reply "
+                                         f"({type(exc).__name__}: {exc}).")
                     break
                 self._received.emit(generation, reply)
             incoming.close()
-            try:
-                code = proc.wait(timeout=5)
-            except Exception:
-                code = None
-            self._received.emit(generation, ("exited", code))
+            if lost is None:
+                try:
+                    code = proc.wait(timeout=5)
+                except Exception:
+                    code = None
+                lost = p.ProcessLost(f"The {self._name} process stopped (exit code {code}).",
+                                     code)
+            self._received.emit(generation, lost)
         except RuntimeError:
             pass  # the client was deleted (the application is quitting)
 
     def _on_received(self, generation: int, reply) -> None:
         if generation != self._generation:
             return  # from a process already given up
-        kind = reply[0]
-        if kind == "missing":
-            self._known.discard(reply[1])
-            for rid, request in list(self.pending.items()):
-                if request[1].key == reply[1]:
-                    self._send_request(rid, request, force_part=True)
+        if isinstance(reply, p.Missing):
+            self._known.discard(reply.part_key)
+            if reply.job in self.pending:
+                self._send_request(reply.job, force_part=True)
             return
-        if kind in ("exited", "protocol_error"):
+        if isinstance(reply, p.ProcessLost):
             self._lost(reply)
             return
-        if kind == "edited":
-            from planner import Part
-            fields, derived = reply[2], reply[3]
-            after = Part(**fields)
-            after.prime_cache(**derived)
-            self._known.add(after.key)
-            reply = ("edited", reply[1], after)
-        if kind in ("edited", "edit_failed", "done", "cancelled", "failed"):
-            self.pending.pop(reply[1], None)
-        self.message.emit(reply)
+        if isinstance(reply, p.Ready):
+            return
+        self._dispatch(reply)
 
-    def _lost(self, reply) -> None:
-        code = reply[1] if reply[0] == "exited" else None
-        why = (f"The planner process stopped (exit code {code})." if reply[0] == "exited"
-               else f"The planner process sent an unreadable reply ({reply[1]}).")
+    def _dispatch(self, reply) -> None:
+        job = p.job_of(reply)
+        entry = self.pending.pop(job, None) if isinstance(reply, p.FINAL_REPLIES) else None
+        if isinstance(reply, p.EditDone):
+            after = reply.after.part()
+            after.prime_cache(volume=reply.volume)
+            self._known.add(after.key)
+            if entry is not None:
+                request, before = entry
+                self.edit_done.emit(reply.ticket, before, request.edit, after)
+        else:
+            self._signals[type(reply)].emit(reply)
+        self.replied.emit(reply)
+
+    def _lost(self, lost: p.ProcessLost) -> None:
         proc, self._proc = self._proc, None
         if proc is not None and proc.poll() is None:
             proc.kill()
         self._generation += 1  # anything still coming from it is ignored
         pending, self.pending = self.pending, {}
-        for rid, request in sorted(pending.items()):
-            if request[0] == "edit":
-                self.message.emit(("edit_failed", rid, "RuntimeError", why,
-                                   "Apply the edit again; the part is unchanged."))
-            else:
-                self.message.emit(("failed", rid, why + " It restarts with the next change."))
+        self.lost.emit(lost)
+        for rid, entry in sorted(pending.items()):
+            self.pending[rid] = entry  # so that _dispatch finds it
+            self._dispatch(p.failure_for(entry[0], lost.why))
 
     def close(self) -> None:
         proc, self._proc = self._proc, None
@@ -176,48 +231,63 @@ class PlannerClient(QObject):
                 proc.kill()
 
     # -- requests -------------------------------------------------------------
-    def plan(self, part: Part, options: GripperOptions) -> int:
+    def plan(self, part: Part, options: GripperOptions, *,
+             criterion: str = p.DEFAULT_CRITERION, mu: float | None = None) -> int:
         """Start planning ``part``; replies carry the returned job id."""
-        return self._request(("plan", part, options))
+        return self._request(part, lambda rid: p.PlanRequest(rid, part.key, options,
+                                                             criterion, mu))
 
     def edit(self, part: Part, edit: dict, meshes=None) -> int:
-        """Apply ``edit`` to ``part`` in the service; replies carry the returned ticket."""
-        return self._request(("edit", part, edit, dict(meshes or {})))
+        """Apply ``edit`` to ``part``; :attr:`edit_done` or :attr:`edit_failed` carries the ticket."""
+        return self._request(part, lambda rid: p.EditRequest(rid, part.key, edit,
+                                                             dict(meshes or {})))
+
+    def pose_pictures(self, part: Part, poses, size) -> int:
+        """One :class:`~app.service.protocol.PictureReady` per pose (render lane)."""
+        return self._request(part, lambda rid: p.PosePicturesRequest(
+            rid, part.key, tuple(poses), tuple(int(s) for s in size)))
+
+    def cell_pictures(self, matrix, size) -> int:
+        """One picture per cell with a grasp of ``matrix``, its cells sent along (render lane)."""
+        data = p.MatrixData.of(matrix)
+        return self._request(matrix.part, lambda rid: p.CellPicturesRequest(
+            rid, matrix.part.key, data, tuple(int(s) for s in size)))
+
+    def report(self, matrix, mu, path, *, paper: str = "a4", part_name=None) -> int:
+        """Write the PDF report of ``matrix`` (render lane); progress replies, then done or failed."""
+        data = p.MatrixData.of(matrix)
+        return self._request(matrix.part, lambda rid: p.ReportRequest(
+            rid, matrix.part.key, data, mu, str(path), paper, part_name))
 
     def cancel(self, job: int) -> None:
-        """Stop plan jobs up to ``job`` (the service checks between chunks)."""
-        self._send(("cancel", job))
+        """Stop job ``job`` (the worker checks between chunks or pictures)."""
+        self._send(p.Cancel(job))
 
-    def _request(self, request) -> int:
+    def _request(self, part: Part, make) -> int:
         self._next_id += 1
         rid = self._next_id
-        self.pending[rid] = request
-        self._send_request(rid, request)
+        request = make(rid)
+        self.pending[rid] = (request, part)
+        self._send_request(rid)
         return rid
 
-    start_error: str | None = None
-
-    def _send_request(self, rid: int, request, force_part: bool = False) -> None:
+    def _send_request(self, rid: int, force_part: bool = False) -> None:
+        request, part = self.pending[rid]
         if not self.alive:
             self.start()
         if not self.alive:
             # Answered like any failure, after the caller has the id.
-            self.pending.pop(rid, None)
-            why = self.start_error or "The planner process is not running."
-            reply = (("edit_failed", rid, "RuntimeError", why, "Check the installation.")
-                     if request[0] == "edit" else ("failed", rid, why))
-            QTimer.singleShot(0, lambda: self.message.emit(reply))
+            why = self.start_error or f"The {self._name} process is not running."
+            reply = p.failure_for(request, why)
+            if isinstance(reply, p.EditFailed):
+                reply = p.EditFailed(reply.ticket, why, "Check the installation.")
+            QTimer.singleShot(0, lambda: self._dispatch(reply))
             return
-        part = request[1]
         if force_part or part.key not in self._known:
-            from app.service.process import part_fields
-            if not self._send(("part", part_fields(part))):
+            if not self._send(p.PartData.of(part)):
                 return
             self._known.add(part.key)
-        if request[0] == "plan":
-            self._send(("plan", rid, part.key, request[2]))
-        else:
-            self._send(("edit", rid, part.key, request[2], request[3]))
+        self._send(request)
 
     def _send(self, message) -> bool:
         with self._lock:
@@ -241,17 +311,24 @@ class PlanScheduler(QObject):
     poses_ready = Signal(int, object)
     cells_ready = Signal(int, object)
     row_ready = Signal(int, int, object)
-    prepared = Signal(str, object)  # part key, derived data (face ids, volume, edges)
+    prepared = Signal(object)  # Prepared: face ids, volume and edges of a part
     finished = Signal(int, object, float)  # revision, matrix, seconds since the change
     failed = Signal(int, str)
 
     def __init__(self, document, *, debounce_ms: int = 100, client: PlannerClient | None = None,
-                 parent=None):
+                 criterion: str = p.DEFAULT_CRITERION, parent=None):
         super().__init__(parent)
         self.document = document
         self.debounce_ms = debounce_ms
+        self.criterion = criterion
         self.client = client or PlannerClient.instance()
-        self.client.message.connect(self._on_client_message)
+        c = self.client
+        c.prepared.connect(self.prepared)
+        c.poses_ready.connect(self._on_client_poses_ready)
+        c.cells_ready.connect(self._on_client_cells_ready)
+        c.plan_finished.connect(self._on_client_plan_finished)
+        c.plan_cancelled.connect(self._on_client_plan_cancelled)
+        c.plan_failed.connect(self._on_client_plan_failed)
         self.jobs_started = 0
         self.cache_hits = 0
         self.last_was_cached = False
@@ -301,9 +378,9 @@ class PlanScheduler(QObject):
         doc = self.document
         if doc.part is None:
             return
-        job = self.client.plan(doc.part, doc.options)
+        job = self.client.plan(doc.part, doc.options, criterion=self.criterion)
         self._jobs[job] = {"revision": doc.revision, "part": doc.part, "options": doc.options,
-                           "poses": None, "cells": {}, "rows": 0}
+                           "poses": None, "marginal": None, "cells": {}, "rows": 0}
         self._current_job = job
         self.jobs_started += 1
         self.started.emit(doc.revision)
@@ -311,193 +388,140 @@ class PlanScheduler(QObject):
     def _current(self, revision: int) -> bool:
         return revision == self.document.revision
 
-    def _on_client_message(self, reply) -> None:
-        kind = reply[0]
-        if kind == "prepared":
-            self.prepared.emit(reply[1], reply[2])
-            return
-        job = self._jobs.get(reply[1]) if kind in ("poses", "cells", "done", "cancelled",
-                                                     "failed") else None
+    def _on_client_poses_ready(self, reply: p.PosesReady) -> None:
+        job = self._jobs.get(reply.job)
         if job is None:
             return
-        rev = job["revision"]
-        if kind == "poses":
-            job["poses"], job["marginal"] = reply[2], reply[3]
+        job["poses"], job["marginal"] = reply.poses, reply.marginal
+        if self._current(job["revision"]):
+            self.poses_ready.emit(job["revision"], reply.poses)
+
+    def _on_client_cells_ready(self, reply: p.CellsReady) -> None:
+        job = self._jobs.get(reply.job)
+        if job is None:
+            return
+        rev, cells = job["revision"], reply.cells
+        for c in cells:
+            job["cells"][(c.source, c.target)] = c
+        if self._current(rev):
+            self.cells_ready.emit(rev, cells)
+        poses, known = job["poses"], job["cells"]
+        while job["rows"] < len(poses):
+            src = poses[job["rows"]]
+            row = [known.get((src.id, d.id)) for d in poses if d is not src]
+            if any(c is None for c in row):
+                break
             if self._current(rev):
-                self.poses_ready.emit(rev, reply[2])
-        elif kind == "cells":
-            cells = reply[2]
-            for c in cells:
-                job["cells"][(c.source, c.target)] = c
-            if self._current(rev):
-                self.cells_ready.emit(rev, cells)
-            poses, known = job["poses"], job["cells"]
-            while job["rows"] < len(poses):
-                src = poses[job["rows"]]
-                row = [known.get((src.id, d.id)) for d in poses if d is not src]
-                if any(c is None for c in row):
-                    break
-                if self._current(rev):
-                    self.row_ready.emit(rev, job["rows"], tuple(row))
-                job["rows"] += 1
-        elif kind == "done":
-            del self._jobs[reply[1]]
-            matrix = planner.assemble_matrix(job["part"], job["poses"], job["options"],
-                                             job["cells"], reply[2], job["marginal"])
-            # Stale or not, the result is right for its own inputs: keep it for undo.
-            self.document.store_matrix(matrix)
-            if self._current(rev):
-                self.finished.emit(rev, matrix, time.perf_counter() - self._changed_at)
-        elif kind == "cancelled":
-            del self._jobs[reply[1]]
-        elif kind == "failed":
-            del self._jobs[reply[1]]
-            if self._current(rev):
-                self.failed.emit(rev, reply[2])
+                self.row_ready.emit(rev, job["rows"], tuple(row))
+            job["rows"] += 1
+
+    def _on_client_plan_finished(self, reply: p.PlanFinished) -> None:
+        job = self._jobs.pop(reply.job, None)
+        if job is None:
+            return
+        matrix = planner.assemble_matrix(job["part"], job["poses"], job["options"],
+                                         job["cells"], reply.seconds, job["marginal"])
+        # Stale or not, the result is right for its own inputs: keep it for undo.
+        self.document.store_matrix(matrix)
+        if self._current(job["revision"]):
+            self.finished.emit(job["revision"], matrix, time.perf_counter() - self._changed_at)
+
+    def _on_client_plan_cancelled(self, reply: p.PlanCancelled) -> None:
+        self._jobs.pop(reply.job, None)
+
+    def _on_client_plan_failed(self, reply: p.PlanFailed) -> None:
+        job = self._jobs.pop(reply.job, None)
+        if job is not None and self._current(job["revision"]):
+            self.failed.emit(job["revision"], reply.message)
+
+
+class _AutosaveSignals(QObject):
+    failed = Signal(str)
+    saved = Signal()
 
 
 class AutosaveJob(QRunnable):
-    """``Autosaver.save(project)`` off the GUI thread (zipping a big part takes a while)."""
+    """``Autosaver.save(project)`` off the GUI thread (zipping a big part takes a while).
 
-    _lock = threading.Lock()  # one write at a time, in order
+    ``signals`` (an :class:`_AutosaveSignals` living on the GUI thread) hears
+    ``saved`` or ``failed(message)``.
+    """
 
-    def __init__(self, autosaver, project, on_error=None):
+    _lock = threading.Lock()  # one write at a time, in order (class-wide on purpose)
+
+    def __init__(self, autosaver, project, signals=None):
         super().__init__()
         self.autosaver, self.project = autosaver, project
-        self.errors: list[str] = []
+        self.signals = signals
 
     def run(self):
         with AutosaveJob._lock:
             try:
                 self.autosaver.save(self.project)
             except Exception as exc:  # ProjectError, OSError: the next edit tries again
-                self.errors.append(getattr(exc, "message", str(exc)))
-
-
-class ThumbnailSignals(QObject):
-    picture_ready = Signal(str, object, object)   # part key, pose id or (source, target), image
-    done = Signal(str)
-    failed = Signal(str, str)
-
-
-class ThumbnailJob(QRunnable):
-    """Pictures from :mod:`app.render`, rendered in a child process, streamed back.
-
-    ``kind="poses"``: one ``render_pose`` per stable pose; ``kind="cells"``: one
-    ``render_cell`` per accessible cell (the paper's Fig. 6 look). VTK's OpenGL
-    contexts belong to one thread and the GUI thread owns the viewport's, so
-    the off-screen renderer runs in its own process; this worker thread only
-    reads its output, one picture per line, and emits each as it arrives.
-    """
-
-    def __init__(self, part: Part, size=(120, 90), kind: str = "poses",
-                 options: GripperOptions = GripperOptions()):
-        super().__init__()
-        self.setAutoDelete(False)
-        self.part, self.size, self.kind, self.options = part, size, kind, options
-        self.signals = ThumbnailSignals()
-        self.token = threading.Event()
-        self.key = part.key
-        self._proc = None
-
-    def cancel(self) -> None:
-        """Stop now: the child is killed at once (it may be seconds from its next picture)."""
-        self.token.set()
-        proc = self._proc
-        if proc is not None and proc.poll() is None:
-            proc.kill()
-
-    def run(self):
-        import subprocess
-        import sys
-        import tempfile
-        from pathlib import Path
-
-        import numpy as np
-        key = self.key
-        if self.token.is_set():  # superseded before it started
-            self.signals.failed.emit(key, CANCELLED)
-            return
-        try:
-            with tempfile.TemporaryDirectory(prefix="pivotfeed-pictures-") as tmp:
-                src = Path(tmp) / "part.npz"
-                opts = [np.nan if v is None else v for v in self.options.as_dict().values()]
-                np.savez(src, vertices=self.part.vertices, triangles=self.part.triangles,
-                         com=self.part.com, size=np.array(self.size), options=np.array(opts, float))
-                proc = subprocess.Popen(
-                    [sys.executable, "-c", "from app.gui.jobs import thumbnail_main; thumbnail_main()",
-                     str(src), tmp, self.kind], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                    text=True, preexec_fn=_lower_priority)
-                self._proc = proc
-                if self.token.is_set():
-                    proc.kill()
-                try:
-                    for line in proc.stdout:
-                        if self.token.is_set():
-                            proc.kill()
-                            break
-                        fields = line.split()
-                        if len(fields) < 2:
-                            continue
-                        ident = int(fields[0]) if len(fields) == 2 else (int(fields[0]), int(fields[1]))
-                        self.signals.picture_ready.emit(key, ident, np.load(fields[-1]))
-                    err = proc.stderr.read()
-                    code = proc.wait(timeout=60)
-                finally:
-                    if proc.poll() is None:
-                        proc.kill()
-                if code != 0 and not self.token.is_set():
-                    raise RuntimeError(err.strip().splitlines()[-1] if err.strip() else
-                                       f"exit code {code}")
-        except Exception as exc:
-            self.signals.failed.emit(key, f"{type(exc).__name__}: {exc}")
-        else:
-            if self.token.is_set():
-                self.signals.failed.emit(key, CANCELLED)
+                if self.signals is not None:
+                    self.signals.failed.emit(getattr(exc, "message", None) or str(exc))
             else:
-                self.signals.done.emit(key)
+                if self.signals is not None:
+                    self.signals.saved.emit()
 
 
-def _lower_priority() -> None:
-    """In a child before exec: pictures yield the CPU to the GUI (and its GL rasterizer)."""
-    from app.service.process import _lower_priority as lower
-    lower()
+class Autosaving(QObject):
+    """When and how the autosave is written, and what the window hears of it.
 
+    An edit starts :attr:`timer` (2 s; the window saves earlier, once the grid
+    is complete, with :meth:`save_if_due`): zipping the project beside the
+    planner would slow the first answers. A failure is reported once through
+    :attr:`failed` (a full disk would otherwise repeat it at every edit), and
+    again only after an autosave has succeeded.
 
-def thumbnail_main(argv=None) -> int:
-    """Child process of :class:`ThumbnailJob`: ``part.npz outdir poses|cells``.
-
-    Writes one ``.npy`` per picture and prints ``id path`` (poses) or
-    ``source target path`` (cells) as each is done.
+    Parameters
+    ----------
+    autosaver : app.service.autosave.Autosaver or None
+    project : callable
+        The project as it is now, or None when there is nothing to save.
     """
-    import sys
-    from pathlib import Path
 
-    import numpy as np
+    failed = Signal(str)
 
-    from app.render.offscreen import Renderer
-    from planner import GripperOptions as _Options, Part as _Part, stable_poses
+    def __init__(self, autosaver, project, parent=None):
+        super().__init__(parent)
+        self.autosaver = autosaver
+        self._project = project
+        self.pool = QThreadPool(self)
+        self.pool.setMaxThreadCount(1)
+        self.timer = QTimer(self)
+        self.timer.setSingleShot(True)
+        self.timer.setInterval(2000)
+        self.timer.timeout.connect(self.save)
+        self._signals = _AutosaveSignals(self)  # on the GUI thread: jobs' replies are queued
+        self._signals.failed.connect(self._on_job_failed)
+        self._signals.saved.connect(self._on_job_saved)
+        self._failing = False
 
-    src, outdir, kind = (list(argv or sys.argv[1:]) + ["poses"])[:3]
-    data = np.load(src)
-    part = _Part(data["vertices"], data["triangles"], data["com"])
-    size = tuple(int(x) for x in data["size"])
-    renderer = Renderer(size)
-    try:
-        if kind == "cells":
-            opts = [None if np.isnan(v) else float(v) for v in data["options"]]
-            matrix = planner.transition_matrix(part, _Options(*opts))
-            for (s, t), cell in sorted(matrix.cells.items()):
-                if cell.grasp is None:
-                    continue
-                path = Path(outdir) / f"cell-{s}-{t}.npy"
-                np.save(path, np.asarray(renderer.render_cell(part, matrix.poses, cell, size)))
-                print(s, t, path, flush=True)
-        else:
-            for pose in stable_poses(part):
-                path = Path(outdir) / f"pose-{pose.id}.npy"
-                np.save(path, np.asarray(renderer.render_pose(part, pose, size)))
-                print(pose.id, path, flush=True)
-    finally:
-        renderer.close()
-    return 0
+    def schedule(self) -> None:
+        self.timer.start()
+
+    def save_if_due(self) -> None:
+        if self.timer.isActive():
+            self.timer.stop()
+            self.save()
+
+    def save(self) -> None:
+        """Write the autosave in the background (parts are immutable: safe to share)."""
+        if self.autosaver is None:
+            return
+        project = self._project()
+        if project is not None:
+            self.pool.start(AutosaveJob(self.autosaver, project, self._signals))
+
+    def wait(self, msecs: int = 10000) -> bool:
+        return self.pool.waitForDone(msecs)
+
+    def _on_job_failed(self, message: str) -> None:
+        if not self._failing:
+            self._failing = True
+            self.failed.emit(message)
+
+    def _on_job_saved(self) -> None:
+        self._failing = False

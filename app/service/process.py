@@ -9,120 +9,223 @@ at the lowest CPU priority (SCHED_IDLE, else nice +10): it has the machine
 whenever the GUI is idle, and yields it the moment the GUI paints.
 
 Nothing here imports Qt; :class:`app.gui.jobs.PlannerClient` is the GUI's side.
-
-Protocol: pickled tuples over two pipes (``multiprocessing.connection``),
-requests from the GUI in order, replies in the order they happen.
-
-GUI to service:
-
-- ``("part", fields)``: remember a part (:func:`part_fields`).
-- ``("edit", ticket, key, edit, meshes)``: apply a boolean edit to the part
-  with that key; then prepare the result for planning.
-- ``("plan", job, key, options)``: the matrix of that part.
-- ``("cancel", job)``: stop plan jobs up to ``job`` (between chunks).
-
-Service to GUI:
-
-- ``("ready", pid)`` once, when imports are done.
-- ``("missing", key)`` for a request naming a part it does not hold (the GUI
-  sends the part and the request again).
-- ``("edited", ticket, fields, derived)`` or
-  ``("edit_failed", ticket, type name, message, hint)``.
-- ``("prepared", key, derived)``: face ids, volume and outline edges of a part.
-- ``("poses", job, poses, marginal poses)``, ``("cells", job, cells)`` per chunk,
-  ``("done", job, seconds)``, ``("cancelled", job)``, ``("failed", job, text)``.
+Requests and replies are the dataclasses of :mod:`app.service.protocol`,
+pickled over two pipes (``multiprocessing.connection``). :func:`serve` is the
+loop of every worker: this module's handlers answer edits and plans; the
+render lane (:mod:`app.gui.render_lane`) runs the same loop with handlers for
+pictures and reports.
 """
 from __future__ import annotations
 
+import inspect
 import os
 import queue
 import sys
 import threading
 import time
 import traceback
-from collections import OrderedDict
 
-__all__ = ["main", "part_fields", "part_from_fields", "serve"]
+from planner.caching import LRU
+
+from app.service import protocol as p
+
+__all__ = ["main", "serve", "Service", "PLANNING_HANDLERS", "derived_data"]
 
 _MAX_PARTS = 24
 _MAX_BYTES = 768 * 2**20  # parts (and their cached planning data) kept by the service
 NICE = 10
 
 
-def part_fields(part) -> dict:
-    """What rebuilds ``part`` exactly (its key included) in another process."""
-    return {"vertices": part.vertices, "triangles": part.triangles, "com": part.com,
-            "source": part.source, "com_given": part.com_given, "notes": part.notes,
-            "tol": part.tol}
-
-
-def part_from_fields(fields):
-    from planner import Part
-    return Part(**fields)
-
-
-def derived_data(part) -> dict:
+def derived_data(part) -> p.Prepared:
     """What the GUI would otherwise compute itself: face ids, volume, outline edges."""
     from planner.part import feature_edges
-    return {"face_ids": part.face_ids, "volume": part.volume, "edges": feature_edges(part)}
+    return p.Prepared(part.key, part.face_ids, part.volume, feature_edges(part))
 
 
-class _Parts:
-    """Parts by key, least recently used dropped past a count or byte budget."""
+class _Parts(LRU):
+    """Parts by key: :class:`planner.caching.LRU`, plus a byte budget.
+
+    The LRU bounds a count only; a part of a million triangles (and the
+    planning data cached on it) weighs as much as hundreds of small ones, so
+    parts past :data:`_MAX_BYTES` are dropped too, oldest first, always
+    keeping the newest.
+    """
 
     def __init__(self):
-        self._parts: OrderedDict = OrderedDict()
-        self._lock = threading.Lock()
+        super().__init__(maxsize=_MAX_PARTS)
+
+    def put(self, key, part) -> None:
+        super().put(key, part)
+        with self._lock:
+            data = self._data
+            while len(data) > 1 and sum(q.vertices.nbytes + 4 * q.triangles.nbytes
+                                        for q in data.values()) > _MAX_BYTES:
+                data.popitem(last=False)
 
     def add(self, part) -> None:
-        with self._lock:
-            self._parts[part.key] = part
-            self._parts.move_to_end(part.key)
-            while len(self._parts) > 1 and (
-                    len(self._parts) > _MAX_PARTS
-                    or sum(p.vertices.nbytes + 4 * p.triangles.nbytes
-                           for p in self._parts.values()) > _MAX_BYTES):
-                self._parts.popitem(last=False)
-
-    def get(self, key):
-        with self._lock:
-            part = self._parts.get(key)
-            if part is not None:
-                self._parts.move_to_end(key)
-            return part
+        self.put(part.key, part)
 
 
 class _Token:
-    """Cancel token of plan ``job``: set once the GUI cancels it or anything after."""
+    """Cancel token of one job (:class:`planner.types.CancelToken`): set once it is cancelled."""
 
-    def __init__(self, job: int, state: dict):
-        self.job, self.state = job, state
+    def __init__(self, job: int, cancelled: set):
+        self.job, self._cancelled = job, cancelled
 
     def is_set(self) -> bool:
-        return self.job <= self.state["cancelled"]
+        return self.job in self._cancelled
 
 
-def serve(incoming, outgoing) -> None:
-    """Answer requests from ``incoming`` on ``outgoing``; exits when the GUI closes its end."""
-    import planner
+class Service:
+    """What a request handler gets: the parts, a way to reply, cancel tokens.
 
-    from planner.editing import apply_edit, warm_up
+    Handlers run one at a time on the worker's main thread (VTK's contexts
+    belong to one thread: the render lane relies on it).
+    """
 
-    parts = _Parts()
-    state = {"cancelled": 0}
-    tasks: queue.Queue = queue.Queue()
-    prepared: set = set()
+    def __init__(self, outgoing, trace: bool = False):
+        self.parts = _Parts()
+        self._out = outgoing
+        self._cancelled: set[int] = set()
+        self.tasks: queue.Queue = queue.Queue()
+        self.trace = trace
+        self.state: dict = {}  # handlers' own per-process state (a renderer, prepared keys)
 
-    trace = bool(os.environ.get("PIVOTFEED_TRACE"))
-
-    def mark(what: str) -> None:
+    def mark(self, what: str) -> None:
         # PIVOTFEED_TRACE=1: timestamps on stderr (perf_counter, comparable with the GUI's).
-        if trace:
+        if self.trace:
             print(f"TRACE {time.perf_counter():.4f} {what}", file=sys.stderr, flush=True)
 
-    def send(*message) -> None:
-        mark("send " + message[0])
-        outgoing.send(message)
+    def send(self, reply) -> None:
+        self.mark("send " + type(reply).__name__)
+        self._out.send(reply)
+
+    def cancel(self, job: int) -> None:
+        self._cancelled.add(int(job))
+
+    def token(self, job: int) -> _Token:
+        return _Token(job, self._cancelled)
+
+    def done(self, job: int) -> None:
+        """Forget a finished job's cancel mark (the set stays small)."""
+        self._cancelled.discard(job)
+
+    def part(self, request):
+        """The request's part, or None after answering :class:`Missing`."""
+        part = self.parts.get(request.part_key)
+        if part is None:
+            self.send(p.Missing(request.part_key, p.job_of(request)))
+        return part
+
+
+# -- planning handlers -------------------------------------------------------
+def _prepare(service: Service, part) -> None:
+    import planner
+    planner.prepare(part)
+    prepared = service.state.setdefault("prepared", set())
+    if part.key not in prepared:
+        prepared.add(part.key)
+        service.send(derived_data(part))
+
+
+def _edit(service: Service, request: p.EditRequest) -> None:
+    from planner.editing import apply_edit
+
+    part = service.part(request)
+    if part is None:
+        return
+    try:
+        after = apply_edit(part, request.edit, request.meshes)
+    except Exception as exc:  # EditError and PartError carry message and hint
+        service.send(p.EditFailed(request.ticket, getattr(exc, "message", None) or str(exc),
+                                  getattr(exc, "hint", ""), type(exc).__name__))
+        return
+    service.mark("boolean done")
+    service.parts.add(after)
+    service.send(p.EditDone(request.ticket, p.PartData.of(after), after.volume))
+    _prepare(service, after)
+
+
+def _criterion_arguments(request: p.PlanRequest) -> dict:
+    """Keyword arguments of the grasp criterion, where the planner takes one.
+
+    The criterion is named in the request and resolved here, in the service;
+    a planner without criteria plans least friction, the default.
+    """
+    import planner
+
+    if "criterion" not in inspect.signature(planner.transition_matrix).parameters:
+        return {}
+    resolve = getattr(planner, "resolve_criterion", None)
+    criterion = resolve(request.criterion) if resolve is not None else request.criterion
+    return {"criterion": criterion, "mu": request.mu}
+
+
+def _plan(service: Service, request: p.PlanRequest) -> None:
+    import planner
+    from planner.editing import warm_up
+
+    job = request.job
+    token = service.token(job)
+    try:
+        if token.is_set():
+            service.send(p.PlanCancelled(job))
+            return
+        part = service.part(request)
+        if part is None:
+            return
+        # The poses (and the cells known without work) wait for the first computed
+        # cells, so the GUI draws the new grid once, with answers in it.
+        held: list = []
+
+        def flush() -> None:
+            while held:
+                service.send(held.pop(0))
+
+        def on_cells(cells) -> None:
+            held.append(p.CellsReady(job, tuple(cells)))
+            if any(not c.parallel for c in cells):
+                flush()
+
+        try:
+            _prepare(service, part)
+            held.append(p.PosesReady(job, tuple(planner.stable_poses(part)),
+                                     planner.marginal_poses(part)))
+            matrix = planner.transition_matrix(part, request.options, cancel=token,
+                                               on_cells=on_cells,
+                                               **_criterion_arguments(request))
+            flush()
+        except planner.Cancelled:
+            service.send(p.PlanCancelled(job))
+        except Exception as exc:  # reported in the GUI's status bar
+            traceback.print_exc()
+            service.send(p.PlanFailed(job, f"{type(exc).__name__}: {exc}"))
+        else:
+            service.send(p.PlanFinished(job, matrix.seconds))
+            if service.tasks.empty():
+                # Idle: the solid the next edit starts from (a boolean's input costs
+                # as much as the boolean).
+                warm_up(part)
+    finally:
+        service.done(job)
+
+
+PLANNING_HANDLERS = {p.EditRequest: _edit, p.PlanRequest: _plan}
+"""Request class -> ``handler(service, request)`` of the planner's process."""
+
+
+def serve(incoming, outgoing, handlers=None) -> None:
+    """Answer requests from ``incoming`` on ``outgoing``; exits when the GUI closes its end.
+
+    Parameters
+    ----------
+    incoming, outgoing : multiprocessing.connection.Connection
+    handlers : dict, optional
+        ``{request class: handler(service, request)}``; default
+        :data:`PLANNING_HANDLERS`.
+    """
+    handlers = PLANNING_HANDLERS if handlers is None else handlers
+    service = Service(outgoing, trace=bool(os.environ.get("PIVOTFEED_TRACE")))
 
     def listen() -> None:
         # Cancels and parts take effect at once; work runs in order on the main thread.
@@ -132,88 +235,30 @@ def serve(incoming, outgoing) -> None:
             except (EOFError, OSError):
                 # The GUI is gone (closed or crashed): nothing here is worth finishing.
                 os._exit(0)
-            kind = message[0]
-            if kind == "cancel":
-                state["cancelled"] = max(state["cancelled"], int(message[1]))
-            elif kind == "part":
-                parts.add(part_from_fields(message[1]))
+            if isinstance(message, p.Cancel):
+                service.cancel(message.job)
+            elif isinstance(message, p.PartData):
+                service.parts.add(message.part())
             else:
-                tasks.put(message)
-
-    def prepare(part) -> None:
-        planner.prepare(part)
-        if part.key not in prepared:
-            prepared.add(part.key)
-            send("prepared", part.key, derived_data(part))
-
-    def edit(ticket, key, spec, meshes) -> None:
-        part = parts.get(key)
-        if part is None:
-            send("missing", key)
-            return
-        try:
-            after = apply_edit(part, spec, meshes)
-        except Exception as exc:  # EditError and PartError carry message and hint
-            send("edit_failed", ticket, type(exc).__name__,
-                 getattr(exc, "message", None) or str(exc), getattr(exc, "hint", ""))
-            return
-        mark("boolean done")
-        parts.add(after)
-        send("edited", ticket, part_fields(after), {"volume": after.volume})
-        prepare(after)
-
-    def plan(job, key, options) -> None:
-        token = _Token(job, state)
-        if token.is_set():
-            send("cancelled", job)
-            return
-        part = parts.get(key)
-        if part is None:
-            send("missing", key)
-            return
-        # The poses (and the cells known without work) wait for the first computed
-        # cells, so the GUI draws the new grid once, with answers in it.
-        held = []
-
-        def flush() -> None:
-            while held:
-                send(*held.pop(0))
-
-        def on_cells(cells) -> None:
-            held.append(("cells", job, cells))
-            if any(not c.parallel for c in cells):
-                flush()
-
-        try:
-            prepare(part)
-            held.append(("poses", job, planner.stable_poses(part), planner.marginal_poses(part)))
-            matrix = planner.transition_matrix(part, options, cancel=token, on_cells=on_cells)
-            flush()
-        except planner.Cancelled:
-            send("cancelled", job)
-        except Exception as exc:  # reported in the GUI's status bar
-            traceback.print_exc()
-            send("failed", job, f"{type(exc).__name__}: {exc}")
-        else:
-            send("done", job, matrix.seconds)
-            if tasks.empty():
-                # Idle: the solid the next edit starts from (a boolean's input costs
-                # as much as the boolean).
-                warm_up(part)
+                service.tasks.put(message)
 
     threading.Thread(target=listen, name="pivotfeed-listen", daemon=True).start()
-    send("ready", os.getpid())
-    handlers = {"edit": edit, "plan": plan}
+    service.send(p.Ready(os.getpid()))
     while True:
-        message = tasks.get()
-        mark("start " + message[0])
+        request = service.tasks.get()
+        service.mark("start " + type(request).__name__)
+        handler = handlers.get(type(request))
         try:
-            handlers[message[0]](*message[1:])
+            if handler is None:
+                service.send(p.failure_for(request, f"This worker does not answer "
+                                                    f"{type(request).__name__}."))
+            else:
+                handler(service, request)
         except (BrokenPipeError, EOFError, OSError):
             return  # the GUI is gone
 
 
-def _lower_priority() -> None:
+def lower_priority() -> None:
     """Run only on CPU time the GUI leaves: SCHED_IDLE where Linux has it, else nice.
 
     Set before any thread starts, so all of this process's threads inherit it.
@@ -231,14 +276,17 @@ def _lower_priority() -> None:
         pass
 
 
-def main(argv=None) -> int:
+_lower_priority = lower_priority  # the old name
+
+
+def main(argv=None, handlers=None) -> int:
     """``python -m app.service.process READ_FD WRITE_FD`` (started by the GUI)."""
     from multiprocessing.connection import Connection
 
     argv = list(sys.argv[1:] if argv is None else argv)
     read_fd, write_fd = int(argv[0]), int(argv[1])
-    _lower_priority()
-    serve(Connection(read_fd, writable=False), Connection(write_fd, readable=False))
+    lower_priority()
+    serve(Connection(read_fd, writable=False), Connection(write_fd, readable=False), handlers)
     return 0
 
 

@@ -262,7 +262,11 @@ def test_recovery_offered_after_crash(qtbot, make_window, tmp_path, monkeypatch)
 def test_export_report_and_mesh(qtbot, sample_window, tmp_path):
     w = sample_window
     pdf = tmp_path / "report.pdf"
-    assert w.export_report(pdf)
+    # Written by the render lane, from the cells on screen; the window stays live.
+    with qtbot.waitSignal(w.files.report_finished, timeout=120000) as finished:
+        assert w.export_report(pdf)
+        assert not w.export_report(tmp_path / "second.pdf"), "one report at a time"
+    assert finished.args == [str(pdf), True]
     assert pdf.read_bytes()[:4] == b"%PDF"
     apply_and_wait(qtbot, w, EDIT)
     stl = tmp_path / "edited.stl"
@@ -371,3 +375,26 @@ def test_planner_process_dying_loses_nothing(qtbot, sample_window):
     apply_and_wait(qtbot, w, EDIT)
     assert w.document.part.key == apply_edit(before, EDIT).key
     assert_grid_matches(w, w.document.part)
+
+
+def test_cancelling_the_report_writes_nothing(qtbot, sample_window, tmp_path):
+    w = sample_window
+    pdf = tmp_path / "cancelled.pdf"
+    with qtbot.waitSignal(w.files.report_finished, timeout=120000) as finished:
+        assert w.export_report(pdf)
+        w.files._dialog.canceled.emit()  # as the Cancel button does
+    assert finished.args == [str(pdf), False]
+    assert not pdf.exists()
+    assert "nothing was written" in w.status_label.text()
+
+
+def test_windows_share_no_state(qtbot, make_window):
+    first = open_and_wait(qtbot, make_window())
+    # Cells held while a frame is underway go to the window that holds them.
+    first.pacer._frame_underway = True
+    first.pacer.add_cells(first.document.revision, list(first.matrix.cells.values())[:2])
+    second = make_window()
+    assert second.pacer._held_cells == []
+    assert second.labels == {} and second.numbering is not first.numbering
+    assert second.pictures is not first.pictures and second.files.meshes == {}
+    first.pacer._release_held_cells()

@@ -123,9 +123,9 @@ def test_stale_pictures_are_cancelled(qtbot, make_window):
     apply_and_wait(qtbot, w, EDIT)  # the first part's pictures are superseded
     qtbot.waitUntil(lambda: not w.thumbnails_pending(), timeout=30000)
     key = w.document.part.key
-    assert len(w._thumbs.get(key, {})) == w.model.rowCount()
+    assert len(w.pictures.pose_icons(key)) == w.model.rowCount()
     # Undo: the first part's pictures are there or are made again.
     with qtbot.waitSignal(w.grid_completed, timeout=5000):
         w.undo_action.trigger()
     qtbot.waitUntil(lambda: not w.thumbnails_pending(), timeout=30000)
-    assert len(w._thumbs.get(first_key, {})) == w.model.rowCount()
+    assert len(w.pictures.pose_icons(first_key)) == w.model.rowCount()
