@@ -69,6 +69,22 @@ def main_window(make_window):
     return make_window()
 
 
+@pytest.fixture
+def fake_client(qtbot):
+    """A synchronous in-process client (:mod:`tests.app.fake_client`): no process starts."""
+    from .fake_client import FakeClient
+    client = FakeClient()
+    yield client
+    client.close()
+
+
+@pytest.fixture
+def fake_window(qtbot, make_window, fake_client):
+    """A window on the fake client for plans, edits, pictures and reports, sample opened."""
+    window = make_window(client=fake_client, render_client=fake_client)
+    return open_and_wait(qtbot, window)
+
+
 def open_and_wait(qtbot, window, path=None, timeout=15000):
     """Open a part (default: the sample) and wait until its grid is complete."""
     with qtbot.waitSignal(window.grid_completed, timeout=timeout):

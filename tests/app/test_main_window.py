@@ -68,8 +68,8 @@ def test_opens_sample_and_grid_matches_planner(sample_window):
     assert w.viewport.actor_names >= {"part", "table", "cog", "edges"}
 
 
-def test_friction_only_re_evaluates(qtbot, sample_window):
-    w = sample_window
+def test_friction_only_re_evaluates(qtbot, fake_window):
+    w = fake_window
     jobs = w.scheduler.jobs_started
     w.grid.friction.infinite.setChecked(False)
     w.grid.friction.spin.setValue(0.0)
@@ -114,8 +114,8 @@ def test_edit_replans_then_undo_restores_without_recompute(qtbot, sample_window)
     assert w.scheduler.jobs_started == jobs
 
 
-def test_pose_numbers_survive_edit(qtbot, sample_window):
-    w = sample_window
+def test_pose_numbers_survive_edit(qtbot, fake_window):
+    w = fake_window
     old = {n: w.model.pose_at(r).normal.copy() for r, n in enumerate(w.model.labels)}
     apply_and_wait(qtbot, w, EDIT)
     for r, n in enumerate(w.model.labels):
@@ -160,8 +160,8 @@ def test_bad_file_keeps_part_and_history(qtbot, sample_window, tmp_path):
     assert w.is_idle()
 
 
-def test_failed_edit_changes_nothing(qtbot, sample_window):
-    w = sample_window
+def test_failed_edit_changes_nothing(qtbot, fake_window):
+    w = fake_window
     part = w.document.part
     far = {"op": "intersection", "tool": {"kind": "box", "size": [1, 1, 1],
                                           "center": [100, 100, 100]}}
@@ -184,8 +184,8 @@ def test_options_replan(qtbot, sample_window):
     assert_grid_matches(w, w.document.part, w.document.options)
 
 
-def test_plan_panel(qtbot, sample_window):
-    w = sample_window
+def test_plan_panel(qtbot, fake_window):
+    w = fake_window
     w.grid.friction.infinite.setChecked(True)
     plans = w.matrix.plans(None)
     pp = w.plan_panel
@@ -388,13 +388,51 @@ def test_cancelling_the_report_writes_nothing(qtbot, sample_window, tmp_path):
     assert "nothing was written" in w.status_label.text()
 
 
-def test_windows_share_no_state(qtbot, make_window):
-    first = open_and_wait(qtbot, make_window())
+def test_windows_share_no_state(qtbot, make_window, fake_client):
+    first = open_and_wait(qtbot, make_window(client=fake_client, render_client=fake_client))
     # Cells held while a frame is underway go to the window that holds them.
     first.pacer._frame_underway = True
     first.pacer.add_cells(first.document.revision, list(first.matrix.cells.values())[:2])
-    second = make_window()
+    second = make_window(client=fake_client, render_client=fake_client)
     assert second.pacer._held_cells == []
     assert second.labels == {} and second.numbering is not first.numbering
     assert second.pictures is not first.pictures and second.files.meshes == {}
     first.pacer._release_held_cells()
+
+
+def test_a_failing_autosave_is_reported_once(qtbot, fake_window, monkeypatch):
+    from app.service.project import ProjectError
+    w = fake_window
+
+    def refuse(project):
+        raise ProjectError("The disk is full.", "Free some space.")
+
+    monkeypatch.setattr(w.autosaver, "save", refuse)
+    failures, shown = [], []
+    w.autosaving.failed.connect(failures.append)
+    # Connected after the window's slot: sees the status bar as the window left it.
+    w.autosaving.failed.connect(lambda _m: shown.append(w.status_label.text()))
+    for edit in (EDIT, SLOPE):
+        apply_and_wait(qtbot, w, edit)
+        w.autosaving.save_if_due()
+        w.pool.waitForDone(5000)
+        qtbot.wait(20)
+    assert failures == ["The disk is full."], "once, not at every edit"
+    assert "Autosave failed" in shown[0] and "disk is full" in shown[0]
+
+
+def test_the_fake_client_drives_pictures_and_the_report(qtbot, make_window, fake_client,
+                                                        tmp_path):
+    w = open_and_wait(qtbot, make_window(client=fake_client, render_client=fake_client,
+                                         thumbnails=True))
+    qtbot.waitUntil(lambda: not w.thumbnails_pending())
+    assert len(w.pictures.pose_icons(w.document.part.key)) == w.model.rowCount()
+    w.grid.pictures.setChecked(True)
+    qtbot.waitUntil(lambda: not w.thumbnails_pending())
+    cells = [r for r in fake_client.requests if type(r).__name__ == "CellPicturesRequest"]
+    assert len(cells) == 1 and cells[0].matrix.cells == dict(w.matrix.cells)
+    assert not [r for r in fake_client.requests if type(r).__name__ == "PlanRequest"][1:], \
+        "pictures never plan again"
+    with qtbot.waitSignal(w.files.report_finished, timeout=20000) as finished:
+        assert w.export_report(tmp_path / "fake.pdf")
+    assert finished.args[1] and (tmp_path / "fake.pdf").read_bytes()[:4] == b"%PDF"
