@@ -157,8 +157,11 @@ def _criterion_arguments(request: p.PlanRequest) -> dict:
     if "criterion" not in inspect.signature(planner.transition_matrix).parameters:
         return {}
     resolve = getattr(planner, "resolve_criterion", None)
-    criterion = resolve(request.criterion) if resolve is not None else request.criterion
-    return {"criterion": criterion, "mu": request.mu}
+    if resolve is not None:
+        return {"criterion": resolve(request.criterion), "mu": request.mu}
+    if request.criterion == p.DEFAULT_CRITERION:
+        return {}  # the planner's own default: no object to resolve the name into
+    return {"criterion": request.criterion, "mu": request.mu}
 
 
 def _plan(service: Service, request: p.PlanRequest) -> None:
