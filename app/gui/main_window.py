@@ -5,7 +5,8 @@ The window composes and wires: all signal wiring is in
 :class:`~app.gui.jobs.PlanScheduler` (when to plan), :class:`~planner.identity.PoseNumbering`
 (display numbers across edits), :class:`~app.gui.pictures.Pictures` (thumbnails
 and cell pictures from the render lane), :class:`~app.gui.frame_pacing.FramePacer`
-(one long thing per event-loop turn), :class:`~app.gui.file_actions.FileActions`
+(one long thing per event-loop turn), :class:`~app.gui.selection.Selection` (the
+pose or cell shown), :class:`~app.gui.file_actions.FileActions`
 (open, save, export) and :class:`~app.gui.jobs.Autosaving`.
 
 A finished matrix goes scheduler -> :meth:`MainWindow._on_scheduler_finished`
@@ -31,6 +32,7 @@ from app.gui.frame_pacing import FramePacer
 from app.gui.jobs import RENDER_LANE, Autosaving, PlannerClient, PlanScheduler
 from app.gui.models.transition_model import TransitionModel
 from app.gui.pictures import Pictures
+from app.gui.selection import Selection
 from app.gui.settings import Settings
 from app.gui.widgets.edit_panel import EditPanel
 from app.gui.widgets.part_panel import PartPanel
@@ -91,13 +93,9 @@ class MainWindow(QMainWindow):
                 autosaver = None
         self.autosaving = Autosaving(autosaver, self._project_to_autosave, self)
 
-        # What is on screen, by display number (numbers survive edits, pose ids do not).
         self.matrix = None                  # the complete matrix on screen, if any
         self._matrix_revision = -1
         self._previous_matrix = None        # the last complete matrix (for highlights)
-        self._shown_pose: int | None = None
-        self._shown_cell: tuple[int, int] | None = None
-        self._reset_camera = False          # a newly opened part: fit the camera once
         self._edit_panel_part = None        # the part the edit panel's fields were sized for
         self._strip_key = None              # (part key, labels) the poses strip shows
         self._rows_done = 0
@@ -143,6 +141,8 @@ class MainWindow(QMainWindow):
         self.resizeDocks([self.docks["edit"]], [300], Qt.Horizontal)
         self.resizeDocks([self.docks["edit"], self.docks["part"]], [300, 420], Qt.Vertical)
 
+        self.selection = Selection(self.document, self.numbering, self.model, self.grid,
+                                   self.poses, self.viewport, self)
         self.pacer = FramePacer(self.document, self.model, self.grid.view.viewport(),
                                 self.viewport, self)
         size = self.grid.PICTURE_SIZE
@@ -235,9 +235,9 @@ class MainWindow(QMainWindow):
         self.autosaving.failed.connect(self._on_autosaving_failed)
         self._progress_timer.timeout.connect(self._on_progress_timer_timeout)
         self.grid.friction.mu_changed.connect(self._on_friction_mu_changed)
-        self.grid.cell_selected.connect(self._on_grid_cell_selected)
+        self.grid.cell_selected.connect(self.selection.on_grid_cell_selected)
         self.grid.pictures.toggled.connect(self._on_grid_pictures_toggled)
-        self.poses.pose_selected.connect(self._on_poses_pose_selected)
+        self.poses.pose_selected.connect(self.selection.on_poses_pose_selected)
         self.edit_panel.edit_requested.connect(self.apply_edit)
         self.edit_panel.edit_changed.connect(self.viewport.show_tool)
         self.viewport.tool_moved.connect(self.edit_panel.set_center)
@@ -386,7 +386,7 @@ class MainWindow(QMainWindow):
     # ------------------------------------------------------------------ files
     def _on_files_opening(self) -> None:
         self.numbering.reset()
-        self._reset_camera = True
+        self.selection.reset()
 
     def _on_files_part_opened(self, _path) -> None:
         self.autosaving.save()
@@ -470,7 +470,7 @@ class MainWindow(QMainWindow):
         self.pacer.expect_part(poses)
 
     def _on_pacer_show_part(self, poses) -> None:
-        self._show_current_pose(poses, render=False)
+        self.selection.show_pose(poses, render=False)
 
     def _on_scheduler_prepared(self, prepared) -> None:
         """Face ids, volume and outline computed by the planner's process."""
@@ -517,7 +517,7 @@ class MainWindow(QMainWindow):
             self._highlight_changes(previous, matrix)
         self._previous_matrix = matrix
         self.pacer.drop_pending_show()  # shown here
-        self._restore_selection(matrix)
+        self.selection.restore(matrix)
         # The panels in turns of their own: each relayout and repaint costs
         # 10-30 ms on a software-rendered window, and together they would
         # hold the event loop for one long stretch.
@@ -563,58 +563,6 @@ class MainWindow(QMainWindow):
             self.status(f"{len(changed)} cell(s) changed by the edit (outlined in orange)")
 
     # ------------------------------------------------------------------ viewport
-    def _show_current_pose(self, poses, render: bool = True) -> None:
-        part = self.document.part
-        if not poses:
-            self.viewport.show_part(part, None, render=render)
-            return
-        pose = self.numbering.pose(poses, self._shown_pose) if self._shown_pose else None
-        if pose is None:
-            pose = min(poses, key=lambda p: self.labels.get(p.id, p.id))
-        self._shown_pose = self.labels.get(pose.id)
-        reset, self._reset_camera = self._reset_camera, False
-        self.viewport.show_part(part, pose, render=render or reset, reset_camera=reset)
-        self.poses.select_pose(pose.id)
-
-    def _restore_selection(self, matrix) -> None:
-        if self._shown_cell is not None:
-            s = self.numbering.pose(matrix.poses, self._shown_cell[0])
-            t = self.numbering.pose(matrix.poses, self._shown_cell[1])
-            if s is not None and t is not None:
-                self._show_cell(matrix.cell(s.id, t.id))
-                self.grid.view.blockSignals(True)
-                self.grid.view.selectionModel().blockSignals(True)
-                self.grid.select(self.model.row_of(s.id), self.model.row_of(t.id))
-                self.grid.view.selectionModel().blockSignals(False)
-                self.grid.view.blockSignals(False)
-                return
-            self._shown_cell = None
-        self._show_current_pose(matrix.poses)
-
-    def _show_cell(self, cell) -> None:
-        poses = self.matrix.poses if self.matrix is not None else self.model.poses
-        a, b = self.labels.get(cell.source), self.labels.get(cell.target)
-        self._shown_cell = (a, b)
-        self._shown_pose = a
-        self.viewport.show_cell(self.document.part, poses, cell, f"pose {a} to pose {b}")
-        self.poses.select_pose(cell.source)
-
-    def _on_grid_cell_selected(self, row: int, col: int) -> None:
-        cell = self.model.index(row, col).data(Qt.UserRole + 1)
-        if cell is None:
-            return
-        self._show_cell(cell)
-
-    def _on_poses_pose_selected(self, pose_id: int) -> None:
-        poses = self.model.poses
-        pose = next((p for p in poses if p.id == pose_id), None)
-        if pose is None:
-            return
-        self._shown_cell = None
-        self._shown_pose = self.labels.get(pose_id)
-        self.grid.view.selectionModel().clearSelection()
-        self.viewport.show_part(self.document.part, pose)
-
     def _on_plan_step_selected(self, source: int, target: int) -> None:
         if self.matrix is not None:
             self.grid.select(self.model.row_of(source), self.model.row_of(target))
@@ -627,7 +575,7 @@ class MainWindow(QMainWindow):
                               else {}).items():
             self.poses.set_thumbnail(pose_id, icon)
             self.model.set_thumbnail(pose_id, icon)
-        current = self.numbering.pose(poses, self._shown_pose)
+        current = self.selection.current_pose(poses)
         if current is not None:
             self.poses.select_pose(current.id)
 
