@@ -11,6 +11,7 @@ a thread pool and talks back only through queued signals.
 """
 from __future__ import annotations
 
+import queue
 import threading
 import time
 
@@ -94,10 +95,9 @@ class PlannerClient(QObject):
             p.ReportFailed: self.report_failed, p.ProcessLost: self.lost,
         }
         self._proc = None
-        self._out = None
+        self._outbox = None  # queue.Queue of the writer thread of the running process
         self._generation = 0
         self._known: set[str] = set()
-        self._lock = threading.Lock()
         self._next_id = 0
         # request id -> (request, its part: sent again if the worker dropped it)
         self.pending: dict[int, tuple] = {}
@@ -139,12 +139,33 @@ class PlannerClient(QObject):
         self._generation += 1
         self.starts += 1
         self._proc = proc
-        self._out = Connection(down_w, readable=False)
+        self._outbox = queue.SimpleQueue()
         self._known = set()
         incoming = Connection(up_r, writable=False)
         generation = self._generation
+        threading.Thread(target=self._write, args=(Connection(down_w, readable=False),
+                                                   self._outbox),
+                         name=f"pivotfeed-{self._name}-writer", daemon=True).start()
         threading.Thread(target=self._read, args=(incoming, generation, proc),
                          name=f"pivotfeed-{self._name}-reader", daemon=True).start()
+
+    @staticmethod
+    def _write(out, outbox) -> None:
+        # Writes block once the pipe's 64 KiB are full, until the worker reads, and
+        # a worker at idle priority may not run for a while on a busy machine: a
+        # part of 20k triangles (0.5 MB) written from the GUI thread stalled it.
+        while True:
+            message = outbox.get()
+            if message is None:
+                break
+            try:
+                out.send(message)
+            except (OSError, ValueError):
+                break  # the reader thread reports the exit and fails what was pending
+        try:
+            out.close()
+        except OSError:
+            pass
 
     @property
     def _name(self) -> str:
@@ -209,6 +230,9 @@ class PlannerClient(QObject):
         if proc is not None and proc.poll() is None:
             proc.kill()
         self._generation += 1  # anything still coming from it is ignored
+        if self._outbox is not None:
+            self._outbox.put(None)
+            self._outbox = None
         pending, self.pending = self.pending, {}
         self.lost.emit(lost)
         for rid, entry in sorted(pending.items()):
@@ -218,12 +242,9 @@ class PlannerClient(QObject):
     def close(self) -> None:
         proc, self._proc = self._proc, None
         self._generation += 1
-        if self._out is not None:
-            try:
-                self._out.close()
-            except OSError:
-                pass
-            self._out = None
+        if self._outbox is not None:
+            self._outbox.put(None)  # the writer sends what is queued, then closes the pipe
+            self._outbox = None
         if proc is not None:
             try:
                 proc.wait(timeout=3)
@@ -290,13 +311,11 @@ class PlannerClient(QObject):
         self._send(request)
 
     def _send(self, message) -> bool:
-        with self._lock:
-            try:
-                self._out.send(message)
-                return True
-            except (OSError, AttributeError, ValueError):
-                # The reader thread reports the exit and fails what was pending.
-                return False
+        """Queue ``message`` for the writer thread (pickled there, in order)."""
+        if self._outbox is None:
+            return False
+        self._outbox.put(message)
+        return True
 
 
 class PlanScheduler(QObject):
