@@ -11,6 +11,7 @@ a thread pool and talks back only through queued signals.
 """
 from __future__ import annotations
 
+import atexit
 import queue
 import threading
 import time
@@ -79,7 +80,17 @@ class PlannerClient(QObject):
             from PySide6.QtCore import QCoreApplication
             client = cls._instances[entry] = cls(QCoreApplication.instance(), entry=entry,
                                                  start=entry == PLANNER)
+            # Let the worker go before the interpreter (and a virtual display) does:
+            # a render lane still connected to an X server that goes away prints
+            # an X I/O error at exit.
+            atexit.register(client._close_quietly)
         return client
+
+    def _close_quietly(self) -> None:
+        try:
+            self.close()
+        except RuntimeError:
+            pass  # the Qt side is already gone
 
     def __init__(self, parent=None, *, entry: str = PLANNER, start: bool = True):
         super().__init__(parent)
