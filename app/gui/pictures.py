@@ -10,7 +10,7 @@ says which ones belong on screen through its signals.
 from __future__ import annotations
 
 import numpy as np
-from PySide6.QtCore import QObject, Signal
+from PySide6.QtCore import QObject, QTimer, Signal
 from PySide6.QtGui import QIcon, QImage, QPixmap
 
 __all__ = ["Pictures", "qicon"]
@@ -34,6 +34,14 @@ class Pictures(QObject):
     pose_size, cell_size : (int, int)
     poses : bool
         Pose thumbnails too (cell pictures are asked for only when shown).
+    delay_ms : int
+        Requests wait this long and go out together, unless cancelled
+        meanwhile. The render lane and the planner both run at idle priority
+        and share the CPU: a warm lane drawing the last part's pictures beside
+        the next edit's boolean and plan made the first cell come twice as late
+        (gui_bench: 130-160 ms against 70 without the delay, 91-96 with it; the
+        bench's 300 ms between edits leaves the lane time to start). A designer
+        who edits again at once never waits for pictures nobody looked at.
     """
 
     pose_picture_ready = Signal(str, int, object)  # part key, pose id, QIcon
@@ -41,7 +49,8 @@ class Pictures(QObject):
     failed = Signal(str)  # a message for the status bar
     cancelled = Signal()  # pictures were stopped before they were complete
 
-    def __init__(self, client, pose_size, cell_size, *, poses: bool = True, parent=None):
+    def __init__(self, client, pose_size, cell_size, *, poses: bool = True,
+                 delay_ms: int = 250, parent=None):
         super().__init__(parent)
         self.client = client
         self.poses_enabled = poses
@@ -49,6 +58,11 @@ class Pictures(QObject):
         self._poses: dict[str, dict[int, QIcon]] = {}   # part key -> pose id -> icon
         self._cells: dict[tuple, dict] = {}            # (part key, options) -> (s, t) -> icon
         self._jobs: dict[int, tuple] = {}              # job -> ("poses", key) | ("cells", key)
+        self._waiting: list[tuple] = []                # (what, send) until the delay is over
+        self._delay = QTimer(self)
+        self._delay.setSingleShot(True)
+        self._delay.setInterval(delay_ms)
+        self._delay.timeout.connect(self._on_delay_timeout)
         if client is not None:
             client.picture_ready.connect(self._on_client_picture_ready)
             client.pictures_done.connect(self._on_client_pictures_done)
@@ -56,7 +70,7 @@ class Pictures(QObject):
 
     def pending(self) -> bool:
         """Pictures asked for and not all there yet."""
-        return bool(self._jobs)
+        return bool(self._jobs or self._waiting)
 
     def pose_icons(self, part_key: str) -> dict[int, QIcon]:
         return dict(self._poses.get(part_key, {}))
@@ -66,28 +80,45 @@ class Pictures(QObject):
 
     def request_poses(self, part, poses) -> None:
         """Pictures of ``poses`` of ``part``, unless known or on their way."""
-        if self.client is None or not self.poses_enabled or part.key in self._poses or \
-                ("poses", part.key) in self._jobs.values():
+        if self.client is None or not self.poses_enabled or part.key in self._poses:
             return
-        self._poses[part.key] = {}
-        job = self.client.pose_pictures(part, poses, self.pose_size)
-        self._jobs[job] = ("poses", part.key)
+        self._poses[part.key] = {}  # known from now on: asked for once
+        self._wait(("poses", part.key),
+                   lambda: self.client.pose_pictures(part, poses, self.pose_size))
 
     def request_cells(self, matrix) -> None:
         """Pictures of the cells with a grasp of ``matrix``, drawn from its own cells."""
         key = (matrix.part.key, matrix.options)
-        if self.client is None or key in self._cells or ("cells", key) in self._jobs.values():
+        if self.client is None or key in self._cells:
             return
         self._cells[key] = {}
-        job = self.client.cell_pictures(matrix, self.cell_size)
-        self._jobs[job] = ("cells", key)
+        self._wait(("cells", key), lambda: self.client.cell_pictures(matrix, self.cell_size))
 
     def cancel(self, keep_part_key: str | None = None) -> None:
         """Stop the pictures of every part but ``keep_part_key`` (None: all)."""
-        for job, (kind, key) in list(self._jobs.items()):
-            part_key = key if kind == "poses" else key[0]
-            if keep_part_key is None or part_key != keep_part_key:
+        def stale(what) -> bool:
+            kind, key = what
+            return keep_part_key is None or (key if kind == "poses" else key[0]) != keep_part_key
+
+        for what, _send in [w for w in self._waiting if stale(w[0])]:
+            self._forget(what)  # never sent: asked for again when it is needed
+        self._waiting = [w for w in self._waiting if not stale(w[0])]
+        for job, what in list(self._jobs.items()):
+            if stale(what):
                 self.client.cancel(job)
+
+    def _wait(self, what, send) -> None:
+        self._waiting.append((what, send))
+        self._delay.start()
+
+    def _on_delay_timeout(self) -> None:
+        waiting, self._waiting = self._waiting, []
+        for what, send in waiting:
+            self._jobs[send()] = what
+
+    def _forget(self, what) -> None:
+        kind, key = what
+        (self._poses if kind == "poses" else self._cells).pop(key, None)
 
     def _on_client_picture_ready(self, reply) -> None:
         what = self._jobs.get(reply.job)
@@ -109,9 +140,7 @@ class Pictures(QObject):
         what = self._jobs.pop(reply.job, None)
         if what is None:
             return
-        kind, key = what
-        # Forget the partial set, so that it is asked for again when it is needed.
-        (self._poses if kind == "poses" else self._cells).pop(key, None)
+        self._forget(what)  # the partial set: asked for again when it is needed
         if reply.cancelled:
             self.cancelled.emit()
         else:
