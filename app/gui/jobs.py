@@ -295,6 +295,30 @@ class PlannerClient(QObject):
         """Stop job ``job`` (the worker checks between chunks or pictures)."""
         self._send(p.Cancel(job))
 
+    def kill_for(self, jobs) -> bool:
+        """Stop the worker now if ``jobs`` are all it has; True if it was stopped.
+
+        For the render lane: a :class:`~app.service.protocol.Cancel` waits for
+        the picture underway, and a lane that has just started is a second or
+        two from its first picture (importing VTK, making a GL context), all of
+        it CPU the planner wants for the edit that cancelled it. Its requests
+        are answered as cancelled (in the next turn, as replies are), and the
+        next request starts a new process.
+        """
+        proc = self._proc
+        if proc is None or not self.pending or set(self.pending) - set(jobs):
+            return False
+        proc.kill()
+        self._proc = None
+        self._generation += 1  # the reader's news of the exit is ignored
+        if self._outbox is not None:
+            self._outbox.put(None)
+            self._outbox = None
+        pending, self.pending = self.pending, {}
+        replies = [p.cancelled_for(request) for _, (request, _part) in sorted(pending.items())]
+        QTimer.singleShot(0, lambda: [self._dispatch(r) for r in replies])
+        return True
+
     def _request(self, part: Part, make) -> int:
         self._next_id += 1
         rid = self._next_id

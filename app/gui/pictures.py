@@ -103,8 +103,11 @@ class Pictures(QObject):
         for what, _send in [w for w in self._waiting if stale(w[0])]:
             self._forget(what)  # never sent: asked for again when it is needed
         self._waiting = [w for w in self._waiting if not stale(w[0])]
-        for job, what in list(self._jobs.items()):
-            if stale(what):
+        stale_jobs = [job for job, what in self._jobs.items() if stale(what)]
+        # Killed if they are all the lane has (no report): a Cancel would let the
+        # picture underway, or a cold start, take CPU from the edit.
+        if stale_jobs and not self.client.kill_for(stale_jobs):
+            for job in stale_jobs:
                 self.client.cancel(job)
 
     def _wait(self, what, send) -> None:

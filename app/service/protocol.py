@@ -41,7 +41,7 @@ __all__ = [
     "Ready", "Missing", "EditDone", "EditFailed", "Prepared", "PosesReady", "CellsReady",
     "PlanFinished", "PlanCancelled", "PlanFailed", "PictureReady", "PicturesDone",
     "PicturesFailed", "ReportProgress", "ReportDone", "ReportFailed", "ProcessLost",
-    "Request", "JOB_REPLIES", "FINAL_REPLIES", "job_of", "failure_for",
+    "Request", "JOB_REPLIES", "FINAL_REPLIES", "job_of", "failure_for", "cancelled_for",
 ]
 
 DEFAULT_CRITERION = "least-friction"
@@ -321,3 +321,14 @@ def failure_for(request, why: str):
     if isinstance(request, ReportRequest):
         return ReportFailed(request.job, why)
     return PicturesFailed(request.job, why)
+
+
+def cancelled_for(request):
+    """The final reply of ``request`` when it was stopped before it was done."""
+    if isinstance(request, EditRequest):
+        return EditFailed(request.ticket, "The edit was stopped.", "Apply it again.")
+    if isinstance(request, PlanRequest):
+        return PlanCancelled(request.job)
+    if isinstance(request, ReportRequest):
+        return ReportFailed(request.job, "cancelled", cancelled=True)
+    return PicturesFailed(request.job, "cancelled", cancelled=True)

@@ -81,6 +81,9 @@ class FakeClient(QObject):
     def cancel(self, job: int) -> None:
         self._cancelled.add(job)
 
+    def kill_for(self, jobs) -> bool:
+        return False  # nothing to kill: jobs are cancelled by message
+
     def close(self) -> None:
         self._queue.clear()
 

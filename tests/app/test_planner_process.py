@@ -190,3 +190,19 @@ def test_the_render_lane_writes_and_cancels_reports(qtbot, lane, tmp_path):
     last = collect(qtbot, lane, job, timeout=120000)[-1]
     assert isinstance(last, p.ReportFailed) and last.cancelled
     assert not cancelled.exists()
+
+
+def test_killing_the_lane_cancels_its_pictures_and_spares_a_report(qtbot, lane, tmp_path):
+    part = planner.load_part(sample_part())
+    matrix = planner.transition_matrix(part)
+    job = lane.pose_pictures(part, matrix.poses, (60, 45))
+    assert lane.kill_for([job]) and not lane.alive
+    last = collect(qtbot, lane, job)[-1]
+    assert isinstance(last, p.PicturesFailed) and last.cancelled
+    # A report in the lane is not killed for pictures: they are cancelled by message.
+    report = lane.report(matrix, None, tmp_path / "kept.pdf")
+    job = lane.pose_pictures(part, matrix.poses, (60, 45))
+    assert not lane.kill_for([job])
+    lane.cancel(job)
+    assert isinstance(collect(qtbot, lane, report, timeout=120000)[-1], p.ReportDone)
+    assert lane.starts == 2
