@@ -82,16 +82,21 @@ class PartDocument(QObject):
         self.part_changed.emit(self._revision)
 
     # -- matrices -----------------------------------------------------------
-    def _matrix_key(self, part: Part | None = None, options: GripperOptions | None = None):
+    def _matrix_key(self, part: Part | None = None, options: GripperOptions | None = None,
+                    criterion: tuple = ()):
         part = self._part if part is None else part
         options = self._options if options is None else options
-        return (part.key, options) if part is not None else None
+        return (part.key, options, criterion) if part is not None else None
 
-    def cached_matrix(self) -> TransitionMatrix | None:
-        """The matrix of the current part and options, if one was stored."""
-        key = self._matrix_key()
+    def cached_matrix(self, criterion: tuple = ()) -> TransitionMatrix | None:
+        """The matrix of the current part and options, if one was stored.
+
+        ``criterion``: what the grasps were chosen by beyond least friction
+        (the scheduler's ``(id, mu or None)``; empty for least friction).
+        """
+        key = self._matrix_key(criterion=criterion)
         return None if key is None else self._matrices.get(key)
 
-    def store_matrix(self, matrix: TransitionMatrix) -> None:
-        """Keep ``matrix`` for its own part and options (stale or not)."""
-        self._matrices.put(self._matrix_key(matrix.part, matrix.options), matrix)
+    def store_matrix(self, matrix: TransitionMatrix, criterion: tuple = ()) -> None:
+        """Keep ``matrix`` for its own part, options and criterion (stale or not)."""
+        self._matrices.put(self._matrix_key(matrix.part, matrix.options, criterion), matrix)
