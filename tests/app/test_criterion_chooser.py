@@ -97,3 +97,31 @@ def test_other_criteria_colour_by_value_and_the_legend_says_what_it_measures(qtb
     qtmodeltester.check(model)
     grid.set_criterion(LEAST_FRICTION)
     assert "minimum friction" in grid.legend.caption()
+
+
+def test_window_plans_with_the_chosen_criterion(qtbot, fake_window):
+    """Choosing a criterion replans: the window's matrix, its grasps and the colours follow it."""
+    w = fake_window
+    assert w.grid.criterion.count() >= 4  # the built-ins, found through the registry
+    w.grid.friction.set_mu(0.4)
+    with qtbot.waitSignal(w.grid_completed, timeout=15000):
+        w.grid.set_criterion("widest-interval")
+        w.grid.criterion_changed.emit("widest-interval")
+    qtbot.waitUntil(w.is_idle, timeout=15000)
+    matrix = w.matrix
+    assert matrix.criterion == "widest-interval" and w.model.by_value()
+    want = planner.transition_matrix(matrix.part, matrix.options,
+                                     criterion=WidestInterval(), mu=0.4)
+    assert np.array_equal(np.isnan(matrix.values), np.isnan(want.values))
+    assert np.allclose(matrix.values[~np.isnan(want.values)], want.values[~np.isnan(want.values)])
+    # The friction now matters to the choice: a new mu replans, back to least friction too.
+    with qtbot.waitSignal(w.grid_completed, timeout=15000):
+        w.grid.friction.set_mu(0.1)
+        w._on_friction_mu_changed(0.1)
+    qtbot.waitUntil(w.is_idle, timeout=15000)
+    assert w.matrix.criterion_info.mu == 0.1
+    with qtbot.waitSignal(w.grid_completed, timeout=15000):
+        w.grid.set_criterion("least-friction")
+        w.grid.criterion_changed.emit("least-friction")
+    qtbot.waitUntil(w.is_idle, timeout=15000)
+    assert w.matrix.criterion == "least-friction" and not w.model.by_value()
