@@ -80,7 +80,7 @@ class _Stop(Exception):
 def _report(service, request: p.ReportRequest) -> None:
     from pathlib import Path
 
-    from app.render.report import build_report
+    from app import plugins
 
     part = service.part(request)
     if part is None:
@@ -95,9 +95,12 @@ def _report(service, request: p.ReportRequest) -> None:
     try:
         if token.is_set():
             raise _Stop()
-        info = build_report(request.matrix.matrix(part), request.mu, Path(request.path),
-                            paper=request.paper, part_name=request.part_name,
-                            progress=progress, renderer=_renderer(service))
+        # The report exporter of the suffix (the registry's, as on the command line).
+        exporter = plugins.exporter_for(Path(request.path), "report")
+        options = {"renderer": _renderer(service)} if exporter.id == "pdf" else {}
+        info = exporter.export(request.matrix.matrix(part), Path(request.path), mu=request.mu,
+                               paper=request.paper, part_name=request.part_name,
+                               progress=progress, **options)
     except _Stop:
         service.send(p.ReportFailed(request.job, "cancelled", cancelled=True))
     except (BrokenPipeError, EOFError):

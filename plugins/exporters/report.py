@@ -16,7 +16,7 @@ class PdfExporter:
         self.subject = "report"
 
     def export(self, matrix, path: Path, *, mu=None, **options) -> dict:
-        """``options``: ``part_name``, ``progress``, ``paper``, ``pictures``, ``max_pictures``."""
+        """``options``: ``part_name``, ``progress``, ``paper``, ``pictures``, ``max_pictures``, ``renderer``."""
         # Imported here: the renderer (VTK, reportlab) costs seconds and most
         # runs never write a report.
         from app.render.report import build_report
