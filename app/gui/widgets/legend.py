@@ -47,7 +47,7 @@ class FrictionLegend(QWidget):
         if self._scale is None:
             return "minimum friction μ of the grasp (rows: from pose, columns: to pose)"
         label, unit, _, _, higher = self._scale
-        unit_text = " (a length, in the part's units)" if unit == "length" else ""
+        unit_text = " (length, part units)" if unit == "length" else ""
         better = "higher is better" if higher else "lower is better"
         return f"{label}{unit_text} of the recommended grasp; {better}"
 
@@ -95,5 +95,8 @@ class FrictionLegend(QWidget):
         p.drawRect(box)
         p.setPen(QPen(QColor("#444")))
         p.drawText(int(box.right()) + 4, int(box.top()) + fm.ascent(), "needs > μ")
-        p.drawText(8, h - 2, self.caption())
+        caption = self.caption()
+        # A narrow dock elides the caption; the tooltip keeps it whole.
+        p.drawText(8, h - 2, fm.elidedText(caption, Qt.ElideRight, w - 12))
+        self.setToolTip(caption)
         p.end()
