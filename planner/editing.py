@@ -34,7 +34,8 @@ from .plugin_api import Field
 from .types import UserError
 
 __all__ = ["EditError", "OPS", "MAX_SEGMENTS", "validate_edit", "validate_fields",
-           "apply_edit", "warm_up", "describe_edit", "part_manifold", "manifold_arrays"]
+           "apply_edit", "warm_up", "describe_edit", "part_manifold", "mesh_manifold",
+           "manifold_arrays"]
 
 OPS = ("difference", "union", "intersection")
 MAX_SEGMENTS = 4096  # beyond this a tool only costs time, it looks no rounder
@@ -290,10 +291,7 @@ def part_manifold(part: Part) -> manifold3d.Manifold:
     if solid is not None:
         return solid
     # Part vertices are already merged by make_part; Mesh64 keeps them in float64.
-    # Copies: nanobind refuses the part's read-only arrays.
-    solid = manifold3d.Manifold(manifold3d.Mesh64(
-        vert_properties=np.array(part.vertices, np.float64, order="C"),
-        tri_verts=np.array(part.triangles, np.uint64, order="C")))
+    solid = mesh_manifold(part.vertices, part.triangles)
     if solid.status() != manifold3d.Error.NoError:
         raise EditError(f"The part cannot be edited: the geometry kernel rejects it "
                         f"({solid.status().name}).",
@@ -301,6 +299,14 @@ def part_manifold(part: Part) -> manifold3d.Manifold:
     with _MANIFOLDS_LOCK:
         _MANIFOLDS[part] = solid
     return solid
+
+
+def mesh_manifold(vertices, triangles) -> manifold3d.Manifold:
+    """A manifold3d solid of a mesh, in float64 (check its ``status()``)."""
+    # Copies: nanobind refuses read-only arrays (a Part's are).
+    return manifold3d.Manifold(manifold3d.Mesh64(
+        vert_properties=np.array(vertices, np.float64, order="C"),
+        tri_verts=np.array(triangles, np.uint64, order="C")))
 
 
 def manifold_arrays(solid: manifold3d.Manifold):

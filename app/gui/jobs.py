@@ -23,12 +23,26 @@ from planner import GripperOptions, Part
 
 from app.service import protocol as p
 
-__all__ = ["PlannerClient", "PlanScheduler", "AutosaveJob", "Autosaving", "PLANNER", "RENDER_LANE"]
+__all__ = ["PlannerClient", "PlanScheduler", "AutosaveJob", "Autosaving", "PLANNER", "RENDER_LANE",
+           "reply_signals"]
 
 PLANNER = "app.service.process"
 """Entry module of the planner's process (edits and plans)."""
 RENDER_LANE = "app.gui.render_lane"
 """Entry module of the render lane (pictures and reports)."""
+
+
+def reply_signals(client) -> dict:
+    """Reply class -> the client's signal that carries it (the real client's and the fake's)."""
+    return {
+        p.EditFailed: client.edit_failed, p.Prepared: client.prepared,
+        p.PosesReady: client.poses_ready, p.CellsReady: client.cells_ready,
+        p.PlanFinished: client.plan_finished, p.PlanCancelled: client.plan_cancelled,
+        p.PlanFailed: client.plan_failed, p.PictureReady: client.picture_ready,
+        p.PicturesDone: client.pictures_done, p.PicturesFailed: client.pictures_failed,
+        p.ReportProgress: client.report_progress, p.ReportDone: client.report_done,
+        p.ReportFailed: client.report_failed, p.ProcessLost: client.lost,
+    }
 
 
 class PlannerClient(QObject):
@@ -96,15 +110,7 @@ class PlannerClient(QObject):
         super().__init__(parent)
         self.entry = entry
         self._received.connect(self._on_received)
-        self._signals = {
-            p.EditFailed: self.edit_failed, p.Prepared: self.prepared,
-            p.PosesReady: self.poses_ready, p.CellsReady: self.cells_ready,
-            p.PlanFinished: self.plan_finished, p.PlanCancelled: self.plan_cancelled,
-            p.PlanFailed: self.plan_failed, p.PictureReady: self.picture_ready,
-            p.PicturesDone: self.pictures_done, p.PicturesFailed: self.pictures_failed,
-            p.ReportProgress: self.report_progress, p.ReportDone: self.report_done,
-            p.ReportFailed: self.report_failed, p.ProcessLost: self.lost,
-        }
+        self._signals = reply_signals(self)
         self._proc = None
         self._outbox = None  # queue.Queue of the writer thread of the running process
         self._generation = 0

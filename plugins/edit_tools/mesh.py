@@ -11,7 +11,7 @@ from typing import Mapping
 import manifold3d
 import numpy as np
 
-from planner.editing import EditError, manifold_arrays, validate_fields
+from planner.editing import EditError, manifold_arrays, mesh_manifold, validate_fields
 from planner.loading import PartError, load_part
 from planner.plugin_api import Field
 from planner.tolerances import TOL
@@ -89,9 +89,7 @@ class MeshTool:
         tool_part = self._tool_part(params, meshes, part.tol if part is not None else TOL)
         # A fresh solid from the arrays every time: manifold3d evaluates lazily and a
         # solid reused after a preview's evaluation gives a (slightly) different boolean.
-        solid = manifold3d.Manifold(manifold3d.Mesh64(
-            vert_properties=np.array(tool_part.vertices, np.float64, order="C"),
-            tri_verts=np.array(tool_part.triangles, np.uint64, order="C")))
+        solid = mesh_manifold(tool_part.vertices, tool_part.triangles)
         if solid.status() != manifold3d.Error.NoError:
             raise EditError(f"The tool mesh {params['name']} cannot be used: the geometry "
                             f"kernel rejects it ({solid.status().name}).",

@@ -14,6 +14,7 @@ from PySide6.QtCore import QObject, QTimer, Signal
 import numpy as np
 
 import planner
+from app.gui.jobs import reply_signals
 from app.service import protocol as p
 from app.service.process import _criterion_arguments, derived_data
 
@@ -47,15 +48,7 @@ class FakeClient(QObject):
         self.requests: list = []  # every request, for tests to inspect
         self.alive = True
         self.starts = 0
-        self._signals = {
-            p.EditFailed: self.edit_failed, p.Prepared: self.prepared,
-            p.PosesReady: self.poses_ready, p.CellsReady: self.cells_ready,
-            p.PlanFinished: self.plan_finished, p.PlanCancelled: self.plan_cancelled,
-            p.PlanFailed: self.plan_failed, p.PictureReady: self.picture_ready,
-            p.PicturesDone: self.pictures_done, p.PicturesFailed: self.pictures_failed,
-            p.ReportProgress: self.report_progress, p.ReportDone: self.report_done,
-            p.ReportFailed: self.report_failed,
-        }
+        self._signals = reply_signals(self)
 
     # -- the client's interface ------------------------------------------------
     def plan(self, part, options, *, criterion=p.DEFAULT_CRITERION, mu=None) -> int:
