@@ -10,13 +10,11 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
-import manifold3d
 import numpy as np
-import scipy.sparse
-import scipy.sparse.csgraph
-import trimesh
-from scipy.spatial import cKDTree
 
+# trimesh, scipy and manifold3d are imported in the functions that use them: a
+# binary STL of one shell needs none of trimesh and manifold3d, and ``import
+# planner`` none of the three.
 from .part import Part
 from .types import UserError
 from .tolerances import TOL, Tolerances
@@ -88,10 +86,7 @@ def load_part(path, com=None, *, tol: Tolerances = TOL) -> Part:
         if head.lstrip().startswith(signature):
             raise PartError(f"{name} is {what}, not a mesh.", _EXPORT_STL)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            # process=False: merging and cleaning are ours, with our tolerance.
-            vertices, triangles = _geometry(trimesh.load(str(path), process=False), name)
+        vertices, triangles = _read(path, suffix, head, size, name)
     except Exception as err:  # any reader failure means a bad file, not a bug of ours
         if isinstance(err, PartError):
             raise
@@ -172,8 +167,46 @@ def _looks_like_stl(head: bytes, size: int) -> bool:
             or size >= 84 and 84 + 50 * int.from_bytes(head[80:84], "little") == size)
 
 
+def _read(path: Path, suffix: str, head: bytes, size: int, name: str):
+    """Vertices and triangles of a mesh file, as trimesh reads them (process=False)."""
+    if suffix == ".stl" and _is_binary_stl(head, size):
+        return _binary_stl(path)
+    import trimesh
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        # process=False: merging and cleaning are ours, with our tolerance.
+        return _geometry(trimesh.load(str(path), process=False), name)
+
+
+_STL_TRIANGLE = np.dtype([("normal", "<f4", 3), ("corners", "<f4", (3, 3)),
+                          ("attributes", "<u2")])
+
+
+def _is_binary_stl(head: bytes, size: int) -> bool:
+    """Whether the triangle count in the header matches the file size, as trimesh tests.
+
+    Empty files (no triangles) are left to trimesh and its messages.
+    """
+    count = int.from_bytes(head[80:84], "little") if len(head) >= 84 else 0
+    return count > 0 and size == 84 + _STL_TRIANGLE.itemsize * count
+
+
+def _binary_stl(path: Path):
+    """A binary STL read with numpy: trimesh's soup, without importing trimesh.
+
+    Each triangle gets three vertices of its own, in file order, widened from
+    float32 exactly as trimesh does; merging them is :func:`_repair`'s job.
+    """
+    records = np.fromfile(path, dtype=_STL_TRIANGLE, offset=84)
+    vertices = records["corners"].reshape(-1, 3).astype(np.float64)
+    return vertices, np.arange(len(vertices), dtype=np.int64).reshape(-1, 3)
+
+
 def _geometry(loaded, name: str):
     """Vertices and triangles of all meshes trimesh read, transforms applied."""
+    import trimesh
+
     if isinstance(loaded, trimesh.Scene):
         geometries = loaded.dump(concatenate=False) if loaded.geometry else []
     else:
@@ -294,15 +327,15 @@ def _merge_vertices(v, t, radius: float):
     """Fuse vertices closer than ``radius``, keeping one of their positions."""
     # Exact duplicates first (all of an STL soup's): a sort is far cheaper than
     # a KD-tree over every corner.
+    from scipy.spatial import cKDTree
+
     order, new = _sorted_rows(v)
     group = np.empty(len(v), np.int64)
     group[order] = np.cumsum(new) - 1
     unique = v[order[new]]
     pairs = cKDTree(unique).query_pairs(radius, output_type="ndarray") if radius > 0 else []
     if len(pairs):
-        n = len(unique)
-        graph = scipy.sparse.coo_matrix((np.ones(len(pairs)), pairs.T), shape=(n, n))
-        _, cluster = scipy.sparse.csgraph.connected_components(graph, directed=False)
+        _, cluster = _components(pairs, len(unique))
         _, first = np.unique(cluster, return_index=True)
         unique, group = unique[first], cluster[group]
     return unique, group[t]
@@ -376,14 +409,21 @@ def _shells(v, t, tol: Tolerances):
     if n_flipped:
         raise PartError(f"The mesh is inconsistently wound: {_plural(n_flipped, 'edge')} "
                         "join triangles that face opposite ways.", _REPAIR)
-    pairs = np.concatenate(pairs)
-    graph = scipy.sparse.coo_matrix((np.ones(len(pairs)), pairs.T), shape=(len(t), len(t)))
-    n_shells, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    n_shells, labels = _components(np.concatenate(pairs), len(t))
     for s, c in zip(start[counts > 2], counts[counts > 2]):
         if len(set(labels[order[s:s + c] // 3])) < c // 2:  # a shell pinched onto itself
             raise PartError("The mesh has edges shared by more than two triangles of one "
                             "shell.", _REPAIR)
     return labels, n_shells
+
+
+def _components(pairs, n: int):
+    """``(count, labels)`` of the connected components of ``n`` nodes joined by ``pairs``."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(len(pairs)), pairs.T), shape=(n, n))
+    return connected_components(graph, directed=False)
 
 
 def _pair_around_edge(v, t, edges, tol: Tolerances):
@@ -439,6 +479,8 @@ def _winding_number(point, corners):
 
 def _unite(v, t, labels, cavities):
     """Union of the solids (each shell minus its cavities), with manifold3d."""
+    import manifold3d
+
     try:
         solids = []
         for shell, holes in cavities.items():
@@ -468,6 +510,8 @@ def _unite(v, t, labels, cavities):
 
 def _manifold(v, tris):
     """A manifold3d solid of one closed shell (Mesh64: no float32 rounding)."""
+    import manifold3d
+
     v, tris = _compact(v, tris)
     solid = manifold3d.Manifold(manifold3d.Mesh64(
         vert_properties=np.ascontiguousarray(v, np.float64),

@@ -8,14 +8,15 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse
-import scipy.sparse.csgraph
-import trimesh
 
 from .tolerances import TOL, Tolerances
 from .types import readonly
+
+if TYPE_CHECKING:  # trimesh loads where it is used: ``import planner`` stays light
+    import trimesh
 
 __all__ = ["Part", "merge_coplanar", "edge_adjacency", "feature_edges"]
 
@@ -129,9 +130,11 @@ def merge_coplanar(vertices, triangles, *, angle, planar, adjacency=None, frame=
         pairs = adjacency[join]
     else:
         pairs = np.empty((0, 2), int)
-    graph = scipy.sparse.coo_matrix(
-        (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
     labels = _split_drifting(labels, normals, pairs, np.minimum(slack, np.pi / 2))
     # Renumber by first occurrence so ids follow the file's triangle order
     # (connected_components already numbers so unless groups were split).
@@ -212,7 +215,9 @@ class Part:
         return h.hexdigest()
 
     @cached_property
-    def mesh(self) -> trimesh.Trimesh:
+    def mesh(self) -> "trimesh.Trimesh":
+        import trimesh
+
         return trimesh.Trimesh(self.vertices, self.triangles, process=False, validate=False)
 
     @property

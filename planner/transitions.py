@@ -8,8 +8,6 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse
-import scipy.sparse.csgraph
 
 from .caching import CACHE
 from .part import Part
@@ -80,9 +78,11 @@ class TransitionMatrix:
         """(m,) int: strongly connected component of each pose, at friction ``mu``."""
         if not self.n_poses:
             return np.zeros(0, int)
-        graph = scipy.sparse.csr_matrix(self.feasible(mu))
-        _, labels = scipy.sparse.csgraph.connected_components(
-            graph, directed=True, connection="strong")
+        from scipy.sparse import csr_matrix  # here: ``import planner`` skips scipy
+        from scipy.sparse.csgraph import connected_components
+
+        _, labels = connected_components(csr_matrix(self.feasible(mu)), directed=True,
+                                         connection="strong")
         return labels
 
     def plans(self, mu: float | None) -> dict:

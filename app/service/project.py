@@ -28,7 +28,6 @@ from pathlib import Path, PurePosixPath
 from typing import Mapping
 
 import numpy as np
-import trimesh
 
 from planner import GripperOptions, Part, PartError, make_part
 from planner.fileio import atomic_write
@@ -195,10 +194,20 @@ def save_project(path, project: Project) -> None:
                            "the disk is not full.") from err
 
 
-def _ply_bytes(part: Part) -> bytes:
-    mesh = trimesh.Trimesh(np.array(part.vertices), np.array(part.triangles), process=False,
+def _trimesh(part: Part):
+    """The part as a trimesh mesh, for trimesh's writers.
+
+    trimesh is imported here, not with the module: the command line reaches
+    :func:`load_input` through this module, and planning a part needs no writer.
+    """
+    import trimesh
+
+    return trimesh.Trimesh(np.array(part.vertices), np.array(part.triangles), process=False,
                            validate=False)
-    return mesh.export(file_type="ply", encoding="binary")
+
+
+def _ply_bytes(part: Part) -> bytes:
+    return _trimesh(part).export(file_type="ply", encoding="binary")
 
 
 def export_mesh(part: Part, path) -> None:
@@ -214,8 +223,7 @@ def export_mesh(part: Part, path) -> None:
     if suffix not in EXPORT_FORMATS:
         raise ProjectError(f"PivotFeed cannot export {suffix or 'files without a suffix'} "
                            f"({path.name}).", "Choose a name ending in .stl, .3mf, .ply or .obj.")
-    mesh = trimesh.Trimesh(np.array(part.vertices), np.array(part.triangles), process=False,
-                           validate=False)
+    mesh = _trimesh(part)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -417,6 +425,8 @@ def _options(raw, name) -> GripperOptions:
 
 def _mesh_part(data: bytes, file_type: str, com, source: str, what: str) -> Part:
     """A Part from mesh bytes, through the planner's validation."""
+    import trimesh  # only projects need it here; see _trimesh
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
