@@ -1,7 +1,9 @@
 """Plan reports: the JSON contract (``pivotfeed.plan/1``), CSV, and text tables."""
 from __future__ import annotations
 
+import contextlib
 import csv
+import gc
 import io
 import json
 import math
@@ -11,7 +13,7 @@ import numpy as np
 from .fileio import atomic_write
 from .transitions import TransitionMatrix
 
-__all__ = ["plan_report", "write_json", "write_csv", "format_table", "format_mu"]
+__all__ = ["plan_report", "write_json", "dumps_report", "write_csv", "format_table", "format_mu"]
 
 FORMAT = "pivotfeed.plan/1"
 
@@ -50,8 +52,51 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
 
 
 def write_json(matrix: TransitionMatrix, mu: float | None, path) -> None:
-    # json writes floats with repr: full double precision, as the contract asks.
-    atomic_write(path, json.dumps(plan_report(matrix, mu), indent=1, allow_nan=False) + "\n")
+    """Write :func:`plan_report` as JSON, atomically."""
+    with _gc_paused():
+        text = dumps_report(plan_report(matrix, mu))
+    atomic_write(path, text)
+
+
+@contextlib.contextmanager
+def _gc_paused():
+    """Hold the cyclic garbage collector while a report's dicts and lists are built.
+
+    A big part's report is some 10^5 small containers, none in a cycle: each
+    allocation burst would set off a collection that walks the whole heap,
+    numpy and all, for nothing (about half the time of :func:`write_json`).
+    """
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def dumps_report(report: dict) -> str:
+    """A report as JSON text: one line per field, and per entry of a list field.
+
+    ``indent`` would send ``json`` to its pure-Python encoder, about ten times
+    slower (a part with 64 poses has 4032 cells: seconds); each line is
+    written by the C encoder instead, and the file stays readable and diffs
+    well, one pose, cell or plan a line. json writes floats with repr: full
+    double precision, as the contract asks.
+    """
+    lines = []
+    for key, value in report.items():
+        name = json.dumps(key)
+        if isinstance(value, list) and value:
+            items = ",\n".join("  " + _compact(item) for item in value)
+            lines.append(f" {name}: [\n{items}\n ]")
+        else:
+            lines.append(f" {name}: {_compact(value)}")
+    return "{\n" + ",\n".join(lines) + "\n}\n"
+
+
+def _compact(value) -> str:
+    return json.dumps(value, allow_nan=False)
 
 
 def matrix_csv(matrix: TransitionMatrix) -> str:

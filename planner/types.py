@@ -121,7 +121,7 @@ class Pose:
     probability: float | None = None
 
     def as_dict(self) -> dict:
-        out = {"id": self.id, "normal": [float(x) for x in self.normal],
+        out = {"id": self.id, "normal": _floats(self.normal),
                "distance": float(self.distance), "probability": self.probability,
                "tip_angle_deg": math.degrees(self.tip_angle), "area": float(self.area)}
         if self.marginal:
@@ -167,8 +167,10 @@ class Grasp:
         return float(np.linalg.norm(self.p1 - self.p2))
 
     def as_dict(self) -> dict:
-        return {"axis": [float(x) for x in self.axis], "lambda": float(self.lam),
-                "p1": [float(x) for x in self.p1], "p2": [float(x) for x in self.p2],
+        # tolist() makes the same Python floats as float() per element, in one call
+        # (a plan report has a grasp per cell: thousands).
+        return {"axis": _floats(self.axis), "lambda": float(self.lam),
+                "p1": _floats(self.p1), "p2": _floats(self.p2),
                 "mu_required": float(self.mu), "opening": self.opening}
 
 
@@ -198,11 +200,17 @@ class Cell:
         return mu is None or self.min_mu <= mu
 
     def as_dict(self, mu: float | None) -> dict:
+        min_mu = self.min_mu  # once: feasible() would search the intervals again
         return {"from": self.source, "to": self.target,
-                "accessible": self.accessible, "min_mu": self.min_mu,
-                "feasible": self.feasible(mu),
+                "accessible": self.accessible, "min_mu": min_mu,
+                "feasible": min_mu is not None and (mu is None or min_mu <= mu),
                 "grasp": self.grasp.as_dict() if self.grasp else None,
                 "intervals": [iv.as_dict() for iv in self.intervals]}
+
+
+def _floats(values) -> list:
+    """A vector as a list of Python floats."""
+    return np.asarray(values, dtype=float).tolist()
 
 
 for _cls in (Pose, Grasp, Cell):
