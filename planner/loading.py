@@ -138,7 +138,7 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
         if manifold_output:
             scale = float(np.linalg.norm(np.ptp(v, axis=0)))
             # A valid manifold has no repeated triangles: only slivers to check.
-            t = _drop_degenerate(v, t, tol.merge * scale, repeats=False) if scale > 0 else t[:0]
+            t = _drop_degenerate(v, t, tol.merge * scale, repeats=False)[0] if scale > 0 else t[:0]
             v, t = _compact(v, t)
             notes = []
         else:
@@ -282,10 +282,10 @@ def _repair(v, t, tol: Tolerances, unite: bool):
     if not scale > 0:
         raise _flat()
     v, t = _merge_vertices(v, t, tol.merge * scale)
-    t = _drop_degenerate(v, t, tol.merge * scale)
+    t, runs = _drop_degenerate(v, t, tol.merge * scale)
     if not len(t):
         raise _flat()
-    labels, n_shells = _shells(v, t, tol)
+    labels, n_shells = _shells(v, t, tol, runs)
 
     origin = 0.5 * (v.min(axis=0) + v.max(axis=0))  # near the part: less cancellation
     volume = np.bincount(labels, _tet_volumes(v - origin, t), n_shells)
@@ -342,14 +342,55 @@ def _merge_vertices(v, t, radius: float):
 
 
 def _sorted_rows(a):
-    """Lexicographic order of the rows of ``a``, and which differ from the one before."""
-    order = np.lexsort(a.T[::-1])
+    """Lexicographic order of the rows of ``a``, and which differ from the one before.
+
+    Equal rows keep their order (as ``np.lexsort``, which floats still use).
+    """
+    key = _row_key(a)
+    order = np.lexsort(a.T[::-1]) if key is None else _argsort_stable(key)
     differ = a[order][1:] != a[order][:-1]
     return order, np.r_[True, differ[:, 0] | differ[:, 1] | differ[:, 2]]
 
 
+def _row_key(a):
+    """One int64 per row of an integer ``(n, 3)`` array, in the rows' lexicographic order.
+
+    None for floats, or where the key would overflow: a sort of one key is
+    about twice as fast as ``np.lexsort`` of three.
+    """
+    if a.dtype.kind not in "iu" or not len(a):
+        return None
+    low = int(a.min())
+    n = int(a.max()) - low + 1
+    if n ** 3 >= 2 ** 63:
+        return None
+    b = a.astype(np.int64) - low
+    return (b[:, 0] * n + b[:, 1]) * n + b[:, 2]
+
+
+def _argsort_stable(key):
+    """``np.argsort(key, kind="stable")`` of non-negative int64 keys, faster.
+
+    numpy's stable sort of int64 is a timsort; made unique by the index
+    (``key * n + index``), the keys sort with the default sort to the same
+    order, about twice as fast.
+    """
+    key, n = np.asarray(key, np.int64), len(key)
+    if not n or int(key.max()) >= (2 ** 63 - 1) // n - 1:
+        return np.argsort(key, kind="stable")
+    return np.sort(key * n + np.arange(n)) % n
+
+
 def _drop_degenerate(v, t, radius: float, repeats: bool = True):
-    """Remove zero-area and repeated triangles; slivers only if the mesh stays as closed."""
+    """Remove zero-area and repeated triangles; slivers only if the mesh stays as closed.
+
+    Returns
+    -------
+    t : (k, 3) int
+    runs : tuple or None
+        ``_edge_runs(t)`` of the returned triangles, where it was computed on
+        the way (for :func:`_shells`, so it is not computed twice).
+    """
     t = t[(t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 2] != t[:, 0])]
     if repeats:
         # A triangle listed twice the same way round (a body exported twice) goes;
@@ -363,8 +404,16 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     # Height below the merge radius: a vertex on the line of the opposite side,
     # e.g. a sliver that fills a T-junction; removing that one would open a gap.
     thin = np.linalg.norm(np.cross(e01, c[:, 2] - c[:, 0]), axis=1) <= radius * longest
-    bad = lambda tris: int((_edge_runs(tris)[2] != 2).sum()) if len(tris) else 0  # noqa: E731
-    return t[~thin] if thin.any() and bad(t[~thin]) <= bad(t) else t
+    if not thin.any():
+        return t, None
+    runs = _edge_runs(t)
+    order, start, counts, _ = runs
+    # Triangles per edge once the slivers are gone, from the same runs: edges
+    # left with none are gone too. Not closed: an edge without two triangles.
+    left = counts - np.add.reduceat(thin[order // 3].astype(np.int64), start)
+    if int(((left != 2) & (left > 0)).sum()) <= int((counts != 2).sum()):
+        return t[~thin], None
+    return t, runs
 
 
 def _edge_runs(t):
@@ -375,23 +424,24 @@ def _edge_runs(t):
     each undirected edge's run starts, its number of triangles and the sum of
     their directions (0 when consistently wound).
     """
-    e = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    # int64: scipy's clusters make int32 indices, whose key would overflow.
+    e = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
     key = np.minimum(e[:, 0], e[:, 1]) * (int(t.max()) + 1) + np.maximum(e[:, 0], e[:, 1])
-    order = np.argsort(key, kind="stable")
+    order = _argsort_stable(key)
     start = np.flatnonzero(np.r_[True, key[order][1:] != key[order][:-1]])
     counts = np.diff(np.r_[start, len(order)])
     balance = np.add.reduceat(np.where(e[order, 0] < e[order, 1], 1, -1), start)
     return order, start, counts, balance
 
 
-def _shells(v, t, tol: Tolerances):
+def _shells(v, t, tol: Tolerances, runs=None):
     """Check that the mesh is closed and consistently wound; label its shells.
 
     Where shells touch along an edge (2k triangles on it), its triangles are
     paired by angle around the edge: one running b->a opens a wedge of solid,
-    the next one round closes it.
+    the next one round closes it. ``runs``: ``_edge_runs(t)`` if known.
     """
-    order, start, counts, balance = _edge_runs(t)
+    order, start, counts, balance = _edge_runs(t) if runs is None else runs
     two = counts == 2
     pairs = [np.c_[order[start[two]], order[start[two] + 1]] // 3]
     n_shared = 0
