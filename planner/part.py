@@ -163,11 +163,13 @@ def _split_drifting(labels, normals, pairs, slack):
     labels = labels.copy()
     next_label = n_groups
     neighbours = {}
-    for a, b in pairs:
+    # Only the pairs inside the groups to split (a pair never joins two groups),
+    # as Python ints: a loop over all numpy rows cost more than the regrowing.
+    for a, b in pairs[np.isin(labels[pairs[:, 0]], bad)].tolist():
         neighbours.setdefault(a, []).append(b)
         neighbours.setdefault(b, []).append(a)
-    for group in bad:
-        members = set(np.flatnonzero(labels == group).tolist())
+    for group_members in _members(labels, bad):
+        members = set(group_members.tolist())
         while members:
             seed = min(members)
             members.discard(seed)
@@ -182,6 +184,13 @@ def _split_drifting(labels, normals, pairs, slack):
             labels[region] = next_label
             next_label += 1
     return labels
+
+
+def _members(labels, groups):
+    """The triangles of each of the sorted ``groups``, in one pass over ``labels``."""
+    inside = np.flatnonzero(np.isin(labels, groups))
+    inside = inside[np.argsort(labels[inside], kind="stable")]
+    return np.split(inside, np.searchsorted(labels[inside], groups[1:]))
 
 
 @dataclass(frozen=True, eq=False)
