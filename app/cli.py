@@ -139,6 +139,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--max-triangles", type=int, default=1_000_000)
     bench.add_argument("--no-reference", action="store_true",
                        help="skip the brute-force reference comparison")
+    bench.add_argument("--cli", action="store_true",
+                       help="time the command line instead: --help, import planner, loading "
+                            "and planning counter.unitsmm.STL, each in a fresh process")
+    bench.add_argument("--against", nargs="+", type=Path, metavar="DIR",
+                       help="with --cli: also measure these checkouts (e.g. a git worktree of "
+                            "an older commit), interleaved with this one in the same run")
     return parser
 
 
@@ -275,6 +281,12 @@ def _bench(args) -> int:
         return 2
     if str(root) not in sys.path:
         sys.path.insert(0, str(root))
+    if args.against and not args.cli:
+        print("pivotfeed: bench --against goes with --cli", file=sys.stderr)
+        return 2
+    if args.cli:
+        from benchmarks.cli_bench import run_cli_bench
+        return run_cli_bench(args)
     from benchmarks.planner_bench import run_bench
     return run_bench(args)
 

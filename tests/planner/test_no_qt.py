@@ -18,3 +18,37 @@ def test_imports_no_gui(modules):
             "print(','.join(bad)); sys.exit(1 if bad else 0)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, f"{modules} imported {proc.stdout.strip()} {proc.stderr}"
+
+
+HEAVY = "('scipy', 'trimesh', 'manifold3d')"
+
+
+@pytest.mark.parametrize("code", [
+    "import planner",
+    "import planner; dir(planner); planner.__all__",
+    "from planner import TOL, GripperOptions, UserError",  # the CLI's first look-ups
+    "import app.cli; app.cli.build_parser()",
+])
+def test_heavy_packages_load_on_first_use_only(code):
+    """``import planner`` (and ``pivotfeed --help``) must not pull in scipy, trimesh or manifold3d.
+
+    A property, not a timing: those imports cost about a second before any
+    subcommand could run.
+    """
+    check = (f"{code}; import sys; "
+             f"bad = [m for m in sys.modules if m.split('.')[0] in {HEAVY}]; "
+             "print(','.join(sorted({m.split('.')[0] for m in bad}))); sys.exit(1 if bad else 0)")
+    proc = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True)
+    assert proc.returncode == 0, f"{code!r} imported {proc.stdout.strip()} {proc.stderr}"
+
+
+def test_lazy_names_resolve_like_attributes():
+    import planner
+    from planner.loading import load_part
+    from planner.part import Part
+
+    assert planner.load_part is load_part and planner.Part is Part
+    assert set(planner.__all__) <= set(dir(planner))
+    assert all(getattr(planner, name) is not None for name in planner.__all__)
+    with pytest.raises(AttributeError):
+        planner.no_such_name  # noqa: B018
