@@ -95,8 +95,11 @@ def dumps_report(report: dict) -> str:
     return "{\n" + ",\n".join(lines) + "\n}\n"
 
 
+_ENCODER = json.JSONEncoder(allow_nan=False)  # one for the thousands of lines of a report
+
+
 def _compact(value) -> str:
-    return json.dumps(value, allow_nan=False)
+    return _ENCODER.encode(value)
 
 
 def matrix_csv(matrix: TransitionMatrix) -> str:
