@@ -15,7 +15,7 @@ import numpy as np
 # trimesh, scipy and manifold3d are imported in the functions that use them: a
 # binary STL of one shell needs none of trimesh and manifold3d, and ``import
 # planner`` none of the three.
-from .part import Part
+from .part import Part, argsort_stable
 from .types import UserError
 from .tolerances import TOL, Tolerances
 
@@ -347,7 +347,7 @@ def _sorted_rows(a):
     Equal rows keep their order (as ``np.lexsort``, which floats still use).
     """
     key = _row_key(a)
-    order = np.lexsort(a.T[::-1]) if key is None else _argsort_stable(key)
+    order = np.lexsort(a.T[::-1]) if key is None else argsort_stable(key)
     differ = a[order][1:] != a[order][:-1]
     return order, np.r_[True, differ[:, 0] | differ[:, 1] | differ[:, 2]]
 
@@ -366,19 +366,6 @@ def _row_key(a):
         return None
     b = a.astype(np.int64) - low
     return (b[:, 0] * n + b[:, 1]) * n + b[:, 2]
-
-
-def _argsort_stable(key):
-    """``np.argsort(key, kind="stable")`` of non-negative int64 keys, faster.
-
-    numpy's stable sort of int64 is a timsort; made unique by the index
-    (``key * n + index``), the keys sort with the default sort to the same
-    order, about twice as fast.
-    """
-    key, n = np.asarray(key, np.int64), len(key)
-    if not n or int(key.max()) >= (2 ** 63 - 1) // n - 1:
-        return np.argsort(key, kind="stable")
-    return np.sort(key * n + np.arange(n)) % n
 
 
 def _drop_degenerate(v, t, radius: float, repeats: bool = True):
@@ -427,7 +414,7 @@ def _edge_runs(t):
     # int64: scipy's clusters make int32 indices, whose key would overflow.
     e = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
     key = np.minimum(e[:, 0], e[:, 1]) * (int(t.max()) + 1) + np.maximum(e[:, 0], e[:, 1])
-    order = _argsort_stable(key)
+    order = argsort_stable(key)
     start = np.flatnonzero(np.r_[True, key[order][1:] != key[order][:-1]])
     counts = np.diff(np.r_[start, len(order)])
     balance = np.add.reduceat(np.where(e[order, 0] < e[order, 1], 1, -1), start)

@@ -21,6 +21,20 @@ if TYPE_CHECKING:  # trimesh loads where it is used: ``import planner`` stays li
 __all__ = ["Part", "merge_coplanar", "edge_adjacency", "feature_edges"]
 
 
+def argsort_stable(key):
+    """``np.argsort(key, kind="stable")`` of integer keys, faster.
+
+    numpy's stable sort of int64 is a timsort; made unique by the index
+    (``key * n + index``), non-negative keys sort with the default sort to the
+    same order, about twice as fast. Keys that could overflow so take the
+    stable sort.
+    """
+    key, n = np.asarray(key, np.int64), len(key)
+    if not n or int(key.min()) < 0 or int(key.max()) >= (2 ** 63 - 1) // n - 1:
+        return np.argsort(key, kind="stable")
+    return np.sort(key * n + np.arange(n)) % n
+
+
 def edge_adjacency(triangles, n_vertices, *, edges: bool = False):
     """Pairs of triangles sharing an edge, and each one's vertex off that edge.
 
@@ -38,7 +52,7 @@ def edge_adjacency(triangles, n_vertices, *, edges: bool = False):
     tri = np.asarray(triangles, np.int64)
     nxt = np.roll(tri, -1, axis=1)
     key = (np.minimum(tri, nxt) * np.int64(n_vertices) + np.maximum(tri, nxt)).ravel()
-    order = np.argsort(key, kind="stable")
+    order = argsort_stable(key)
     same = key[order[1:]] == key[order[:-1]]
     e0, e1 = order[:-1][same], order[1:][same]
     # Edge e of triangle t = e // 3 runs from corner e % 3 to the next; the far

@@ -360,3 +360,33 @@ def test_uniform_com_of_l_shape():
     part = make_part(np.r_[v1, v2, v3], np.r_[f1, f2 + 8, f3 + 16])
     assert part.volume == pytest.approx(3.0)
     np.testing.assert_allclose(part.com, (1 / 3, 1 / 3, 0), atol=1e-9)
+
+
+@pytest.mark.parametrize("high", [3, 10**6, 2**62])
+def test_fast_stable_sorts_keep_numpys_order(high):
+    """The loader's sorts give numpy's stable order exactly: vertex and triangle order are the part's."""
+    from planner.loading import _sorted_rows
+    from planner.part import argsort_stable
+
+    rng = np.random.default_rng(high % 1000)
+    keys = rng.integers(0, high, 5000)
+    assert (argsort_stable(keys) == np.argsort(keys, kind="stable")).all()
+    rows = rng.integers(0, 7, (5000, 3))
+    assert (_sorted_rows(rows)[0] == np.lexsort(rows.T[::-1])).all()
+    floats = rng.choice([-1.5, -0.0, 0.0, 2.25], (5000, 3))
+    order, new = _sorted_rows(floats)
+    assert (order == np.lexsort(floats.T[::-1])).all() and new.sum() == 27  # -0.0 == 0.0
+
+
+def test_binary_stl_reads_as_trimesh_does(tmp_path):
+    """The numpy reader gives trimesh's soup (process=False), vertex for vertex."""
+    from planner.loading import _binary_stl
+
+    mesh = trimesh.creation.icosphere(subdivisions=2)
+    path = tmp_path / "sphere.stl"
+    mesh.export(path)
+    loaded = trimesh.load(path, process=False)
+    vertices, triangles = _binary_stl(path)
+    assert vertices.dtype == np.float64 and triangles.dtype == np.int64
+    assert np.array_equal(vertices, np.asarray(loaded.vertices, float))
+    assert np.array_equal(triangles, np.asarray(loaded.faces))
