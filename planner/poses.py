@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from .caching import CACHE
+from .hull import convex_hull
 from .part import Part, merge_coplanar
 from .types import Pose, readonly
 
@@ -25,20 +26,31 @@ def hull_faces(part: Part) -> dict:
     return CACHE.get_or_compute(("hull", part.key), lambda: _hull_faces(part))
 
 
+def _hull(part: Part):
+    """``(vertices, faces, face_normals, face_areas)`` of the part's convex hull.
+
+    trimesh's hull, computed without importing trimesh where
+    :func:`planner.hull.convex_hull` can vouch for the same result.
+    """
+    hull = convex_hull(part.vertices)
+    if hull is not None:
+        return hull
+    mesh = part.mesh.convex_hull
+    return (np.asarray(mesh.vertices), np.asarray(mesh.faces), np.asarray(mesh.face_normals),
+            np.asarray(mesh.area_faces))
+
+
 def _hull_faces(part: Part) -> dict:
-    hull = part.mesh.convex_hull
+    hull_vertices, faces, normals_t, area_t = _hull(part)
     tol = part.tol
     planar = tol.planar * part.scale
-    labels = merge_coplanar(hull.vertices, hull.faces, angle=tol.angle, planar=planar)
+    labels = merge_coplanar(hull_vertices, faces, angle=tol.angle, planar=planar)
     k = labels.max() + 1
-    normals_t = np.asarray(hull.face_normals)
-    area_t = np.asarray(hull.area_faces)
     normals = np.zeros((k, 3))
     np.add.at(normals, labels, normals_t * area_t[:, None])
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     area = np.bincount(labels, weights=area_t, minlength=k)
-    vertices = np.asarray(hull.vertices) - part.com
-    faces = np.asarray(hull.faces)
+    vertices = hull_vertices - part.com
     # The plane sits at the face's mean vertex height (float noise averages out).
     corner_height = np.einsum("tij,tj->ti", vertices[faces], normals[labels])
     distance = (np.bincount(labels, weights=corner_height.sum(1), minlength=k)

@@ -52,3 +52,14 @@ def test_lazy_names_resolve_like_attributes():
     assert all(getattr(planner, name) is not None for name in planner.__all__)
     with pytest.raises(AttributeError):
         planner.no_such_name  # noqa: B018
+
+
+def test_planning_a_binary_stl_needs_no_trimesh():
+    """``pivotfeed plan`` of a binary STL reads it with numpy and builds the hull without trimesh."""
+    code = ("import contextlib, io, sys; from app.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    code = main(['plan'])\n"
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('trimesh', 'networkx')]\n"
+            "print(','.join(bad[:3])); sys.exit(code or (1 if bad else 0))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, f"imported {proc.stdout.strip()} {proc.stderr}"
