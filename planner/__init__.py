@@ -3,9 +3,11 @@
 Pure numpy/scipy/trimesh/manifold3d; never imports Qt or a renderer.
 
 The names of ``__all__`` are resolved on first use (PEP 562): ``import planner``
-costs numpy alone, and each submodule, with its scipy, trimesh or manifold3d,
-loads when one of its names is first asked for. That keeps the command line's
-start short; ``from planner import X`` and ``dir(planner)`` work as before.
+imports no submodule, and each one, with numpy and whatever scipy, trimesh or
+manifold3d it needs, loads when one of its names is first asked for. That
+keeps the command line's start short; ``from planner import X`` and
+``dir(planner)`` work as before. Submodules are attributes once imported
+(``import planner.report``), as for any package.
 """
 from __future__ import annotations
 
