@@ -14,7 +14,6 @@ the machine's load: it is shared, so compare columns of one run, not runs.
 """
 from __future__ import annotations
 
-import json
 import os
 import statistics
 import subprocess
@@ -115,7 +114,12 @@ def run_cli_bench(args) -> int:
         return 2
     print(f"pivotfeed bench --cli: {PART.name}, median of {RUNS}, each a fresh process, "
           f"{os.cpu_count()} cores (shared: compare the columns of one run)", flush=True)
-    print(report(measure(trees)))
+    try:
+        times = measure(trees)
+    except RuntimeError as err:  # a checkout that cannot plan counter: say which
+        print(f"pivotfeed: {err}", file=sys.stderr)
+        return 2
+    print(report(times))
     return 0
 
 
