@@ -10,14 +10,12 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
-import manifold3d
 import numpy as np
-import scipy.sparse
-import scipy.sparse.csgraph
-import trimesh
-from scipy.spatial import cKDTree
 
-from .part import Part
+# trimesh, scipy and manifold3d are imported in the functions that use them: a
+# binary STL of one shell needs none of trimesh and manifold3d, and ``import
+# planner`` none of the three.
+from .part import Part, argsort_stable
 from .types import UserError
 from .tolerances import TOL, Tolerances
 
@@ -88,10 +86,7 @@ def load_part(path, com=None, *, tol: Tolerances = TOL) -> Part:
         if head.lstrip().startswith(signature):
             raise PartError(f"{name} is {what}, not a mesh.", _EXPORT_STL)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            # process=False: merging and cleaning are ours, with our tolerance.
-            vertices, triangles = _geometry(trimesh.load(str(path), process=False), name)
+        vertices, triangles = _read(path, suffix, head, size, name)
     except Exception as err:  # any reader failure means a bad file, not a bug of ours
         if isinstance(err, PartError):
             raise
@@ -143,7 +138,7 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
         if manifold_output:
             scale = float(np.linalg.norm(np.ptp(v, axis=0)))
             # A valid manifold has no repeated triangles: only slivers to check.
-            t = _drop_degenerate(v, t, tol.merge * scale, repeats=False) if scale > 0 else t[:0]
+            t = _drop_degenerate(v, t, tol.merge * scale, repeats=False)[0] if scale > 0 else t[:0]
             v, t = _compact(v, t)
             notes = []
         else:
@@ -172,8 +167,46 @@ def _looks_like_stl(head: bytes, size: int) -> bool:
             or size >= 84 and 84 + 50 * int.from_bytes(head[80:84], "little") == size)
 
 
+def _read(path: Path, suffix: str, head: bytes, size: int, name: str):
+    """Vertices and triangles of a mesh file, as trimesh reads them (process=False)."""
+    if suffix == ".stl" and _is_binary_stl(head, size):
+        return _binary_stl(path)
+    import trimesh
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        # process=False: merging and cleaning are ours, with our tolerance.
+        return _geometry(trimesh.load(str(path), process=False), name)
+
+
+_STL_TRIANGLE = np.dtype([("normal", "<f4", 3), ("corners", "<f4", (3, 3)),
+                          ("attributes", "<u2")])
+
+
+def _is_binary_stl(head: bytes, size: int) -> bool:
+    """Whether the triangle count in the header matches the file size, as trimesh tests.
+
+    Empty files (no triangles) are left to trimesh and its messages.
+    """
+    count = int.from_bytes(head[80:84], "little") if len(head) >= 84 else 0
+    return count > 0 and size == 84 + _STL_TRIANGLE.itemsize * count
+
+
+def _binary_stl(path: Path):
+    """A binary STL read with numpy: trimesh's soup, without importing trimesh.
+
+    Each triangle gets three vertices of its own, in file order, widened from
+    float32 exactly as trimesh does; merging them is :func:`_repair`'s job.
+    """
+    records = np.fromfile(path, dtype=_STL_TRIANGLE, offset=84)
+    vertices = records["corners"].reshape(-1, 3).astype(np.float64)
+    return vertices, np.arange(len(vertices), dtype=np.int64).reshape(-1, 3)
+
+
 def _geometry(loaded, name: str):
     """Vertices and triangles of all meshes trimesh read, transforms applied."""
+    import trimesh
+
     if isinstance(loaded, trimesh.Scene):
         geometries = loaded.dump(concatenate=False) if loaded.geometry else []
     else:
@@ -249,10 +282,10 @@ def _repair(v, t, tol: Tolerances, unite: bool):
     if not scale > 0:
         raise _flat()
     v, t = _merge_vertices(v, t, tol.merge * scale)
-    t = _drop_degenerate(v, t, tol.merge * scale)
+    t, runs = _drop_degenerate(v, t, tol.merge * scale)
     if not len(t):
         raise _flat()
-    labels, n_shells = _shells(v, t, tol)
+    labels, n_shells = _shells(v, t, tol, runs)
 
     origin = 0.5 * (v.min(axis=0) + v.max(axis=0))  # near the part: less cancellation
     volume = np.bincount(labels, _tet_volumes(v - origin, t), n_shells)
@@ -294,29 +327,57 @@ def _merge_vertices(v, t, radius: float):
     """Fuse vertices closer than ``radius``, keeping one of their positions."""
     # Exact duplicates first (all of an STL soup's): a sort is far cheaper than
     # a KD-tree over every corner.
+    from scipy.spatial import cKDTree
+
     order, new = _sorted_rows(v)
     group = np.empty(len(v), np.int64)
     group[order] = np.cumsum(new) - 1
     unique = v[order[new]]
     pairs = cKDTree(unique).query_pairs(radius, output_type="ndarray") if radius > 0 else []
     if len(pairs):
-        n = len(unique)
-        graph = scipy.sparse.coo_matrix((np.ones(len(pairs)), pairs.T), shape=(n, n))
-        _, cluster = scipy.sparse.csgraph.connected_components(graph, directed=False)
+        _, cluster = _components(pairs, len(unique))
         _, first = np.unique(cluster, return_index=True)
         unique, group = unique[first], cluster[group]
     return unique, group[t]
 
 
 def _sorted_rows(a):
-    """Lexicographic order of the rows of ``a``, and which differ from the one before."""
-    order = np.lexsort(a.T[::-1])
+    """Lexicographic order of the rows of ``a``, and which differ from the one before.
+
+    Equal rows keep their order (as ``np.lexsort``, which floats still use).
+    """
+    key = _row_key(a)
+    order = np.lexsort(a.T[::-1]) if key is None else argsort_stable(key)
     differ = a[order][1:] != a[order][:-1]
     return order, np.r_[True, differ[:, 0] | differ[:, 1] | differ[:, 2]]
 
 
+def _row_key(a):
+    """One int64 per row of an integer ``(n, 3)`` array, in the rows' lexicographic order.
+
+    None for floats, or where the key would overflow: a sort of one key is
+    about twice as fast as ``np.lexsort`` of three.
+    """
+    if a.dtype.kind not in "iu" or not len(a):
+        return None
+    low = int(a.min())
+    n = int(a.max()) - low + 1
+    if n ** 3 >= 2 ** 63:
+        return None
+    b = a.astype(np.int64) - low
+    return (b[:, 0] * n + b[:, 1]) * n + b[:, 2]
+
+
 def _drop_degenerate(v, t, radius: float, repeats: bool = True):
-    """Remove zero-area and repeated triangles; slivers only if the mesh stays as closed."""
+    """Remove zero-area and repeated triangles; slivers only if the mesh stays as closed.
+
+    Returns
+    -------
+    t : (k, 3) int
+    runs : tuple or None
+        ``_edge_runs(t)`` of the returned triangles, where it was computed on
+        the way (for :func:`_shells`, so it is not computed twice).
+    """
     t = t[(t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 2] != t[:, 0])]
     if repeats:
         # A triangle listed twice the same way round (a body exported twice) goes;
@@ -330,8 +391,16 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     # Height below the merge radius: a vertex on the line of the opposite side,
     # e.g. a sliver that fills a T-junction; removing that one would open a gap.
     thin = np.linalg.norm(np.cross(e01, c[:, 2] - c[:, 0]), axis=1) <= radius * longest
-    bad = lambda tris: int((_edge_runs(tris)[2] != 2).sum()) if len(tris) else 0  # noqa: E731
-    return t[~thin] if thin.any() and bad(t[~thin]) <= bad(t) else t
+    if not thin.any():
+        return t, None
+    runs = _edge_runs(t)
+    order, start, counts, _ = runs
+    # Triangles per edge once the slivers are gone, from the same runs: edges
+    # left with none are gone too. Not closed: an edge without two triangles.
+    left = counts - np.add.reduceat(thin[order // 3].astype(np.int64), start)
+    if int(((left != 2) & (left > 0)).sum()) <= int((counts != 2).sum()):
+        return t[~thin], None
+    return t, runs
 
 
 def _edge_runs(t):
@@ -342,23 +411,24 @@ def _edge_runs(t):
     each undirected edge's run starts, its number of triangles and the sum of
     their directions (0 when consistently wound).
     """
-    e = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    # int64: scipy's clusters make int32 indices, whose key would overflow.
+    e = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
     key = np.minimum(e[:, 0], e[:, 1]) * (int(t.max()) + 1) + np.maximum(e[:, 0], e[:, 1])
-    order = np.argsort(key, kind="stable")
+    order = argsort_stable(key)
     start = np.flatnonzero(np.r_[True, key[order][1:] != key[order][:-1]])
     counts = np.diff(np.r_[start, len(order)])
     balance = np.add.reduceat(np.where(e[order, 0] < e[order, 1], 1, -1), start)
     return order, start, counts, balance
 
 
-def _shells(v, t, tol: Tolerances):
+def _shells(v, t, tol: Tolerances, runs=None):
     """Check that the mesh is closed and consistently wound; label its shells.
 
     Where shells touch along an edge (2k triangles on it), its triangles are
     paired by angle around the edge: one running b->a opens a wedge of solid,
-    the next one round closes it.
+    the next one round closes it. ``runs``: ``_edge_runs(t)`` if known.
     """
-    order, start, counts, balance = _edge_runs(t)
+    order, start, counts, balance = _edge_runs(t) if runs is None else runs
     two = counts == 2
     pairs = [np.c_[order[start[two]], order[start[two] + 1]] // 3]
     n_shared = 0
@@ -376,14 +446,21 @@ def _shells(v, t, tol: Tolerances):
     if n_flipped:
         raise PartError(f"The mesh is inconsistently wound: {_plural(n_flipped, 'edge')} "
                         "join triangles that face opposite ways.", _REPAIR)
-    pairs = np.concatenate(pairs)
-    graph = scipy.sparse.coo_matrix((np.ones(len(pairs)), pairs.T), shape=(len(t), len(t)))
-    n_shells, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    n_shells, labels = _components(np.concatenate(pairs), len(t))
     for s, c in zip(start[counts > 2], counts[counts > 2]):
         if len(set(labels[order[s:s + c] // 3])) < c // 2:  # a shell pinched onto itself
             raise PartError("The mesh has edges shared by more than two triangles of one "
                             "shell.", _REPAIR)
     return labels, n_shells
+
+
+def _components(pairs, n: int):
+    """``(count, labels)`` of the connected components of ``n`` nodes joined by ``pairs``."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(len(pairs)), pairs.T), shape=(n, n))
+    return connected_components(graph, directed=False)
 
 
 def _pair_around_edge(v, t, edges, tol: Tolerances):
@@ -439,6 +516,8 @@ def _winding_number(point, corners):
 
 def _unite(v, t, labels, cavities):
     """Union of the solids (each shell minus its cavities), with manifold3d."""
+    import manifold3d
+
     try:
         solids = []
         for shell, holes in cavities.items():
@@ -468,6 +547,8 @@ def _unite(v, t, labels, cavities):
 
 def _manifold(v, tris):
     """A manifold3d solid of one closed shell (Mesh64: no float32 rounding)."""
+    import manifold3d
+
     v, tris = _compact(v, tris)
     solid = manifold3d.Manifold(manifold3d.Mesh64(
         vert_properties=np.ascontiguousarray(v, np.float64),

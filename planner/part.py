@@ -8,16 +8,31 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse
-import scipy.sparse.csgraph
-import trimesh
 
 from .tolerances import TOL, Tolerances
 from .types import readonly
 
+if TYPE_CHECKING:  # trimesh loads where it is used: ``import planner`` stays light
+    import trimesh
+
 __all__ = ["Part", "merge_coplanar", "edge_adjacency", "feature_edges"]
+
+
+def argsort_stable(key):
+    """``np.argsort(key, kind="stable")`` of integer keys, faster.
+
+    numpy's stable sort of int64 is a timsort; made unique by the index
+    (``key * n + index``), non-negative keys sort with the default sort to the
+    same order, about twice as fast. Keys that could overflow so take the
+    stable sort.
+    """
+    key, n = np.asarray(key, np.int64), len(key)
+    if not n or int(key.min()) < 0 or int(key.max()) >= (2 ** 63 - 1) // n - 1:
+        return np.argsort(key, kind="stable")
+    return np.sort(key * n + np.arange(n)) % n
 
 
 def edge_adjacency(triangles, n_vertices, *, edges: bool = False):
@@ -37,7 +52,7 @@ def edge_adjacency(triangles, n_vertices, *, edges: bool = False):
     tri = np.asarray(triangles, np.int64)
     nxt = np.roll(tri, -1, axis=1)
     key = (np.minimum(tri, nxt) * np.int64(n_vertices) + np.maximum(tri, nxt)).ravel()
-    order = np.argsort(key, kind="stable")
+    order = argsort_stable(key)
     same = key[order[1:]] == key[order[:-1]]
     e0, e1 = order[:-1][same], order[1:][same]
     # Edge e of triangle t = e // 3 runs from corner e % 3 to the next; the far
@@ -129,9 +144,11 @@ def merge_coplanar(vertices, triangles, *, angle, planar, adjacency=None, frame=
         pairs = adjacency[join]
     else:
         pairs = np.empty((0, 2), int)
-    graph = scipy.sparse.coo_matrix(
-        (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
     labels = _split_drifting(labels, normals, pairs, np.minimum(slack, np.pi / 2))
     # Renumber by first occurrence so ids follow the file's triangle order
     # (connected_components already numbers so unless groups were split).
@@ -160,11 +177,13 @@ def _split_drifting(labels, normals, pairs, slack):
     labels = labels.copy()
     next_label = n_groups
     neighbours = {}
-    for a, b in pairs:
+    # Only the pairs inside the groups to split (a pair never joins two groups),
+    # as Python ints: a loop over all numpy rows cost more than the regrowing.
+    for a, b in pairs[np.isin(labels[pairs[:, 0]], bad)].tolist():
         neighbours.setdefault(a, []).append(b)
         neighbours.setdefault(b, []).append(a)
-    for group in bad:
-        members = set(np.flatnonzero(labels == group).tolist())
+    for group_members in _members(labels, bad):
+        members = set(group_members.tolist())
         while members:
             seed = min(members)
             members.discard(seed)
@@ -179,6 +198,13 @@ def _split_drifting(labels, normals, pairs, slack):
             labels[region] = next_label
             next_label += 1
     return labels
+
+
+def _members(labels, groups):
+    """The triangles of each of the sorted ``groups``, in one pass over ``labels``."""
+    inside = np.flatnonzero(np.isin(labels, groups))
+    inside = inside[np.argsort(labels[inside], kind="stable")]
+    return np.split(inside, np.searchsorted(labels[inside], groups[1:]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -212,7 +238,9 @@ class Part:
         return h.hexdigest()
 
     @cached_property
-    def mesh(self) -> trimesh.Trimesh:
+    def mesh(self) -> "trimesh.Trimesh":
+        import trimesh
+
         return trimesh.Trimesh(self.vertices, self.triangles, process=False, validate=False)
 
     @property
