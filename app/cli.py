@@ -79,6 +79,12 @@ def _add_mu(p: argparse.ArgumentParser, what: str = "static friction coefficient
     p.add_argument("--mu", type=_mu, default=None, metavar="MU", help=f"{what} (default: infinite)")
 
 
+def _add_criterion(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--criterion", default="least-friction", metavar="ID",
+                   help="what a cell's recommended grasp optimises: least-friction (default), "
+                        "widest-interval, largest-lambda, smallest-opening, or a plugin's id")
+
+
 def _add_part_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--com", type=lambda s: _floats(s, 3, "--com"), metavar="X,Y,Z",
                    help="centre of gravity in the file's coordinates (default: uniform density)")
@@ -108,12 +114,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_mu(plan)
     plan.add_argument("--json", type=Path, metavar="OUT", help="write the plan report (JSON)")
     plan.add_argument("--csv", type=Path, metavar="OUT", help="write the matrix (CSV)")
+    _add_criterion(plan)
     _add_part_options(plan)
 
     report = sub.add_parser("report", help="PDF grasp report (no display needed)",
                             description="Write the PDF grasp report of a part (no display needed).")
     _add_part(report)
     _add_mu(report)
+    _add_criterion(report)
     _add_part_options(report)
     report.add_argument("--paper", choices=("a4", "letter"), default="a4", type=str.lower,
                         help="page size (default: a4)")
@@ -134,6 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_part(export)
     export.add_argument("-o", "--output", type=Path, required=True, metavar="OUT")
     _add_mu(export, "friction for the JSON report's feasibility")
+    _add_criterion(export)
     _add_part_options(export)
 
     bench = sub.add_parser("bench", help="timings and memory of the planner (source checkout)")
@@ -189,16 +198,34 @@ def _load(args, what: str):
     return part, options
 
 
+def _matrix(args, part, options):
+    """The transition matrix with the criterion of ``--criterion`` (None: unknown, said why)."""
+    from planner import transition_matrix
+
+    if args.criterion == "least-friction":
+        return transition_matrix(part, options)
+    from app import plugins
+
+    criteria = plugins.grasp_criteria()
+    criterion = criteria.get(args.criterion)
+    if criterion is None:
+        print(f"pivotfeed: no grasp criterion {args.criterion!r} is installed", file=sys.stderr)
+        print("  Use one of " + ", ".join(criteria) + ".", file=sys.stderr)
+        return None
+    return transition_matrix(part, options, criterion=criterion, mu=args.mu)
+
+
 # --------------------------------------------------------------------------- subcommands
 
 def _plan(args) -> int:
-    from planner import transition_matrix
     from planner.report import format_table, write_csv, write_json
 
     part, options = _load(args, "plan")
     if isinstance(part, int):
         return part
-    matrix = transition_matrix(part, options)
+    matrix = _matrix(args, part, options)
+    if matrix is None:
+        return 2
     print(format_table(matrix, args.mu), end="")
     print(f"(planned in {matrix.seconds:.3f} s)")
     try:
@@ -217,8 +244,6 @@ def _plan(args) -> int:
 
 def _report(args) -> int:
     """0: written; 2: the part cannot be read or the PDF cannot be written."""
-    from planner import transition_matrix
-
     out = args.output or Path(args.part.stem + "-report.pdf")  # current folder
     start = time.perf_counter()
     part, options = _load(args, "report on")
@@ -230,7 +255,9 @@ def _report(args) -> int:
         exporter = plugins.exporter_for(out, "report")
     except UserError as err:
         return _say_error(f"cannot write the report {out}", err)
-    matrix = transition_matrix(part, options)
+    matrix = _matrix(args, part, options)
+    if matrix is None:
+        return 2
     try:
         info = exporter.export(matrix, out, mu=args.mu, paper=args.paper,
                                pictures=not args.no_pictures, max_pictures=args.max_pictures)
@@ -273,8 +300,9 @@ def _export(args, parser) -> int:
         if exporter.subject == "mesh":
             exporter.export(part, args.output)
         else:
-            from planner import transition_matrix
-            matrix = transition_matrix(part, options)
+            matrix = _matrix(args, part, options)
+            if matrix is None:
+                return 2
             exporter.export(matrix, args.output, mu=args.mu)
     except UserError as err:
         return _say_error(f"cannot export {args.part}", err)

@@ -133,3 +133,25 @@ def test_infinite_mu_is_null_in_json(tmp_path):
     report = json.loads(out.read_text())
     assert report["mu"] is None
     assert all(c["feasible"] == c["accessible"] for c in report["cells"])
+
+
+def test_plan_with_a_grasp_criterion(tmp_path):
+    """--criterion picks the recommended grasps; the JSON says which, with the value per cell."""
+    out = tmp_path / "plan.json"
+    proc = _run("plan", SAMPLE, "--criterion", "widest-interval", "--mu", "0.3", "--json", out)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(out.read_text())
+    assert report["criterion"]["id"] == "widest-interval" and report["criterion"]["mu"] == 0.3
+    for cell in report["cells"]:
+        if cell["grasp"] is None:
+            continue
+        assert cell["grasp"]["mu_required"] <= 0.3
+        widths = [iv["lambda"][1] - iv["lambda"][0] for iv in cell["intervals"]
+                  if iv["mu_required"] <= 0.3]
+        assert cell["value"] == pytest.approx(max(widths))  # the widest feasible interval
+
+
+def test_unknown_criterion_is_refused_with_the_installed_ones():
+    proc = _run("plan", SAMPLE, "--criterion", "sharpest")
+    assert proc.returncode == 2
+    assert "sharpest" in proc.stderr and "least-friction" in proc.stderr

@@ -171,6 +171,16 @@ class Builder:
         return out
 
     # -- sections -------------------------------------------------------------
+    def criterion_text(self) -> str:
+        """Which grasp criterion chose each cell's recommended grasp, in words."""
+        info = getattr(self.matrix, "criterion_info", None)
+        if info is None or info.id == "least-friction":
+            return "least friction (the paper's criterion)"
+        at = f" at {self.f.mu} = {fmt_mu(info.mu)}" if info.uses_mu and info.mu is not None else ""
+        unit = " (a length, file units)" if info.unit == "length" else ""
+        better = "highest" if info.higher_is_better else "lowest"
+        return f"{info.name}{at}: the {better} {info.value_label}{unit}"
+
     def title_block(self):
         from reportlab.platypus import Spacer, Table, TableStyle
         F, part, m = self.f, self.part, self.m
@@ -190,6 +200,7 @@ class Builder:
             ("Date", self.date),
             ("Finger friction", f"{F.mu} = {self.mu_text()}"
              + ("" if self.mu is None else "  (cells needing more are marked *)")),
+            ("Recommended grasp", self.criterion_text()),
             ("Gripper limits", f"max opening {opt(opts.max_opening)}, min contact height "
                                f"{opt(opts.min_height)}, edge margin {opt(opts.edge_margin)}"),
             ("Mesh", f"{summary['triangles']} triangles, {summary['faces']} planar faces, "
