@@ -81,11 +81,7 @@ def _reference_ratio(part, poses, matrix, n_min: int) -> dict:
     (lambda range / narrowest width, between ``n_min`` and 20,000). The time
     is extrapolated from at most ~100 cells to the whole matrix.
     """
-    sys.path.insert(0, str(REPO))
-    try:
-        from tests.reference import reference_cell
-    except ImportError:
-        return {"reference": "tests/reference.py not found"}
+    from tests.reference import reference_cell  # benchmarks run from a checkout (cwd: REPO)
     pairs = [(s, f) for s in poses for f in poses if s is not f
              and np.linalg.norm(np.cross(s.normal, f.normal)) > 1e-9]
     step = max(1, len(pairs) // 100)
