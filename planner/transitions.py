@@ -102,7 +102,16 @@ class TransitionMatrix:
         Fewest grasps first; among those, the least friction needed along the
         way (the largest single-cell requirement); remaining ties go to the lower
         pose ids. Pairs with no plan are absent.
+
+        Computed once per ``mu`` (the matrix is immutable; a report asks for
+        them three or four times); each call returns a dict of its own.
         """
+        cache = self.__dict__.setdefault("_plans_cache", {})  # frozen: no setattr
+        if mu not in cache:
+            cache[mu] = self._plans(mu)
+        return dict(cache[mu])
+
+    def _plans(self, mu: float | None) -> dict:
         m = self.n_poses
         ok = self.feasible(mu)
         cost = np.where(ok, self.min_mu, np.inf)
@@ -145,8 +154,15 @@ class TransitionMatrix:
         target pose, best first: ``target``, ``reachable`` (probability that an
         arriving part can be brought to the target), ``expected_grasps``
         (mean plan length over the reachable ones), ``worst_mu`` (the friction
-        the plans need).
+        the plans need). Computed once per ``mu``; each call returns lists and
+        dicts of its own.
         """
+        cache = self.__dict__.setdefault("_feeding_cache", {})
+        if mu not in cache:
+            cache[mu] = self._feeding(mu)
+        return [dict(d) for d in cache[mu]]
+
+    def _feeding(self, mu: float | None) -> list[dict]:
         plans = self.plans(mu)
         out = []
         for goal in self.poses:
