@@ -329,16 +329,66 @@ def _merge_vertices(v, t, radius: float):
     # a KD-tree over every corner.
     from scipy.spatial import cKDTree
 
-    order, new = _sorted_rows(v)
-    group = np.empty(len(v), np.int64)
-    group[order] = np.cumsum(new) - 1
-    unique = v[order[new]]
+    group, unique = _group_rows(v)
     pairs = cKDTree(unique).query_pairs(radius, output_type="ndarray") if radius > 0 else []
     if len(pairs):
         _, cluster = _components(pairs, len(unique))
         _, first = np.unique(cluster, return_index=True)
         unique, group = unique[first], cluster[group]
     return unique, group[t]
+
+
+def _group_rows(v):
+    """Exact duplicate rows of float ``v``: ``(group, unique)``.
+
+    ``unique`` holds the distinct rows in lexicographic order, each as its first
+    occurrence, and ``unique[group]`` is ``v`` -- what :func:`_sorted_rows`
+    gives. The rows are grouped by a hash of their bits first (one sort of
+    one key, where ``np.lexsort`` sorts three float keys), and only the
+    distinct rows are sorted lexicographically: an STL soup has six corners
+    per vertex. A hash collision (rows with one hash that differ) falls back
+    to :func:`_sorted_rows`.
+    """
+    h = _row_hash(v)
+    order = argsort_stable(h) if h is not None else None
+    if order is not None:
+        hs, vs = h[order], v[order]
+        new = np.r_[True, hs[1:] != hs[:-1]]
+        differ = vs[1:] != vs[:-1]
+        if (new[1:] == (differ[:, 0] | differ[:, 1] | differ[:, 2])).all():
+            first = order[new]  # stable: the first occurrence of each row
+            lex = np.lexsort(v[first].T[::-1])
+            rank = np.empty(len(lex), np.int64)
+            rank[lex] = np.arange(len(lex))
+            group = np.empty(len(v), np.int64)
+            group[order] = rank[np.cumsum(new) - 1]
+            return group, v[first[lex]]
+    order, new = _sorted_rows(v)
+    group = np.empty(len(v), np.int64)
+    group[order] = np.cumsum(new) - 1
+    return group, v[order[new]]
+
+
+_MIX = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBF58476D1CE4E5B9))
+
+
+def _row_hash(v):
+    """A non-negative 44-bit int64 hash of each row's bits, equal for equal rows.
+
+    ``+ 0.0`` turns -0.0 into 0.0, which compares equal to it. None for an
+    empty or non-float64 array.
+    """
+    if v.dtype != np.float64 or v.ndim != 2 or v.shape[1] != 3 or not len(v):
+        return None
+    b = (v + 0.0).view(np.uint64)
+    p, q = _MIX
+    h = b[:, 0] * p
+    h ^= h >> np.uint64(31)
+    h = (h ^ b[:, 1]) * q
+    h ^= h >> np.uint64(31)
+    h = (h ^ b[:, 2]) * p
+    h ^= h >> np.uint64(29)
+    return (h * q >> np.uint64(20)).astype(np.int64)
 
 
 def _sorted_rows(a):
@@ -348,7 +398,11 @@ def _sorted_rows(a):
     """
     key = _row_key(a)
     order = np.lexsort(a.T[::-1]) if key is None else argsort_stable(key)
-    differ = a[order][1:] != a[order][:-1]
+    if key is not None:  # equal keys: equal rows
+        sorted_key = key[order]
+        return order, np.r_[True, sorted_key[1:] != sorted_key[:-1]]
+    ordered = a[order]
+    differ = ordered[1:] != ordered[:-1]
     return order, np.r_[True, differ[:, 0] | differ[:, 1] | differ[:, 2]]
 
 
