@@ -281,18 +281,22 @@ def _repair(v, t, tol: Tolerances, unite: bool):
     scale = float(np.linalg.norm(np.ptp(v, axis=0)))
     if not scale > 0:
         raise _flat()
-    v, t = _merge_vertices(v, t, tol.merge * scale)
-    t, runs = _drop_degenerate(v, t, tol.merge * scale)
+    v, t, merged = _merge_vertices(v, t, tol.merge * scale)
+    # manifold3d's output has no repeated triangles (each directed edge once):
+    # while no vertex was fused, there are none to look for.
+    t, runs, doubled = _drop_degenerate(v, t, tol.merge * scale, repeats=unite or merged)
     if not len(t):
         raise _flat()
     labels, n_shells = _shells(v, t, tol, runs)
 
     origin = 0.5 * (v.min(axis=0) + v.max(axis=0))  # near the part: less cancellation
     volume = np.bincount(labels, _tet_volumes(v - origin, t), n_shells)
-    if volume.sum() < 0:  # inside out as a whole, as mirrored exports are
+    inverted = volume.sum() < 0
+    if inverted:  # inside out as a whole, as mirrored exports are
         t, volume = np.ascontiguousarray(t[:, ::-1]), -volume
         notes.append("normals were inverted; fixed")
-    area = np.bincount(labels, _areas(v, t), n_shells)
+    # Twice the areas came with the slivers' test, of t as it was before turning.
+    area = np.bincount(labels, _areas(v, t) if inverted else 0.5 * doubled, n_shells)
     # A shell thinner than about planar * its size is a sheet, not a solid.
     flat = np.abs(volume) <= tol.planar * area ** 1.5
     if flat.all():
@@ -324,7 +328,11 @@ def _repair(v, t, tol: Tolerances, unite: bool):
 
 
 def _merge_vertices(v, t, radius: float):
-    """Fuse vertices closer than ``radius``, keeping one of their positions."""
+    """Fuse vertices closer than ``radius``, keeping one of their positions.
+
+    Returns ``(vertices, triangles, merged)``: ``merged``, whether any vertex
+    was fused with another.
+    """
     # Exact duplicates first (all of an STL soup's): a sort is far cheaper than
     # a KD-tree over every corner.
     from scipy.spatial import cKDTree
@@ -335,7 +343,7 @@ def _merge_vertices(v, t, radius: float):
         _, cluster = _components(pairs, len(unique))
         _, first = np.unique(cluster, return_index=True)
         unique, group = unique[first], cluster[group]
-    return unique, group[t]
+    return unique, group[t], len(unique) < len(v)
 
 
 def _group_rows(v):
@@ -431,6 +439,9 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     runs : tuple or None
         ``_edge_runs(t)`` of the returned triangles, where it was computed on
         the way (for :func:`_shells`, so it is not computed twice).
+    doubled : (k,) float
+        Twice the area of each returned triangle (``2 * _areas(v, t)``, the
+        same bits), for the shells' areas.
     """
     t = t[(t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 2] != t[:, 0])]
     if repeats:
@@ -444,17 +455,18 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     longest = np.sqrt(np.maximum.reduce([np.einsum("ij,ij->i", s, s) for s in (e01, e12, e20)]))
     # Height below the merge radius: a vertex on the line of the opposite side,
     # e.g. a sliver that fills a T-junction; removing that one would open a gap.
-    thin = np.linalg.norm(np.cross(e01, c[:, 2] - c[:, 0]), axis=1) <= radius * longest
+    doubled = np.linalg.norm(np.cross(e01, c[:, 2] - c[:, 0]), axis=1)
+    thin = doubled <= radius * longest
     if not thin.any():
-        return t, None
+        return t, None, doubled
     runs = _edge_runs(t)
     order, start, counts, _ = runs
     # Triangles per edge once the slivers are gone, from the same runs: edges
     # left with none are gone too. Not closed: an edge without two triangles.
     left = counts - np.add.reduceat(thin[order // 3].astype(np.int64), start)
     if int(((left != 2) & (left > 0)).sum()) <= int((counts != 2).sum()):
-        return t[~thin], None
-    return t, runs
+        return t[~thin], None, doubled[~thin]
+    return t, runs, doubled
 
 
 def _edge_runs(t):
