@@ -136,7 +136,7 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
     v, t = _as_arrays(vertices, triangles)
     try:
         if manifold_output:
-            scale = float(np.linalg.norm(np.ptp(v, axis=0)))
+            scale = float(np.linalg.norm(_span(v)))
             # A valid manifold has no repeated triangles: only slivers to check.
             t = _drop_degenerate(v, t, tol.merge * scale, repeats=False)[0] if scale > 0 else t[:0]
             v, t = _compact(v, t)
@@ -257,12 +257,28 @@ def _as_arrays(vertices, triangles):
     if t.min() < 0 or t.max() >= len(v):
         raise PartError("Some triangles refer to vertices that do not exist.", _REPAIR)
     v, t = _compact(v, t)
-    bad = int((~np.isfinite(v).all(axis=1)).sum())
+    bad = 0 if np.isfinite(v).all() else int((~np.isfinite(v).all(axis=1)).sum())
     if bad:
         raise PartError(f"{_plural(bad, 'vertex', 'vertices')} of the mesh "
                         f"{'has' if bad == 1 else 'have'} NaN or infinite coordinates.",
                         "The export is broken; export the part again from your CAD program.")
     return v, t
+
+
+def _bounds(v):
+    """``(v.min(axis=0), v.max(axis=0))`` of an ``(n, 3)`` array, the same values.
+
+    Reducing an (n, 3) array over its long axis is some ten times slower in
+    numpy than a transposed copy reduced along its rows.
+    """
+    w = np.ascontiguousarray(v.T)
+    return w.min(axis=1), w.max(axis=1)
+
+
+def _span(v):
+    """``np.ptp(v, axis=0)``, the same values, faster (see :func:`_bounds`)."""
+    lo, hi = _bounds(v)
+    return hi - lo
 
 
 def _compact(v, t):
@@ -278,7 +294,7 @@ def _repair(v, t, tol: Tolerances, unite: bool):
     Returns the repaired ``(vertices, triangles, notes)``.
     """
     notes = []
-    scale = float(np.linalg.norm(np.ptp(v, axis=0)))
+    scale = float(np.linalg.norm(_span(v)))
     if not scale > 0:
         raise _flat()
     v, t, merged = _merge_vertices(v, t, tol.merge * scale)
@@ -289,7 +305,8 @@ def _repair(v, t, tol: Tolerances, unite: bool):
         raise _flat()
     labels, n_shells = _shells(v, t, tol, runs)
 
-    origin = 0.5 * (v.min(axis=0) + v.max(axis=0))  # near the part: less cancellation
+    lo, hi = _bounds(v)
+    origin = 0.5 * (lo + hi)  # near the part: less cancellation
     volume = np.bincount(labels, _tet_volumes(v - origin, t), n_shells)
     inverted = volume.sum() < 0
     if inverted:  # inside out as a whole, as mirrored exports are
@@ -562,7 +579,8 @@ def _tet_volumes(v, t):
 
 def _mass(v, t):
     """Volume and centroid (uniform density) of the enclosed solid."""
-    origin = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    lo, hi = _bounds(v)
+    origin = 0.5 * (lo + hi)
     c = (v - origin)[t]  # one gather
     volumes = np.einsum("ij,ij->i", c[:, 0], np.cross(c[:, 1], c[:, 2])) / 6.0
     centroids = c.sum(axis=1) / 4.0  # the fourth corner is the origin
