@@ -297,7 +297,7 @@ def _repair(v, t, tol: Tolerances, unite: bool):
     scale = float(np.linalg.norm(_span(v)))
     if not scale > 0:
         raise _flat()
-    v, t, merged = _merge_vertices(v, t, tol.merge * scale)
+    v, t, merged = _merge_vertices(v, t, tol.merge * scale, soup=unite)
     # manifold3d's output has no repeated triangles (each directed edge once):
     # while no vertex was fused, there are none to look for.
     t, runs, doubled = _drop_degenerate(v, t, tol.merge * scale, repeats=unite or merged)
@@ -344,17 +344,24 @@ def _repair(v, t, tol: Tolerances, unite: bool):
     return (*_compact(v, t), notes)
 
 
-def _merge_vertices(v, t, radius: float):
+def _merge_vertices(v, t, radius: float, soup: bool = True):
     """Fuse vertices closer than ``radius``, keeping one of their positions.
 
     Returns ``(vertices, triangles, merged)``: ``merged``, whether any vertex
-    was fused with another.
+    was fused with another. ``soup``: many exact duplicates are likely (a
+    user's mesh); manifold3d's output has few, and a plain sort does.
     """
     # Exact duplicates first (all of an STL soup's): a sort is far cheaper than
     # a KD-tree over every corner.
     from scipy.spatial import cKDTree
 
-    group, unique = _group_rows(v)
+    if soup:
+        group, unique = _group_rows(v)
+    else:
+        order, new = _sorted_rows(v)
+        group = np.empty(len(v), np.int64)
+        group[order] = np.cumsum(new) - 1
+        unique = v[order[new]]
     pairs = cKDTree(unique).query_pairs(radius, output_type="ndarray") if radius > 0 else []
     if len(pairs):
         _, cluster = _components(pairs, len(unique))
