@@ -9,6 +9,7 @@ neither the planner nor Qt.
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import sys
@@ -192,12 +193,25 @@ def _load(args, what: str):
 # --------------------------------------------------------------------------- subcommands
 
 def _plan(args) -> int:
-    from planner import transition_matrix
-    from planner.report import format_table, write_csv, write_json
+    import planner.report  # noqa: F401 (imported before the freeze below)
 
     part, options = _load(args, "plan")
     if isinstance(part, int):
         return part
+    # Everything alive now (the modules the load imported, the part) lives to
+    # the end: frozen, the garbage collector's passes during the matrix (tens of
+    # thousands of cells and intervals) no longer walk it: ~40 ms on counter.
+    gc.freeze()
+    try:
+        return _plan_matrix(args, part, options)
+    finally:
+        gc.unfreeze()  # main() may run on in a longer process (tests)
+
+
+def _plan_matrix(args, part, options) -> int:
+    from planner import transition_matrix
+    from planner.report import format_table, write_csv, write_json
+
     matrix = transition_matrix(part, options)
     print(format_table(matrix, args.mu), end="")
     print(f"(planned in {matrix.seconds:.3f} s)")
