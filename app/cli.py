@@ -201,11 +201,15 @@ def _plan(args) -> int:
     # Everything alive now (the modules the load imported, the part) lives to
     # the end: frozen, the garbage collector's passes during the matrix (tens of
     # thousands of cells and intervals) no longer walk it: ~40 ms on counter.
+    # Where main() is the program (no argv given), it stays frozen, so the
+    # collection at exit skips it too (~60 ms more); a caller that passes argv
+    # may run on, and gets it back.
     gc.freeze()
     try:
         return _plan_matrix(args, part, options)
     finally:
-        gc.unfreeze()  # main() may run on in a longer process (tests)
+        if not getattr(args, "is_program", False):
+            gc.unfreeze()
 
 
 def _plan_matrix(args, part, options) -> int:
@@ -319,6 +323,7 @@ def _bench(args) -> int:
 
 
 def main(argv=None) -> int:
+    is_program = argv is None  # the console script's call: nothing runs after it
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv:
         if _has_display():
@@ -332,6 +337,7 @@ def main(argv=None) -> int:
             argv = ["report", str(sample_part()), "-o", str(out)]
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.is_program = is_program
     if args.command == "gui":
         from app.gui.main import run_gui
         return run_gui(args)
