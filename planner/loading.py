@@ -502,7 +502,7 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     longest = np.sqrt(np.maximum.reduce([np.einsum("ij,ij->i", s, s) for s in (e01, e12, e20)]))
     # Height below the merge radius: a vertex on the line of the opposite side,
     # e.g. a sliver that fills a T-junction; removing that one would open a gap.
-    doubled = np.linalg.norm(np.cross(e01, c[:, 2] - c[:, 0]), axis=1)
+    doubled = _norms(_cross(e01, c[:, 2] - c[:, 0]))
     thin = doubled <= radius * longest
     if not thin.any():
         return t, None, doubled
@@ -528,9 +528,10 @@ def _edge_runs(t):
     e = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
     key = np.minimum(e[:, 0], e[:, 1]) * (int(t.max()) + 1) + np.maximum(e[:, 0], e[:, 1])
     order = argsort_stable(key)
-    start = np.flatnonzero(np.r_[True, key[order][1:] != key[order][:-1]])
+    sorted_key = key[order]
+    start = np.flatnonzero(np.r_[True, sorted_key[1:] != sorted_key[:-1]])
     counts = np.diff(np.r_[start, len(order)])
-    balance = np.add.reduceat(np.where(e[order, 0] < e[order, 1], 1, -1), start)
+    balance = np.add.reduceat(np.where(e[:, 0] < e[:, 1], 1, -1)[order], start)
     return order, start, counts, balance
 
 
@@ -598,13 +599,26 @@ def _pair_around_edge(v, t, edges, tol: Tolerances):
     return np.c_[tri[o[opening]], tri[o[(opening + 1) % len(o)]]]
 
 
+def _cross(a, b):
+    """``np.cross`` of (n, 3) arrays: the same products and differences, so the
+    same bits, without its axis bookkeeping and temporaries."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
+def _norms(x):
+    """``np.linalg.norm(x, axis=1)`` of an (n, 3) array: the same sum, in the same order."""
+    return np.sqrt((x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1]) + x[:, 2] * x[:, 2])
+
+
 def _areas(v, t):
-    return 0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1)
+    return 0.5 * _norms(_cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]))
 
 
 def _tet_volumes(v, t):
     """Signed volume of each triangle's tetrahedron with the origin."""
-    return np.einsum("ij,ij->i", v[t[:, 0]], np.cross(v[t[:, 1]], v[t[:, 2]])) / 6.0
+    return np.einsum("ij,ij->i", v[t[:, 0]], _cross(v[t[:, 1]], v[t[:, 2]])) / 6.0
 
 
 def _mass(v, t):
@@ -612,7 +626,7 @@ def _mass(v, t):
     lo, hi = _bounds(v)
     origin = 0.5 * (lo + hi)
     c = (v - origin)[t]  # one gather
-    volumes = np.einsum("ij,ij->i", c[:, 0], np.cross(c[:, 1], c[:, 2])) / 6.0
+    volumes = np.einsum("ij,ij->i", c[:, 0], _cross(c[:, 1], c[:, 2])) / 6.0
     centroids = c.sum(axis=1) / 4.0  # the fourth corner is the origin
     volume = float(volumes.sum())
     return volume, origin + volumes @ centroids / (volume if volume else 1.0)
