@@ -136,7 +136,7 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
     v, t = _as_arrays(vertices, triangles)
     try:
         if manifold_output:
-            scale = float(np.linalg.norm(np.ptp(v, axis=0)))
+            scale = float(np.linalg.norm(_span(v)))
             # A valid manifold has no repeated triangles: only slivers to check.
             t = _drop_degenerate(v, t, tol.merge * scale, repeats=False)[0] if scale > 0 else t[:0]
             v, t = _compact(v, t)
@@ -257,12 +257,28 @@ def _as_arrays(vertices, triangles):
     if t.min() < 0 or t.max() >= len(v):
         raise PartError("Some triangles refer to vertices that do not exist.", _REPAIR)
     v, t = _compact(v, t)
-    bad = int((~np.isfinite(v).all(axis=1)).sum())
+    bad = 0 if np.isfinite(v).all() else int((~np.isfinite(v).all(axis=1)).sum())
     if bad:
         raise PartError(f"{_plural(bad, 'vertex', 'vertices')} of the mesh "
                         f"{'has' if bad == 1 else 'have'} NaN or infinite coordinates.",
                         "The export is broken; export the part again from your CAD program.")
     return v, t
+
+
+def _bounds(v):
+    """``(v.min(axis=0), v.max(axis=0))`` of an ``(n, 3)`` array, the same values.
+
+    Reducing an (n, 3) array over its long axis is some ten times slower in
+    numpy than a transposed copy reduced along its rows.
+    """
+    w = np.ascontiguousarray(v.T)
+    return w.min(axis=1), w.max(axis=1)
+
+
+def _span(v):
+    """``np.ptp(v, axis=0)``, the same values, faster (see :func:`_bounds`)."""
+    lo, hi = _bounds(v)
+    return hi - lo
 
 
 def _compact(v, t):
@@ -278,21 +294,26 @@ def _repair(v, t, tol: Tolerances, unite: bool):
     Returns the repaired ``(vertices, triangles, notes)``.
     """
     notes = []
-    scale = float(np.linalg.norm(np.ptp(v, axis=0)))
+    scale = float(np.linalg.norm(_span(v)))
     if not scale > 0:
         raise _flat()
-    v, t = _merge_vertices(v, t, tol.merge * scale)
-    t, runs = _drop_degenerate(v, t, tol.merge * scale)
+    v, t, merged = _merge_vertices(v, t, tol.merge * scale, soup=unite)
+    # manifold3d's output has no repeated triangles (each directed edge once):
+    # while no vertex was fused, there are none to look for.
+    t, runs, doubled = _drop_degenerate(v, t, tol.merge * scale, repeats=unite or merged)
     if not len(t):
         raise _flat()
     labels, n_shells = _shells(v, t, tol, runs)
 
-    origin = 0.5 * (v.min(axis=0) + v.max(axis=0))  # near the part: less cancellation
+    lo, hi = _bounds(v)
+    origin = 0.5 * (lo + hi)  # near the part: less cancellation
     volume = np.bincount(labels, _tet_volumes(v - origin, t), n_shells)
-    if volume.sum() < 0:  # inside out as a whole, as mirrored exports are
+    inverted = volume.sum() < 0
+    if inverted:  # inside out as a whole, as mirrored exports are
         t, volume = np.ascontiguousarray(t[:, ::-1]), -volume
         notes.append("normals were inverted; fixed")
-    area = np.bincount(labels, _areas(v, t), n_shells)
+    # Twice the areas came with the slivers' test, of t as it was before turning.
+    area = np.bincount(labels, _areas(v, t) if inverted else 0.5 * doubled, n_shells)
     # A shell thinner than about planar * its size is a sheet, not a solid.
     flat = np.abs(volume) <= tol.planar * area ** 1.5
     if flat.all():
@@ -323,22 +344,83 @@ def _repair(v, t, tol: Tolerances, unite: bool):
     return (*_compact(v, t), notes)
 
 
-def _merge_vertices(v, t, radius: float):
-    """Fuse vertices closer than ``radius``, keeping one of their positions."""
+def _merge_vertices(v, t, radius: float, soup: bool = True):
+    """Fuse vertices closer than ``radius``, keeping one of their positions.
+
+    Returns ``(vertices, triangles, merged)``: ``merged``, whether any vertex
+    was fused with another. ``soup``: many exact duplicates are likely (a
+    user's mesh); manifold3d's output has few, and a plain sort does.
+    """
     # Exact duplicates first (all of an STL soup's): a sort is far cheaper than
     # a KD-tree over every corner.
     from scipy.spatial import cKDTree
 
-    order, new = _sorted_rows(v)
-    group = np.empty(len(v), np.int64)
-    group[order] = np.cumsum(new) - 1
-    unique = v[order[new]]
+    if soup:
+        group, unique = _group_rows(v)
+    else:
+        order, new = _sorted_rows(v)
+        group = np.empty(len(v), np.int64)
+        group[order] = np.cumsum(new) - 1
+        unique = v[order[new]]
     pairs = cKDTree(unique).query_pairs(radius, output_type="ndarray") if radius > 0 else []
     if len(pairs):
         _, cluster = _components(pairs, len(unique))
         _, first = np.unique(cluster, return_index=True)
         unique, group = unique[first], cluster[group]
-    return unique, group[t]
+    return unique, group[t], len(unique) < len(v)
+
+
+def _group_rows(v):
+    """Exact duplicate rows of float ``v``: ``(group, unique)``.
+
+    ``unique`` holds the distinct rows in lexicographic order, each as its first
+    occurrence, and ``unique[group]`` is ``v`` -- what :func:`_sorted_rows`
+    gives. The rows are grouped by a hash of their bits first (one sort of
+    one key, where ``np.lexsort`` sorts three float keys), and only the
+    distinct rows are sorted lexicographically: an STL soup has six corners
+    per vertex. A hash collision (rows with one hash that differ) falls back
+    to :func:`_sorted_rows`.
+    """
+    h = _row_hash(v)
+    order = argsort_stable(h) if h is not None else None
+    if order is not None:
+        hs, vs = h[order], v[order]
+        new = np.r_[True, hs[1:] != hs[:-1]]
+        differ = vs[1:] != vs[:-1]
+        if (new[1:] == (differ[:, 0] | differ[:, 1] | differ[:, 2])).all():
+            first = order[new]  # stable: the first occurrence of each row
+            lex = _lexsort_rows(v[first])
+            rank = np.empty(len(lex), np.int64)
+            rank[lex] = np.arange(len(lex))
+            group = np.empty(len(v), np.int64)
+            group[order] = rank[np.cumsum(new) - 1]
+            return group, v[first[lex]]
+    order, new = _sorted_rows(v)
+    group = np.empty(len(v), np.int64)
+    group[order] = np.cumsum(new) - 1
+    return group, v[order[new]]
+
+
+_MIX = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBF58476D1CE4E5B9))
+
+
+def _row_hash(v):
+    """A non-negative 44-bit int64 hash of each row's bits, equal for equal rows.
+
+    ``+ 0.0`` turns -0.0 into 0.0, which compares equal to it. None for an
+    empty or non-float64 array.
+    """
+    if v.dtype != np.float64 or v.ndim != 2 or v.shape[1] != 3 or not len(v):
+        return None
+    b = (v + 0.0).view(np.uint64)
+    p, q = _MIX
+    h = b[:, 0] * p
+    h ^= h >> np.uint64(31)
+    h = (h ^ b[:, 1]) * q
+    h ^= h >> np.uint64(31)
+    h = (h ^ b[:, 2]) * p
+    h ^= h >> np.uint64(29)
+    return (h * q >> np.uint64(20)).astype(np.int64)
 
 
 def _sorted_rows(a):
@@ -347,9 +429,36 @@ def _sorted_rows(a):
     Equal rows keep their order (as ``np.lexsort``, which floats still use).
     """
     key = _row_key(a)
-    order = np.lexsort(a.T[::-1]) if key is None else argsort_stable(key)
-    differ = a[order][1:] != a[order][:-1]
+    order = _lexsort_rows(a) if key is None else argsort_stable(key)
+    if key is not None:  # equal keys: equal rows
+        sorted_key = key[order]
+        return order, np.r_[True, sorted_key[1:] != sorted_key[:-1]]
+    ordered = a[order]
+    differ = ordered[1:] != ordered[:-1]
     return order, np.r_[True, differ[:, 0] | differ[:, 1] | differ[:, 2]]
+
+
+def _lexsort_rows(a):
+    """``np.lexsort(a.T[::-1])`` of a float ``(n, 3)`` array: the same order, faster.
+
+    Each column becomes its rank among the column's distinct values (equal
+    floats, -0.0 and 0.0 too, get one rank), and the three ranks one int64
+    key, sorted stably: about 2.5 times faster than lexsort's three float
+    sorts. lexsort itself where the key could overflow or a value is not
+    finite.
+    """
+    if len(a) and a.ndim == 2 and a.shape[1] == 3 and np.isfinite(a).all():
+        key, size = None, 1
+        for column in np.ascontiguousarray(a.T):
+            _, rank = np.unique(column, return_inverse=True)
+            n = int(rank.max()) + 1
+            size *= n
+            if size >= 2 ** 62:
+                break
+            key = rank.astype(np.int64) if key is None else key * n + rank
+        else:
+            return argsort_stable(key)
+    return np.lexsort(a.T[::-1])
 
 
 def _row_key(a):
@@ -377,6 +486,9 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     runs : tuple or None
         ``_edge_runs(t)`` of the returned triangles, where it was computed on
         the way (for :func:`_shells`, so it is not computed twice).
+    doubled : (k,) float
+        Twice the area of each returned triangle (``2 * _areas(v, t)``, the
+        same bits), for the shells' areas.
     """
     t = t[(t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 2] != t[:, 0])]
     if repeats:
@@ -390,17 +502,18 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     longest = np.sqrt(np.maximum.reduce([np.einsum("ij,ij->i", s, s) for s in (e01, e12, e20)]))
     # Height below the merge radius: a vertex on the line of the opposite side,
     # e.g. a sliver that fills a T-junction; removing that one would open a gap.
-    thin = np.linalg.norm(np.cross(e01, c[:, 2] - c[:, 0]), axis=1) <= radius * longest
+    doubled = _norms(_cross(e01, c[:, 2] - c[:, 0]))
+    thin = doubled <= radius * longest
     if not thin.any():
-        return t, None
+        return t, None, doubled
     runs = _edge_runs(t)
     order, start, counts, _ = runs
     # Triangles per edge once the slivers are gone, from the same runs: edges
     # left with none are gone too. Not closed: an edge without two triangles.
     left = counts - np.add.reduceat(thin[order // 3].astype(np.int64), start)
     if int(((left != 2) & (left > 0)).sum()) <= int((counts != 2).sum()):
-        return t[~thin], None
-    return t, runs
+        return t[~thin], None, doubled[~thin]
+    return t, runs, doubled
 
 
 def _edge_runs(t):
@@ -415,9 +528,10 @@ def _edge_runs(t):
     e = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
     key = np.minimum(e[:, 0], e[:, 1]) * (int(t.max()) + 1) + np.maximum(e[:, 0], e[:, 1])
     order = argsort_stable(key)
-    start = np.flatnonzero(np.r_[True, key[order][1:] != key[order][:-1]])
+    sorted_key = key[order]
+    start = np.flatnonzero(np.r_[True, sorted_key[1:] != sorted_key[:-1]])
     counts = np.diff(np.r_[start, len(order)])
-    balance = np.add.reduceat(np.where(e[order, 0] < e[order, 1], 1, -1), start)
+    balance = np.add.reduceat(np.where(e[:, 0] < e[:, 1], 1, -1)[order], start)
     return order, start, counts, balance
 
 
@@ -485,20 +599,34 @@ def _pair_around_edge(v, t, edges, tol: Tolerances):
     return np.c_[tri[o[opening]], tri[o[(opening + 1) % len(o)]]]
 
 
+def _cross(a, b):
+    """``np.cross`` of (n, 3) arrays: the same products and differences, so the
+    same bits, without its axis bookkeeping and temporaries."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
+def _norms(x):
+    """``np.linalg.norm(x, axis=1)`` of an (n, 3) array: the same sum, in the same order."""
+    return np.sqrt((x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1]) + x[:, 2] * x[:, 2])
+
+
 def _areas(v, t):
-    return 0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1)
+    return 0.5 * _norms(_cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]))
 
 
 def _tet_volumes(v, t):
     """Signed volume of each triangle's tetrahedron with the origin."""
-    return np.einsum("ij,ij->i", v[t[:, 0]], np.cross(v[t[:, 1]], v[t[:, 2]])) / 6.0
+    return np.einsum("ij,ij->i", v[t[:, 0]], _cross(v[t[:, 1]], v[t[:, 2]])) / 6.0
 
 
 def _mass(v, t):
     """Volume and centroid (uniform density) of the enclosed solid."""
-    origin = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    lo, hi = _bounds(v)
+    origin = 0.5 * (lo + hi)
     c = (v - origin)[t]  # one gather
-    volumes = np.einsum("ij,ij->i", c[:, 0], np.cross(c[:, 1], c[:, 2])) / 6.0
+    volumes = np.einsum("ij,ij->i", c[:, 0], _cross(c[:, 1], c[:, 2])) / 6.0
     centroids = c.sum(axis=1) / 4.0  # the fourth corner is the origin
     volume = float(volumes.sum())
     return volume, origin + volumes @ centroids / (volume if volume else 1.0)
