@@ -67,13 +67,10 @@ def _max_pictures(text: str):
     return value
 
 
-def _add_part(p: argparse.ArgumentParser, *, optional: bool = False) -> None:
-    help_ = ("mesh file (STL, OBJ, PLY, OFF, 3MF, GLB, or a plugin's format) or a .pivotfeed "
-             "project (with its edits)")
-    if optional:
-        p.add_argument("part", nargs="?", type=Path, help=help_ + "; default: the bundled sample")
-    else:
-        p.add_argument("part", type=Path, help=help_)
+def _add_part(p: argparse.ArgumentParser) -> None:
+    p.add_argument("part", type=Path,
+                   help="mesh file (STL, OBJ, PLY, OFF, 3MF, GLB, or a plugin's format) or a "
+                        ".pivotfeed project (with its edits)")
 
 
 def _add_mu(p: argparse.ArgumentParser, what: str = "static friction coefficient of the fingers") -> None:
@@ -103,6 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Plan pivot grasps that re-orient a part with a 4-axis robot. With no "
                     "command: the window on the bundled sample (or, with no display, its PDF "
                     "report).")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     gui = sub.add_parser("gui", help="open the window")
@@ -111,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="wait until the grid is complete, save a picture of the window and exit")
 
     plan = sub.add_parser("plan", help="stable poses and the transition matrix of a part")
-    _add_part(plan, optional=True)
+    _add_part(plan)
     _add_mu(plan)
     plan.add_argument("--json", type=Path, metavar="OUT", help="write the plan report (JSON)")
     plan.add_argument("--csv", type=Path, metavar="OUT", help="write the matrix (CSV)")
@@ -161,6 +159,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # --------------------------------------------------------------------------- helpers
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("pivotfeed")
+    except PackageNotFoundError:  # a source tree that was never installed
+        return "(not installed)"
+
 
 def _has_display() -> bool:
     if sys.platform in ("win32", "darwin"):
@@ -246,15 +252,20 @@ def _plan_matrix(args, part, options) -> int:
         return 2
     print(format_table(matrix, args.mu), end="")
     print(f"(planned in {matrix.seconds:.3f} s)")
+    target = None
     try:
         if args.json:
+            target = args.json
             write_json(matrix, args.mu, args.json)
             print(f"wrote {args.json}")
         if args.csv:
+            target = args.csv
             write_csv(matrix, args.csv)
             print(f"wrote {args.csv}")
     except OSError as err:
-        print(f"pivotfeed: cannot write the report: {err.strerror or err} ({err.filename})",
+        # Name the user's path: err.filename may be the temporary file beside it.
+        print(f"pivotfeed: cannot write {target}: {err.strerror or err}", file=sys.stderr)
+        print("  Check that the folder exists and is writable, or choose another path.",
               file=sys.stderr)
         return 2
     return 0
@@ -367,6 +378,13 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     args.is_program = is_program
     if args.command == "gui":
+        if not _has_display():
+            # Qt would abort the process (rc 134) with a message about platform plugins.
+            print("pivotfeed: no display to open the window on (DISPLAY is not set).",
+                  file=sys.stderr)
+            print("  Run it on a desktop, under xvfb-run, or use `pivotfeed report PART` for "
+                  "the PDF.", file=sys.stderr)
+            return 2
         from app.gui.main import run_gui
         return run_gui(args)
     if args.command == "plan":

@@ -35,13 +35,17 @@ def run_gui(args) -> int:
     part = getattr(args, "part", None)
     if not recovered:
         if not window.open_part(Path(part) if part is not None else sample_part()):
-            error = window.last_error
-            if part is None or not window.open_part(sample_part()):
-                if screenshot:
-                    return 1
-            elif error:
+            message, hint = window.last_error or ("", "")
+            if screenshot:
+                # A script asked for a picture of this part: no picture of another one.
+                print(f"pivotfeed: cannot open {part or sample_part()}: {message}", file=sys.stderr)
+                if hint:
+                    print(f"  {hint}", file=sys.stderr)
+                window.close()
+                return 2
+            if part is not None and window.open_part(sample_part()):
                 window.statusBar().showMessage(
-                    f"Could not open {Path(part).name}: {error[0]} Showing the sample part.", 15000)
+                    f"Could not open {Path(part).name}: {message} Showing the sample part.", 15000)
     if screenshot is None:
         return app.exec()
 

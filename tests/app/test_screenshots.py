@@ -129,3 +129,19 @@ def test_stale_pictures_are_cancelled(qtbot, make_window):
         w.undo_action.trigger()
     qtbot.waitUntil(lambda: not w.thumbnails_pending(), timeout=30000)
     assert len(w.pictures.pose_icons(first_key)) == w.model.rowCount()
+
+
+def test_screenshot_of_a_bad_part_fails_without_a_picture(tmp_path):
+    """A script asking for a picture of BAD.stl gets exit 2 and the reason, not the sample."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    bad = tmp_path / "bad.stl"
+    bad.write_text("this is not a mesh\n")
+    out = tmp_path / "shot.png"
+    root = Path(__file__).resolve().parents[2]
+    proc = subprocess.run([sys.executable, "-m", "app.cli", "gui", str(bad), "--screenshot",
+                           str(out)], capture_output=True, text=True, cwd=root, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert "bad.stl" in proc.stderr and not out.exists()

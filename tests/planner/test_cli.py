@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -31,7 +32,7 @@ def wedge_file(tmp_path_factory):
 
 
 def test_plan_prints_poses_and_matrix_of_the_sample():
-    proc = _run("plan")
+    proc = _run("plan", SAMPLE)
     assert proc.returncode == 0, proc.stderr
     assert "featuretype.STL" in proc.stdout
     assert "6 stable poses" in proc.stdout
@@ -155,3 +156,32 @@ def test_unknown_criterion_is_refused_with_the_installed_ones():
     proc = _run("plan", SAMPLE, "--criterion", "sharpest")
     assert proc.returncode == 2
     assert "sharpest" in proc.stderr and "least-friction" in proc.stderr
+
+
+def test_plan_needs_a_part():
+    """A script that forgets the part gets an error, not the sample's answers."""
+    proc = _run("plan")
+    assert proc.returncode == 2 and "part" in proc.stderr
+
+
+def test_version_and_every_subcommand_in_help():
+    proc = _run("--version")
+    assert proc.returncode == 0 and proc.stdout.startswith("pivotfeed ")
+    proc = _run("--help")
+    for command in ("gui", "plan", "report", "export", "bench"):
+        assert command in proc.stdout
+
+
+def test_write_error_names_the_users_path(tmp_path):
+    out = tmp_path / "missing-folder" / "plan.json"
+    proc = _run("plan", SAMPLE, "--json", out)
+    assert proc.returncode == 2
+    assert str(out) in proc.stderr and ".tmp" not in proc.stderr
+    assert "folder exists" in proc.stderr
+
+
+def test_gui_without_a_display_says_so(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.run([sys.executable, "-m", "app.cli", "gui", SAMPLE], capture_output=True,
+                          text=True, cwd=ROOT, env=env, timeout=60)
+    assert proc.returncode == 2 and "no display" in proc.stderr
