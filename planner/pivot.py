@@ -48,6 +48,7 @@ class _Geometry:
     corner_columns: tuple  # [v][j] -> (n,) coordinate j of corner v, index order
     sorted_face: np.ndarray  # (n,) index order
     eps: float  # absolute length tolerance
+    zero: float  # friction ties (part.tol.zero, relative)
     key: str  # the part's content key, for caches of derived data
 
 
@@ -69,7 +70,7 @@ def geometry(part: Part, index: PlaneIndex | None = None) -> _Geometry:
         return _Geometry(vertices, triangles, np.asarray(part.face_ids),
                          np.asarray(part.face_normals), plane_index, columns,
                          np.asarray(part.face_ids)[plane_index.order],
-                         part.tol.planar * part.scale, part.key)
+                         part.tol.planar * part.scale, part.tol.zero, part.key)
     return CACHE.get_or_compute(("geometry", part.key), build)
 
 
@@ -305,12 +306,7 @@ def _envelopes(geo, seg, s, f, a, height, options):
     last = np.append(first[1:], len(alive)) - 1
     r_lo, r_hi, r_mu, r_cell = lo[first], hi[last], mu[first], c_iv[first]
     r_f1, r_f2 = face1[first], face2[first]
-    # Best run per cell: least friction, then the widest.
-    # Friction ties are judged at 1e-9: rounding noise must not beat width.
-    rank = np.lexsort((-(r_hi - r_lo), np.round(r_mu, 9), r_cell))
-    best_first = np.ones(len(rank), bool)
-    best_first[1:] = r_cell[rank[1:]] != r_cell[rank[:-1]]
-    best = rank[best_first]
+    best = best_runs(r_cell, r_mu, r_lo, r_hi, n_cells, tie=geo.zero)
     lam_star = 0.5 * (r_lo[best] + r_hi[best])
     # The piece of the best run that holds its midpoint, and the contacts there.
     piece = first[best] + np.array([
@@ -327,6 +323,38 @@ def _envelopes(geo, seg, s, f, a, height, options):
     for c in range(n_cells):
         results[c] = (every[bounds[c]:bounds[c + 1]], grasp_of.get(c))
     return results
+
+
+def best_runs(cell, mu, lo, hi, n_cells, *, tie):
+    """Index of the recommended run of each cell that has runs: least friction, then widest.
+
+    Parameters
+    ----------
+    cell : (r,) int, sorted
+        Cell of each run.
+    mu, lo, hi : (r,) float
+        Friction each run needs and its lambda interval.
+    n_cells : int
+    tie : float
+        Frictions within ``tie`` (relative, absolute below 1) of the cell's least
+        are ties, and the widest of them wins: a friction 3e-10 above the least is
+        rounding noise, and must not let a far narrower interval win (a rounding
+        to fixed bins would split such a pair whenever a bin boundary falls between).
+
+    Returns
+    -------
+    best : (k,) int
+        One run per cell with runs, in cell order.
+    """
+    least = np.full(n_cells, np.inf)
+    np.minimum.at(least, cell, mu)
+    floor = least[cell]
+    tied = mu <= floor + tie * np.maximum(1.0, np.abs(floor))
+    # Ties first, then the widest, then the least friction, then the lower run.
+    rank = np.lexsort((np.arange(len(cell)), mu, -(hi - lo), ~tied, cell))
+    first = np.ones(len(rank), bool)
+    first[1:] = cell[rank[1:]] != cell[rank[:-1]]
+    return rank[first]
 
 
 def _pick(iv, tm, mu, seg, n_iv, eps, *, largest):

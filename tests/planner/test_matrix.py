@@ -252,3 +252,22 @@ def test_feeding_summary_weights_plans_by_pose_probability():
         # Every other pose needs one grasp, the anti-parallel one two, the target none.
         expect = 1.0 - target.probability + anti.probability
         assert entry["expected_grasps"] == pytest.approx(expect)
+
+
+def test_friction_ties_go_to_the_widest_interval():
+    """Frictions within the tolerance of the least are ties; rounding bins must not split them."""
+    from planner.pivot import best_runs
+
+    cell = np.array([0, 0, 0, 1, 1, 2])
+    # Cell 0: 0.26794917 and 3e-10 above it straddle a 1e-9 rounding bin boundary; the
+    # wider run (1.507) must win over the narrower (0.165) one. A run needing clearly
+    # more friction never wins on width.
+    mu = np.array([0.2679491705, 0.2679491702, 0.2679492, 0.5, 0.3, 0.0])
+    lo = np.array([0.0, 2.0, 4.0, 0.0, 1.0, 0.0])
+    hi = np.array([1.507, 2.165, 9.0, 5.0, 1.1, 1.0])
+    best = best_runs(cell, mu, lo, hi, 3, tie=1e-9)
+    assert best.tolist() == [0, 4, 5]
+    # Exactly equal frictions and widths: the lower run, whatever the order of the others.
+    best = best_runs(np.array([0, 0]), np.array([0.1, 0.1]), np.array([0.0, 1.0]),
+                     np.array([0.5, 1.5]), 1, tie=1e-9)
+    assert best.tolist() == [0]

@@ -57,8 +57,9 @@ def test_lazy_names_resolve_like_attributes():
 def test_planning_a_binary_stl_needs_no_trimesh():
     """``pivotfeed plan`` of a binary STL reads it with numpy and builds the hull without trimesh."""
     code = ("import contextlib, io, sys; from app.cli import main\n"
+            "from app.resources import sample_part\n"
             "with contextlib.redirect_stdout(io.StringIO()):\n"
-            "    code = main(['plan'])\n"
+            "    code = main(['plan', str(sample_part())])\n"
             "bad = [m for m in sys.modules if m.split('.')[0] in ('trimesh', 'networkx')]\n"
             "print(','.join(bad[:3])); sys.exit(code or (1 if bad else 0))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
