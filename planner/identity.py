@@ -9,7 +9,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["match_poses", "stable_order", "changed_cells", "PoseNumbering"]
+__all__ = ["match_poses", "stable_order", "changed_cells", "cell_changes", "VISIBLE_MU",
+           "PoseNumbering"]
 
 
 def _angles(a, b) -> np.ndarray:
@@ -91,9 +92,16 @@ def stable_order(old_ids_by_normal, new_poses: Sequence, *, angle: float = 1e-6)
     return out
 
 
+VISIBLE_MU = 5e-4
+"""Friction changes below this do not count as changes: half the last of the three
+decimals the window's tooltips, the PDF and the plan panel show. A boolean's float32
+output moves frictions by ~1e-8 (0.26794917 -> 0.26794921); such noise must not
+outline a cell as changed by the edit."""
+
+
 def changed_cells(old_matrix, new_matrix, mapping: Mapping[int, int], *,
-                  tol: float = 1e-9) -> set[tuple[int, int]]:
-    """Cells whose minimum friction changed in an edit, or that are new.
+                  tol: float = VISIBLE_MU) -> set[tuple[int, int]]:
+    """Cells whose minimum friction changed visibly in an edit, or that are new.
 
     Parameters
     ----------
@@ -102,12 +110,23 @@ def changed_cells(old_matrix, new_matrix, mapping: Mapping[int, int], *,
     mapping : dict
         ``{new_id: old_id}`` from :func:`match_poses`.
     tol : float
-        Relative (and, below 1, absolute) tolerance on friction.
+        Absolute friction difference that counts as a change (default: what a
+        user can see, :data:`VISIBLE_MU`). A cell that gains or loses its grasp
+        always counts.
 
     Returns
     -------
     set of (int, int)
         ``(source, target)`` in new pose ids; the diagonal is never included.
+    """
+    return set(cell_changes(old_matrix, new_matrix, mapping, tol=tol))
+
+
+def cell_changes(old_matrix, new_matrix, mapping: Mapping[int, int], *,
+                 tol: float = VISIBLE_MU) -> dict[tuple[int, int], tuple[float | None, float]]:
+    """:func:`changed_cells` with what each was: ``{(source, target): (before, after)}``.
+
+    ``before`` is None for a cell of a new pose; ``inf`` means no grasp.
     """
     old = np.asarray(getattr(old_matrix, "min_mu", old_matrix), float)
     new = np.asarray(getattr(new_matrix, "min_mu", new_matrix), float)
@@ -120,12 +139,14 @@ def changed_cells(old_matrix, new_matrix, mapping: Mapping[int, int], *,
     rows, cols = np.nonzero(known)
     before[rows, cols] = old[back[rows], back[cols]]
     with np.errstate(invalid="ignore"):  # inf - inf
-        scale = np.maximum(1.0, np.maximum(np.abs(before), np.abs(new)))
         same = (before == new) | (np.isfinite(before) & np.isfinite(new)
-                                  & (np.abs(before - new) <= tol * scale))
+                                  & (np.abs(before - new) <= tol))
     changed = ~known | ~same
     np.fill_diagonal(changed, False)
-    return {(int(i) + 1, int(j) + 1) for i, j in zip(*np.nonzero(changed))}
+    return {(int(i) + 1, int(j) + 1): (None if not known[i, j] else float(before[i, j]),
+                                       float(new[i, j]))
+            for i, j in zip(*np.nonzero(changed))}
+
 
 
 class PoseNumbering:

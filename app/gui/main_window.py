@@ -23,7 +23,7 @@ from PySide6.QtWidgets import (QDockWidget, QLabel, QMainWindow, QMessageBox, QP
 
 from planner import GripperOptions
 from app.editing import describe_edit
-from planner.identity import PoseNumbering, changed_cells, match_poses
+from planner.identity import PoseNumbering, cell_changes, match_poses
 
 from app.gui.commands import BooleanCommand
 from app.gui.document import PartDocument
@@ -462,6 +462,7 @@ class MainWindow(QMainWindow):
     # ------------------------------------------------------------------ document
     def _on_document_part_changed(self, revision: int) -> None:
         part = self.document.part
+        self.model.clear_changed()  # the outlines were of the previous change
         self.pictures.cancel(keep_part_key=part.key if part is not None else None)
         self.part_panel.set_part(part, self.document.path)
         if part is self.document.base_part and part is not self._edit_panel_part:
@@ -532,9 +533,9 @@ class MainWindow(QMainWindow):
         self.timing_label.setText(f"{matrix.n_poses} poses · " + (
             "from the cache (no replanning)" if cached else f"planned in {matrix.seconds:.2f} s"))
         self.timing_label.setToolTip(f"{seconds:.3f} s from the change to the complete grid")
-        if previous is not None and previous.part.key != matrix.part.key and \
-                previous.part.key in self._edited_keys(matrix.part.key):
-            self._highlight_changes(previous, matrix)
+        step = None if previous is None else self._step(previous.part.key, matrix.part.key)
+        if step is not None:
+            self._highlight_changes(previous, matrix, undone=step == "undo")
         self._previous_matrix = matrix
         self.pacer.drop_pending_show()  # shown here
         self.selection.restore(matrix)
@@ -557,30 +558,39 @@ class MainWindow(QMainWindow):
             self._strip_key = strip_key
             self._refresh_poses_strip(matrix.poses)
 
-    def _edited_keys(self, key: str) -> set:
-        """Keys of the parts one edit away from ``key`` (highlight only real edits)."""
+    def _step(self, old_key: str, new_key: str) -> str | None:
+        """``"edit"`` (or redo), ``"undo"``, or None when one edit does not lead from old to new.
+
+        Highlights are only for real edits (not for opening another part).
+        """
+        if old_key == new_key:
+            return None
         stack = self.document.undo_stack
-        out = set()
         for k in range(stack.count()):
             c = stack.command(k)
-            if c.after.key == key:
-                out.add(c.before.key)
-            if c.before.key == key:
-                out.add(c.after.key)
-        return out
+            if (c.before.key, c.after.key) == (old_key, new_key):
+                return "edit"
+            if (c.after.key, c.before.key) == (old_key, new_key):
+                return "undo"
+        return None
 
     def _on_scheduler_failed(self, revision: int, message: str) -> None:
         self.progress.hide()
         self.timing_label.setText("planning failed")
         self.show_error("Planning failed", message, "Try another edit, or undo this one.")
 
-    def _highlight_changes(self, old, new) -> None:
+    def _highlight_changes(self, old, new, *, undone: bool = False) -> None:
+        """Outline what the change did (until the next change), at the precision shown."""
         mapping = match_poses(old.poses, new.poses)
-        changed = changed_cells(old, new, mapping)
-        rows = [(self.model.row_of(s), self.model.row_of(t)) for s, t in changed]
-        self.model.mark_changed(rows)
-        if changed:
-            self.status(f"{len(changed)} cell(s) changed by the edit (outlined in orange)")
+        changes = cell_changes(old, new, mapping)
+        self.model.mark_changed({(self.model.row_of(s), self.model.row_of(t)): change
+                                 for (s, t), change in changes.items()})
+        what = "Undone" if undone else "The edit"
+        if changes:
+            self.status(f"{what}: {len(changes)} cell(s) changed (outlined in orange; "
+                        f"the tooltip says before → after)")
+        else:
+            self.status(f"{what}: no cell changed visibly")
 
     # ------------------------------------------------------------------ viewport
     def _on_plan_step_selected(self, source: int, target: int) -> None:

@@ -436,3 +436,44 @@ def test_the_fake_client_drives_pictures_and_the_report(qtbot, make_window, fake
     with qtbot.waitSignal(w.files.report_finished, timeout=20000) as finished:
         assert w.export_report(tmp_path / "fake.pdf")
     assert finished.args[1] and (tmp_path / "fake.pdf").read_bytes()[:4] == b"%PDF"
+
+
+ANGLE_CUT = {"op": "difference", "tool": {"kind": "box", "size": [0.6, 0.6, 3.0],
+                                          "center": [0.669, 1.0, -0.676],
+                                          "rotation": [0, 0, 45]}}
+
+
+def test_change_outlines_ignore_rounding_noise_and_say_undone(qtbot, fake_window):
+    """Outlines mark what a user can see change, say before -> after, last until the next change."""
+    from tests.conftest import sample_part_path
+    from app.gui.models.transition_model import ChangedRole, MuRole
+
+    w = fake_window
+    with qtbot.waitSignal(w.grid_completed, timeout=15000):
+        assert w.open_part(sample_part_path("angle_block.STL"))
+    qtbot.waitUntil(w.is_idle, timeout=15000)
+    before = {(w.labels[s], w.labels[t]): c.min_mu for (s, t), c in w.matrix.cells.items()}
+    apply_and_wait(qtbot, w, ANGLE_CUT)
+    m = w.model
+    after = {(w.labels[s], w.labels[t]): c.min_mu for (s, t), c in w.matrix.cells.items()}
+    outlined = 0
+    for r in range(m.rowCount()):
+        for c in range(m.columnCount()):
+            index = m.index(r, c)
+            key = (int(m.headerData(r, Qt.Vertical)), int(m.headerData(c, Qt.Horizontal)))
+            if r == c:
+                continue
+            a, b = before.get(key, "new"), after[key]
+            visible = a == "new" or (a is None) != (b is None) or (
+                a is not None and b is not None and abs(a - b) > 5e-4)
+            assert bool(index.data(ChangedRole)) == visible, (key, a, b)
+            if visible:
+                outlined += 1
+                assert "→" in index.data(Qt.ToolTipRole) or "new" in index.data(Qt.ToolTipRole)
+    qtbot.wait(3000)  # outlines stay (they used to fade after 2.5 s)
+    assert sum(bool(m.index(r, c).data(ChangedRole)) for r in range(m.rowCount())
+               for c in range(m.columnCount())) == outlined
+    with qtbot.waitSignal(w.grid_completed, timeout=15000):
+        w.undo_action.trigger()
+    qtbot.waitUntil(w.is_idle, timeout=15000)
+    assert w.status_label.text().startswith("Undone")

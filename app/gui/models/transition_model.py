@@ -16,7 +16,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from PySide6.QtCore import QAbstractTableModel, QModelIndex, Qt, QTimer
+from PySide6.QtCore import QAbstractTableModel, QModelIndex, Qt
 from PySide6.QtGui import QBrush, QColor, QFont, QIcon
 
 from planner.criteria import DEFAULT_INFO, LEAST_FRICTION, info_of
@@ -73,8 +73,6 @@ def value_color(value: float, low: float, high: float) -> tuple[float, float, fl
 class TransitionModel(QAbstractTableModel):
     """Cells of the current part; see the roles above."""
 
-    CHANGED_MS = 2500
-
     def __init__(self, parent=None):
         super().__init__(parent)
         self._poses = ()             # planner poses, in row order
@@ -86,7 +84,7 @@ class TransitionModel(QAbstractTableModel):
         self._criterion = DEFAULT_INFO  # planner.criteria.CriterionInfo
         self._range = (0.0, 0.0)  # low and high of the values known
         self._mu: float | None = 0.5
-        self._changed: set = set()
+        self._changed: dict = {}  # (row, col) -> (friction before or None, after) of the last change
         self._thumbs: dict[int, QIcon] = {}
         self._pictures: dict = {}         # (row, col) -> QIcon
         self._pictures_mode = False
@@ -95,9 +93,6 @@ class TransitionModel(QAbstractTableModel):
         self.dataChanged.connect(self._drop_paint)
         self.modelReset.connect(self._paint.clear)
         self.layoutChanged.connect(self._paint.clear)
-        self._changed_timer = QTimer(self)
-        self._changed_timer.setSingleShot(True)
-        self._changed_timer.timeout.connect(self.clear_changed)
 
     # -- Qt interface -------------------------------------------------------
     def rowCount(self, parent=QModelIndex()):
@@ -373,15 +368,19 @@ class TransitionModel(QAbstractTableModel):
             self.dataChanged.emit(index, index, [PictureRole])
 
     def mark_changed(self, cells) -> None:
-        """Highlight cells (row, col) for a moment (what the last edit changed)."""
-        self._changed = set(cells)
+        """Outline the cells the last change changed, until the next change.
+
+        ``cells``: ``{(row, col): (before, after)}`` (minimum friction; before is
+        None for a new pose, inf is no grasp), or just the ``(row, col)`` pairs.
+        """
+        if not isinstance(cells, dict):
+            cells = {rc: None for rc in cells}
+        self._changed = dict(cells)
         self._emit_all()
-        if self._changed:
-            self._changed_timer.start(self.CHANGED_MS)
 
     def clear_changed(self) -> None:
         if self._changed:
-            self._changed = set()
+            self._changed = {}
             self._emit_all()
 
     def _emit_all(self) -> None:
@@ -435,7 +434,7 @@ class TransitionModel(QAbstractTableModel):
         if state == "pending":
             return f"{a} → {b}: planning…"
         if state == "none":
-            return f"{a} → {b}: no exact pivot grasp"
+            return f"{a} → {b}: no exact pivot grasp" + self._change_text(r, c)
         cell = self._cells[(r, c)]
         text = f"{a} → {b}: needs μ ≥ {self._min_mu[r, c]:.3f}, {len(cell.intervals)} interval(s)"
         if cell.grasp is not None:
@@ -448,4 +447,20 @@ class TransitionModel(QAbstractTableModel):
                      else f"\n{info.name}: {info.value_label} {value:.4g}{unit}")
         if state == "infeasible":
             text += f"\nNOT possible at the current μ = {self._mu:.2f}"
-        return text
+        return text + self._change_text(r, c)
+
+    def _change_text(self, r, c) -> str:
+        """What the last change did to the cell, for its tooltip."""
+        if (r, c) not in self._changed:
+            return ""
+        change = self._changed[(r, c)]
+        if change is None:
+            return "\nchanged by the last change"
+        before, after = change
+
+        def say(mu):
+            return "no grasp" if not math.isfinite(mu) else f"μ ≥ {mu:.3f}"
+
+        if before is None:
+            return "\nnew with the last change (a new pose)"
+        return f"\nchanged by the last change: {say(before)} → {say(after)}"
