@@ -244,6 +244,7 @@ class MainWindow(QMainWindow):
         self.grid.pictures.toggled.connect(self._on_grid_pictures_toggled)
         self.grid.criterion_changed.connect(self._on_grid_criterion_changed)
         self.poses.pose_selected.connect(self.selection.on_poses_pose_selected)
+        self.viewport.animation_finished.connect(self.selection.on_viewport_animation_finished)
         self.edit_panel.edit_requested.connect(self.apply_edit)
         self.edit_panel.edit_changed.connect(self.viewport.show_tool)
         self.viewport.tool_moved.connect(self.edit_panel.set_center)

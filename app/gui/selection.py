@@ -81,6 +81,20 @@ class Selection(QObject):
         if cell is not None:
             self.show_cell(cell, self.model.poses)
 
+    def on_viewport_animation_finished(self) -> None:
+        """After Play the part rests in the target pose: say so in the caption and the strip."""
+        if self.cell is None:
+            return
+        a, b = self.cell
+        target = self.numbering.pose(self.model.poses, b)
+        if target is None:
+            return
+        self.pose = b
+        self.viewport.set_caption(f"pose {b}: set down after the pivot from pose {a} "
+                                  f"(Play replays it)")
+        with QSignalBlocker(self.strip):
+            self.strip.select_pose(target.id)
+
     def on_poses_pose_selected(self, pose_id: int) -> None:
         pose = next((p for p in self.model.poses if p.id == pose_id), None)
         if pose is None:

@@ -142,6 +142,13 @@ def test_select_cell_shows_overlay(qtbot, sample_window):
     w.viewport.animation_frames = 6
     with qtbot.waitSignal(w.viewport.animation_finished, timeout=10000):
         w.viewport.play()
+    # After Play the part rests in the target pose, and the caption and the strip say so.
+    cell = w.model.index(r, c).data(Qt.UserRole + 1)
+    source, target = w.labels[cell.source], w.labels[cell.target]
+    assert w.selection.pose == target
+    assert w.poses.currentItem().data(Qt.UserRole) == cell.target
+    caption = w.viewport.plotter.actors["mu_text"].GetText(2)
+    assert caption.startswith(f"pose {target}: set down after the pivot from pose {source}")
 
 
 def test_bad_file_keeps_part_and_history(qtbot, sample_window, tmp_path):

@@ -133,6 +133,7 @@ class Viewport(QWidget):
         self._part = None
         self._pose = None
         self._cell = None
+        self._caption = ""  # the cell's caption (restored when a replay starts)
         self._matrix_poses = ()
         self._transform = np.eye(4)
         self._anim = None
@@ -242,6 +243,11 @@ class Viewport(QWidget):
         p.add_mesh(table, name="table", color=PALETTE["table"], lighting=False,
                    show_edges=False, reset_camera=False, render=False, pickable=False)
 
+    def set_caption(self, text: str, render: bool = True) -> None:
+        """The line in the upper left corner (what the view shows)."""
+        self.plotter.add_text(text, position="upper_left", font_size=11, color="#212529",
+                              name="mu_text", render=render)
+
     def render_if_needed(self) -> None:
         if self._dirty:
             self._render()
@@ -257,9 +263,9 @@ class Viewport(QWidget):
             if mesh.n_points:
                 self.plotter.add_mesh(mesh, name=name, reset_camera=False, render=False, **_STYLE[name])
         mu = cell.min_mu
-        text = label + ("   no exact pivot grasp" if mu is None else f"   μ ≥ {mu:.2f}")
-        self.plotter.add_text(text.strip(), position="upper_left", font_size=11,
-                              color="#212529", name="mu_text", render=False)
+        self._caption = (label + ("   no exact pivot grasp" if mu is None
+                                  else f"   μ ≥ {mu:.2f}")).strip()
+        self.set_caption(self._caption, render=False)
         self.play_button.setEnabled(cell.grasp is not None)
         self._place(self._transform)
         self.plotter.render()
@@ -373,6 +379,7 @@ class Viewport(QWidget):
         self._anim = dict(R0=T0[:3, :3], axis=axis, angle=angle, centre=centre,
                           c_world=c_world, lift=lift, drop=drop, step=0, n=max(3, int(self.animation_frames)))
         self.play_button.setEnabled(False)
+        self.set_caption(self._caption, render=False)  # a replay starts from the source pose
         self._anim_timer.start()
 
     def _on_anim_timer_timeout(self) -> None:
