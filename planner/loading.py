@@ -158,7 +158,33 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
     part = Part(v, t, given if given is not None else centroid, source=source,
                 com_given=given is not None, notes=tuple(notes), tol=tol)
     part.prime_cache(volume=volume)
+    if given is not None:
+        _com_inside_hull(part)  # a uniform-density COG is inside the solid, so the hull
     return part
+
+
+def _com_inside_hull(part: Part) -> None:
+    """Refuse a given COG on or outside the convex hull: no pose of such a part is stable.
+
+    Resting on any hull face, its COG lies beyond the face's edge (or above it,
+    for a COG on the hull's surface), so the part rolls on. A COG outside the
+    material but inside the hull (a U-shape) is fine.
+    """
+    from .poses import hull_faces
+
+    height = hull_faces(part)["distance"]  # COG height above each hull face's plane
+    limit = part.tol.planar * part.scale
+    if height.min() > limit:
+        return
+    where = ", ".join(f"{x:.6g}" for x in part.com)
+    if height.min() < -limit:
+        what = f"lies outside the part's convex hull, by {-height.min():.3g} file units"
+    else:
+        what = "lies on the surface of the part's convex hull"
+    raise PartError(f"The centre of gravity ({where}) {what}: the part has no stable pose "
+                    f"(it would roll over whatever face it is set on).",
+                    "Give the COG in the part file's frame and units. A COG outside the "
+                    "material but inside the convex hull (a U-shape) is fine.")
 
 
 def _looks_like_stl(head: bytes, size: int) -> bool:

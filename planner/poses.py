@@ -95,8 +95,9 @@ def _hull_faces(part: Part) -> dict:
     dest = roll.copy()
     for _ in range(int(np.ceil(np.log2(k + 1))) + 1):  # pointer jumping
         dest = dest[dest]
-    probability = np.bincount(dest[stable[dest]], weights=omega[stable[dest]], minlength=k)
-    probability /= 4 * np.pi
+    # float: with no stable face (a COG outside the hull) bincount of nothing is int.
+    probability = np.bincount(dest[stable[dest]], weights=omega[stable[dest]],
+                              minlength=k).astype(float) / (4 * np.pi)
     return {"normals": readonly(normals), "distance": readonly(distance),
             "margin": readonly(margin), "area": readonly(area), "planar": planar,
             "probability": readonly(probability)}

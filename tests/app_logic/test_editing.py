@@ -69,10 +69,14 @@ def test_com_recomputed_or_kept(box):
     half = apply_edit(box, cut)
     np.testing.assert_allclose(half.com, [-2.5, 0, 0], atol=1e-9)
     assert not half.com_given
-    given = box_part(com=[1, 2, 3])
+    given = box_part(com=[-1, 2, 3])
     kept = apply_edit(given, cut)
-    np.testing.assert_allclose(kept.com, [1, 2, 3])
+    np.testing.assert_allclose(kept.com, [-1, 2, 3])
     assert kept.com_given
+    # Cutting away the side the given COG is in leaves it outside the part's hull.
+    with pytest.raises(EditError) as err:
+        apply_edit(box_part(com=[1, 2, 3]), cut)
+    assert "convex hull" in err.value.message
 
 
 def test_internal_cavity_is_one_body(box):

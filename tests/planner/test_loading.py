@@ -342,9 +342,9 @@ def test_user_com(tmp_path):
     part = load_part(path, com=(0.1, -0.2, 0.3))
     np.testing.assert_array_equal(part.com, (0.1, -0.2, 0.3))
     assert part.com_given
-    outside = make_part(v, f, com=[5.0, 5.0, 5.0])  # allowed: U-shapes
-    np.testing.assert_array_equal(outside.com, (5, 5, 5))
-    assert outside.com_given
+    # Outside the cube is outside its hull: no stable pose (a U-shape's notch is fine,
+    # test_cog_outside_the_material_inside_the_hull_plans).
+    assert "convex hull" in refused(make_part, v, f, com=[5.0, 5.0, 5.0]).message
 
 
 @pytest.mark.parametrize("com", [(0, np.nan, 0), (np.inf, 0, 0), (1, 2), (1, 2, 3, 4), "abc",
@@ -390,3 +390,46 @@ def test_binary_stl_reads_as_trimesh_does(tmp_path):
     assert vertices.dtype == np.float64 and triangles.dtype == np.int64
     assert np.array_equal(vertices, np.asarray(loaded.vertices, float))
     assert np.array_equal(triangles, np.asarray(loaded.faces))
+
+
+# --- the centre of gravity ------------------------------------------------------------
+
+def _cube_arrays():
+    mesh = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
+    return np.asarray(mesh.vertices), np.asarray(mesh.faces)
+
+
+@pytest.mark.parametrize("com, what", [((100.0, 100.0, 100.0), "outside"),
+                                       ((1.3, 0.2, 0.1), "outside"),
+                                       ((1.0, 0.2, 0.1), "on the surface")])
+def test_cog_on_or_outside_the_hull_is_refused(com, what):
+    """Such a COG has no stable pose: a message, not a traceback or a pose with 2.5 %."""
+    v, t = _cube_arrays()
+    err = refused(make_part, v, t, com)
+    assert what in err.message and "convex hull" in err.message
+    assert "U-shape" in err.hint
+
+
+def test_cog_outside_the_material_inside_the_hull_plans():
+    """A U channel's COG in its notch is valid; the poses' probabilities sum to one."""
+    from planner import stable_poses
+    from tests.generated import u_shape
+
+    v, t = u_shape(np.random.default_rng(3))
+    part = make_part(v, t)
+    mesh = trimesh.Trimesh(v, t)
+    assert not mesh.contains([part.com])[0]  # outside the material
+    given = make_part(v, t, part.com + 0.01 * part.scale * np.array([1.0, 0.0, 0.0]))
+    for p in (part, given):
+        assert sum(q.probability for q in stable_poses(p)) == pytest.approx(1.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("name", GOOD_SAMPLES)
+def test_pose_probabilities_sum_to_one(parts_dir, name):
+    from planner import stable_poses
+
+    path = sample(parts_dir, name)
+    if path.suffix == ".obj" and not trimesh.load(path, force="mesh").is_watertight:
+        pytest.skip(f"{name} is not a closed mesh")
+    poses = stable_poses(load_sample(path))
+    assert sum(q.probability for q in poses) == pytest.approx(1.0, abs=1e-9)
