@@ -109,8 +109,17 @@ def _compact(value) -> str:
     return _ENCODER.encode(value)
 
 
+CSV_DIGITS = 6
+"""Significant digits of the CSV's frictions: far below what any finger pad can tell
+apart, and readable in a spreadsheet (the JSON report keeps full precision)."""
+
+
 def matrix_csv(matrix: TransitionMatrix) -> str:
-    """The m x m minimum friction numbers; empty where no grasp exists."""
+    """The m x m minimum friction numbers: ``-`` where no exact pivot grasp exists.
+
+    The diagonal (a pose to itself) is empty; values are rounded to
+    :data:`CSV_DIGITS` significant digits.
+    """
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     ids = [p.id for p in matrix.poses]
@@ -119,7 +128,8 @@ def matrix_csv(matrix: TransitionMatrix) -> str:
         row = []
         for j in range(len(ids)):
             value = matrix.min_mu[i, j]
-            row.append("" if i == j or not math.isfinite(value) else repr(float(value)))
+            row.append("" if i == j else "-" if not math.isfinite(value)
+                       else f"{float(value):.{CSV_DIGITS}g}")
         writer.writerow([pid] + row)
     return out.getvalue()
 
@@ -161,24 +171,10 @@ def format_table(matrix: TransitionMatrix, mu: float | None) -> str:
     if not m:
         lines.append("no stable poses: the COG does not project inside any face of the convex hull")
         return "\n".join(lines) + "\n"
-    width = 7
+    feasible = matrix.feasible(mu)
     lines.append("minimum friction to pivot from pose (row) to pose (column)")
     lines.append("  '-' no exact pivot grasp; '*' needs more friction than mu")
-    header = " from\\to " + "".join(f"{p.id:>{width}d}" for p in matrix.poses)
-    lines.append(header)
-    feasible = matrix.feasible(mu)
-    for i, p in enumerate(matrix.poses):
-        cells = []
-        for j in range(m):
-            value = matrix.min_mu[i, j]
-            if i == j:
-                text = "."
-            elif not math.isfinite(value):
-                text = "-"
-            else:
-                text = f"{value:.3f}" + ("" if feasible[i, j] else "*")
-            cells.append(f"{text:>{width}s}")
-        lines.append(f" {p.id:7d} " + "".join(cells))
+    lines += _matrix_blocks(matrix, feasible)
     n_ok = int(feasible.sum())
     lines.append("")
     lines.append(f"{n_ok} of {m * (m - 1)} transitions possible in one grasp at mu = {format_mu(mu)}")
@@ -200,3 +196,39 @@ def format_table(matrix: TransitionMatrix, mu: float | None) -> str:
             lines.append(f"  {p.start} -> {p.goal}: via {' -> '.join(map(str, p.poses))}"
                          f" (mu {p.mu:.3f})")
     return "\n".join(lines) + "\n"
+
+
+TABLE_COLUMNS = 12
+"""Matrix columns per block of the terminal table (12 x 7 characters fit 100 columns)."""
+
+
+def _matrix_blocks(matrix: TransitionMatrix, feasible: np.ndarray) -> list[str]:
+    """The matrix as text, in blocks of :data:`TABLE_COLUMNS` target poses.
+
+    A part with tens of poses (a disc on its rim) would otherwise print lines of
+    hundreds of characters; the CSV (``--csv``) has the whole matrix in one table.
+    """
+    width, m = 7, len(matrix.poses)
+    lines = []
+    blocks = range(0, m, TABLE_COLUMNS)
+    if len(blocks) > 1:
+        lines.append(f"  ({m} poses: columns in blocks of {TABLE_COLUMNS}; --csv writes the "
+                     "whole matrix)")
+    for start in blocks:
+        cols = range(start, min(start + TABLE_COLUMNS, m))
+        lines.append(" from\\to " + "".join(f"{matrix.poses[j].id:>{width}d}" for j in cols))
+        for i, p in enumerate(matrix.poses):
+            cells = []
+            for j in cols:
+                value = matrix.min_mu[i, j]
+                if i == j:
+                    text = "."
+                elif not math.isfinite(value):
+                    text = "-"
+                else:
+                    text = f"{value:.3f}" + ("" if feasible[i, j] else "*")
+                cells.append(f"{text:>{width}s}")
+            lines.append(f" {p.id:7d} " + "".join(cells))
+        if start + TABLE_COLUMNS < m:
+            lines.append("")
+    return lines

@@ -88,9 +88,10 @@ def test_json_report_follows_the_contract(wedge_file, tmp_path):
     assert rows[0][1:] == [str(i) for i in range(1, m + 1)]
     for cell in report["cells"]:
         text = rows[cell["from"]][cell["to"]]
-        assert (text == "") == (cell["min_mu"] is None)
-        if text:
-            assert float(text) == cell["min_mu"]
+        assert (text == "-") == (cell["min_mu"] is None)  # '-': no grasp; '': the diagonal
+        if text != "-":
+            assert float(text) == pytest.approx(cell["min_mu"], rel=1e-6, abs=1e-12)
+    assert all(rows[i][i] == "" for i in range(1, m + 1))
 
 
 def test_user_com_outside_the_part(tmp_path):
@@ -185,3 +186,12 @@ def test_gui_without_a_display_says_so(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "app.cli", "gui", SAMPLE], capture_output=True,
                           text=True, cwd=ROOT, env=env, timeout=60)
     assert proc.returncode == 2 and "no display" in proc.stderr
+
+
+def test_wide_matrices_print_in_blocks():
+    """A disc with 64 poses prints its matrix in blocks that fit a terminal."""
+    counter = ROOT / "tests" / "data" / "parts" / "counter.unitsmm.STL"
+    proc = _run("plan", counter)
+    assert proc.returncode == 0, proc.stderr
+    assert max(len(line) for line in proc.stdout.splitlines()) <= 100
+    assert "--csv writes the whole matrix" in proc.stdout
