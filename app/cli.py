@@ -192,13 +192,21 @@ def _load(args, what: str):
     from app.service.project import load_input
     from planner.types import UserError
 
-    from app.resources import sample_part
-
-    path = args.part or sample_part()
+    path = args.part
     try:
         part, project = load_input(path, com=args.com)
     except UserError as err:
         return _say_error(f"cannot {what} {path}", err), None
+    except OSError as err:
+        print(f"pivotfeed: cannot {what} {path}: it could not be read "
+              f"({err.strerror or err}).", file=sys.stderr)
+        print("  Check the path and permissions.", file=sys.stderr)
+        return 2, None
+    except Exception as err:  # a plugin importer's bug: a message, not a traceback
+        print(f"pivotfeed: cannot {what} {path}: the importer of {path.suffix or 'the file'} "
+              f"failed ({type(err).__name__}: {err}).", file=sys.stderr)
+        print("  A plugin's importer has a bug; report it to its authors.", file=sys.stderr)
+        return 2, None
     options = _options(args)
     if project is not None and not options.active:
         options = project.options  # the project's gripper limits unless given here

@@ -139,3 +139,12 @@ def test_cli_unknown_suffix_says_a_plugin_can_add_more(tmp_path):
     proc = _run("export", ROOT / "resources" / "parts" / "featuretype.STL", "-o",
                 tmp_path / "out.xyz")
     assert proc.returncode == 2 and "cannot export" in proc.stderr
+
+
+def test_cli_survives_an_importer_that_raises(installed_plugins, tmp_path):
+    """A plugin importer's own exception (here a JSON error) is a message and exit 2."""
+    path = tmp_path / "broken.madeup"
+    path.write_text("not json at all")
+    proc = _run("plan", path)
+    assert proc.returncode == 2
+    assert "importer of .madeup failed" in proc.stderr and "Traceback" not in proc.stderr
