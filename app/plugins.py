@@ -117,8 +117,11 @@ class Registry:
             try:
                 plugin = self._instantiate(ep, point)
             except Exception as err:  # anything a third-party import can raise
-                log.warning("plugin %s (%s, %s %s) failed: %s", name, point, dist, version,
-                            err, exc_info=not isinstance(err, _Incomplete))
+                # One line for the user (Help → Plugins has the details); the
+                # traceback only for whoever turns on debug logging.
+                log.warning("plugin %s (%s, %s %s) failed and is skipped: %s", name, point,
+                            dist, version, _error_text(err))
+                log.debug("plugin %s failed", name, exc_info=not isinstance(err, _Incomplete))
                 records.append(PluginRecord(**record, status="failed",
                                             error=_error_text(err)))
                 continue
