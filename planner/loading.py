@@ -288,16 +288,18 @@ def _compact(v, t):
     return v[used], (np.cumsum(used) - 1)[t]
 
 
-def _repair(v, t, tol: Tolerances, unite: bool):
+def _repair(v, t, tol: Tolerances, unite: bool, known=None):
     """Merge, clean, check and orient a mesh, and unite overlapping shells.
 
-    Returns the repaired ``(vertices, triangles, notes)``.
+    Returns the repaired ``(vertices, triangles, notes)``. ``known``: the first
+    pass's merge (see :func:`_merge_vertices`), for the union's output.
     """
     notes = []
     scale = float(np.linalg.norm(_span(v)))
     if not scale > 0:
         raise _flat()
-    v, t, merged = _merge_vertices(v, t, tol.merge * scale, soup=unite)
+    v, t, merged, known_here = _merge_vertices(v, t, tol.merge * scale, soup=unite,
+                                               known=known)
     # manifold3d's output has no repeated triangles (each directed edge once):
     # while no vertex was fused, there are none to look for.
     t, runs, doubled = _drop_degenerate(v, t, tol.merge * scale, repeats=unite or merged)
@@ -338,18 +340,23 @@ def _repair(v, t, tol: Tolerances, unite: bool):
     if len(cavities) > 1:
         if not unite:  # manifold3d's output is one solid; this would be our bug
             raise PartError("Uniting the shells of the mesh did not give one solid.", _REPAIR)
-        v, t, more = _repair(*_unite(v, t, labels, cavities), tol, unite=False)
+        v, t, more = _repair(*_unite(v, t, labels, cavities), tol, unite=False,
+                             known=known_here)
         notes += [f"{len(cavities)} overlapping shells were united into one solid"] + more
         return v, t, notes
     return (*_compact(v, t), notes)
 
 
-def _merge_vertices(v, t, radius: float, soup: bool = True):
+def _merge_vertices(v, t, radius: float, soup: bool = True, known=None):
     """Fuse vertices closer than ``radius``, keeping one of their positions.
 
-    Returns ``(vertices, triangles, merged)``: ``merged``, whether any vertex
-    was fused with another. ``soup``: many exact duplicates are likely (a
-    user's mesh); manifold3d's output has few, and a plain sort does.
+    Returns ``(vertices, triangles, merged, known)``: ``merged``, whether any
+    vertex was fused with another; ``known``, ``(tree, first, vertices,
+    radius)`` of this merge (the KD-tree of the distinct positions, which of
+    them were kept, the kept ones) for :func:`_merge_new`. ``soup``: many exact
+    duplicates are likely (a user's mesh); manifold3d's output has few, and a
+    plain sort does. ``known``: that of an earlier merge whose vertices ``v``
+    mostly are (the union's output keeps the shells' vertices).
     """
     # Exact duplicates first (all of an STL soup's): a sort is far cheaper than
     # a KD-tree over every corner.
@@ -362,12 +369,58 @@ def _merge_vertices(v, t, radius: float, soup: bool = True):
         group = np.empty(len(v), np.int64)
         group[order] = np.cumsum(new) - 1
         unique = v[order[new]]
-    pairs = cKDTree(unique).query_pairs(radius, output_type="ndarray") if radius > 0 else []
+    tree = first = None
+    pairs = _merge_new(unique, radius, known) if known is not None and radius > 0 else None
+    if pairs is None:
+        tree = cKDTree(unique) if radius > 0 else None
+        pairs = tree.query_pairs(radius, output_type="ndarray") if radius > 0 else []
     if len(pairs):
         _, cluster = _components(pairs, len(unique))
         _, first = np.unique(cluster, return_index=True)
         unique, group = unique[first], cluster[group]
-    return unique, group[t], len(unique) < len(v)
+    return unique, group[t], len(unique) < len(v), (tree, first, unique, radius)
+
+
+def _merge_new(unique, radius: float, known):
+    """The pairs of ``unique`` within ``radius`` (as ``query_pairs``), or None.
+
+    ``known = (tree, first, kept, radius0)`` of an earlier merge: any two of its
+    ``kept`` vertices are more than ``radius0`` apart (else they would have been
+    fused), so where ``radius <= radius0`` no pair joins two rows of ``unique``
+    that are ``kept`` vertices, bit for bit: only the others (on the union, the
+    vertices it made where shells cross) need a query, each against the earlier
+    tree (whose points include ``kept``) and against each other. A KD-tree
+    answers with the same distance test whatever points it holds, so the pairs
+    found are those ``query_pairs`` over all of ``unique`` finds. None (no
+    shortcut) if there is no earlier tree, ``radius`` is larger, or hashes of
+    ``kept`` collide.
+    """
+    from scipy.spatial import cKDTree
+
+    tree, first, kept, radius0 = known
+    if tree is None or not radius <= radius0 or not len(unique):
+        return None
+    h_kept, h = _row_hash(kept), _row_hash(unique)
+    if h_kept is None or h is None:
+        return None
+    by_hash = argsort_stable(h_kept)
+    sorted_hash = h_kept[by_hash]
+    if (sorted_hash[1:] == sorted_hash[:-1]).any():
+        return None
+    at = np.minimum(np.searchsorted(sorted_hash, h), len(sorted_hash) - 1)
+    match = by_hash[at]  # the kept vertex of the same hash, if any
+    old = (sorted_hash[at] == h) & (kept[match] == unique).all(axis=1)
+    fresh = np.flatnonzero(~old)
+    # Index in ``unique`` of each of the earlier tree's points that is an old row.
+    where = np.full(tree.n, -1, np.int64)
+    where[match[old] if first is None else first[match[old]]] = np.flatnonzero(old)
+    near = tree.query_ball_point(unique[fresh], radius)
+    counts = np.fromiter(map(len, near), np.int64, len(fresh))
+    other = where[np.fromiter((j for js in near for j in js), np.int64, int(counts.sum()))]
+    with_old = np.c_[np.repeat(fresh, counts), other][other >= 0]
+    among = fresh[cKDTree(unique[fresh]).query_pairs(radius, output_type="ndarray")
+                  ] if len(fresh) > 1 else np.empty((0, 2), np.int64)
+    return np.concatenate([with_old, among.reshape(-1, 2)])
 
 
 def _group_rows(v):
