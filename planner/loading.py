@@ -680,7 +680,10 @@ def _mass(v, t):
     origin = 0.5 * (lo + hi)
     c = (v - origin)[t]  # one gather
     volumes = np.einsum("ij,ij->i", c[:, 0], _cross(c[:, 1], c[:, 2])) / 6.0
-    centroids = c.sum(axis=1) / 4.0  # the fourth corner is the origin
+    # The fourth corner is the origin. The three corners added in order, as
+    # c.sum(axis=1) adds them (a reduction of 3 is no pairwise sum): the same
+    # bits, without the strided reduction (a third of the time).
+    centroids = ((c[:, 0] + c[:, 1]) + c[:, 2]) / 4.0
     volume = float(volumes.sum())
     return volume, origin + volumes @ centroids / (volume if volume else 1.0)
 
