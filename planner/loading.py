@@ -285,6 +285,8 @@ def _compact(v, t):
     """Drop vertices no triangle uses (a mask: cheaper than np.unique)."""
     used = np.zeros(len(v), bool)
     used[t.ravel()] = True
+    if used.all():  # the same new arrays, without the mask's copy and the gather
+        return np.array(v, order="C"), np.array(t, np.int64, order="C")
     return v[used], (np.cumsum(used) - 1)[t]
 
 
