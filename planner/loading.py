@@ -549,9 +549,11 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     if repeats:
         # A triangle listed twice the same way round (a body exported twice) goes;
         # rotating the lowest index first keeps each triangle's winding.
-        rotated = t[np.arange(len(t))[:, None], (np.argmin(t, axis=1)[:, None] + [0, 1, 2]) % 3]
-        order, new = _sorted_rows(rotated)
-        t = t[np.sort(order[new])]
+        if _has_repeats(t):
+            rotated = t[np.arange(len(t))[:, None],
+                        (np.argmin(t, axis=1)[:, None] + [0, 1, 2]) % 3]
+            order, new = _sorted_rows(rotated)
+            t = t[np.sort(order[new])]
     c = v[t]  # one gather: (m, 3 corners, 3)
     e01, e12, e20 = c[:, 1] - c[:, 0], c[:, 2] - c[:, 1], c[:, 0] - c[:, 2]
     longest = np.sqrt(np.maximum.reduce([np.einsum("ij,ij->i", s, s) for s in (e01, e12, e20)]))
@@ -569,6 +571,28 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     if int(((left != 2) & (left > 0)).sum()) <= int((counts != 2).sum()):
         return t[~thin], None, doubled[~thin]
     return t, runs, doubled
+
+
+def _has_repeats(t):
+    """Whether a triangle of ``t`` (three distinct indices each) is listed twice the
+    same way round; True where unsure (the key would overflow).
+
+    One key per triangle rotated lowest index first (column-wise: the minimum is
+    unique), sorted without its order: the usual mesh has none, and then the
+    triangles stay as they are without the full sort and gather.
+    """
+    if not len(t):
+        return False
+    n = int(t.max()) + 1
+    if int(t.min()) < 0 or n ** 3 >= 2 ** 63:
+        return True
+    a, b, c = (np.ascontiguousarray(x, np.int64) for x in t.T)
+    lo = np.minimum(np.minimum(a, b), c)
+    at_a, at_b = a == lo, b == lo
+    second = np.where(at_a, b, np.where(at_b, c, a))
+    third = np.where(at_a, c, np.where(at_b, a, b))
+    key = np.sort((lo * n + second) * n + third)
+    return bool((key[1:] == key[:-1]).any())
 
 
 def _edge_runs(t):
