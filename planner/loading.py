@@ -290,11 +290,12 @@ def _compact(v, t):
     return v[used], (np.cumsum(used) - 1)[t]
 
 
-def _repair(v, t, tol: Tolerances, unite: bool, known=None):
+def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
     """Merge, clean, check and orient a mesh, and unite overlapping shells.
 
     Returns the repaired ``(vertices, triangles, notes)``. ``known``: the first
-    pass's merge (see :func:`_merge_vertices`), for the union's output.
+    pass's merge (see :func:`_merge_vertices`), for the union's output;
+    ``pieces``: its number of connected components, as manifold3d counts them.
     """
     notes = []
     scale = float(np.linalg.norm(_span(v)))
@@ -304,10 +305,23 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None):
                                                known=known)
     # manifold3d's output has no repeated triangles (each directed edge once):
     # while no vertex was fused, there are none to look for.
-    t, runs, doubled = _drop_degenerate(v, t, tol.merge * scale, repeats=unite or merged)
+    # The union's output as manifold3d made it (no vertex fused): a closed,
+    # consistently oriented 2-manifold, each edge between exactly two
+    # triangles, no vertex pinched between two fans (manifold3d splits those;
+    # the copies, at one position, would have been fused here).
+    closed = pieces is not None and not merged
+    size = len(t)
+    t, runs, doubled = _drop_degenerate(v, t, tol.merge * scale, repeats=unite or merged,
+                                        closed=closed)
     if not len(t):
         raise _flat()
-    labels, n_shells = _shells(v, t, tol, runs)
+    if closed and pieces == 1 and len(t) == size:
+        # Then _shells's checks (open, shared and flipped edges) all pass, and its
+        # shells, triangles joined across edges, are manifold3d's components,
+        # joined at vertices: one, in one piece.
+        labels, n_shells = np.zeros(len(t), np.int32), 1
+    else:
+        labels, n_shells = _shells(v, t, tol, runs)
 
     lo, hi = _bounds(v)
     origin = 0.5 * (lo + hi)  # near the part: less cancellation
@@ -342,8 +356,8 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None):
     if len(cavities) > 1:
         if not unite:  # manifold3d's output is one solid; this would be our bug
             raise PartError("Uniting the shells of the mesh did not give one solid.", _REPAIR)
-        v, t, more = _repair(*_unite(v, t, labels, cavities), tol, unite=False,
-                             known=known_here)
+        *united, pieces = _unite(v, t, labels, cavities)
+        v, t, more = _repair(*united, tol, unite=False, known=known_here, pieces=pieces)
         notes += [f"{len(cavities)} overlapping shells were united into one solid"] + more
         return v, t, notes
     return (*_compact(v, t), notes)
@@ -532,7 +546,7 @@ def _row_key(a):
     return (b[:, 0] * n + b[:, 1]) * n + b[:, 2]
 
 
-def _drop_degenerate(v, t, radius: float, repeats: bool = True):
+def _drop_degenerate(v, t, radius: float, repeats: bool = True, closed: bool = False):
     """Remove zero-area and repeated triangles; slivers only if the mesh stays as closed.
 
     Returns
@@ -544,7 +558,11 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     doubled : (k,) float
         Twice the area of each returned triangle (``2 * _areas(v, t)``, the
         same bits), for the shells' areas.
+
+    ``closed``: ``t`` is a closed 2-manifold (each edge between exactly two
+    triangles); it stays one unless the index test below drops a triangle.
     """
+    size = len(t)
     t = t[(t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 2] != t[:, 0])]
     if repeats:
         # A triangle listed twice the same way round (a body exported twice) goes;
@@ -562,6 +580,15 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     doubled = _norms(_cross(e01, c[:, 2] - c[:, 0]))
     thin = doubled <= radius * longest
     if not thin.any():
+        return t, None, doubled
+    if closed and len(t) == size:
+        # Every edge has two triangles (no counts != 2): the slivers go where
+        # none of their edges is left with one, i.e. where each edge of a sliver
+        # is an edge of two slivers -- the test below, on the slivers' edges only.
+        e = t[thin][:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
+        key = np.minimum(e[:, 0], e[:, 1]) * (int(t.max()) + 1) + np.maximum(e[:, 0], e[:, 1])
+        if (np.unique(key, return_counts=True)[1] == 2).all():
+            return t[~thin], None, doubled[~thin]
         return t, None, doubled
     runs = _edge_runs(t)
     order, start, counts, _ = runs
@@ -725,7 +752,12 @@ def _winding_number(point, corners):
 
 
 def _unite(v, t, labels, cavities):
-    """Union of the solids (each shell minus its cavities), with manifold3d."""
+    """Union of the solids (each shell minus its cavities), with manifold3d.
+
+    Returns its ``(vertices, triangles, pieces)``: ``pieces``, its number of
+    connected components (bodies and cavities), None if manifold3d reports an
+    error on it.
+    """
     import manifold3d
 
     try:
@@ -739,7 +771,9 @@ def _unite(v, t, labels, cavities):
             solids.append(solid)
         union = manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add)
         # Each cavity is a component of its own, with negative volume.
-        bodies = sum(1 for piece in union.decompose() if piece.volume() > 0)
+        components = union.decompose()
+        bodies = sum(1 for piece in components if piece.volume() > 0)
+        valid = union.status() == manifold3d.Error.NoError
         out = union.to_mesh64()
     except PartError:
         raise
@@ -752,7 +786,8 @@ def _unite(v, t, labels, cavities):
                         "program, and load the file again.")
     if bodies == 0:
         raise _flat()
-    return np.asarray(out.vert_properties, float)[:, :3], np.asarray(out.tri_verts, np.int64)
+    return (np.asarray(out.vert_properties, float)[:, :3], np.asarray(out.tri_verts, np.int64),
+            len(components) if valid else None)
 
 
 def _manifold(v, tris):
