@@ -423,7 +423,10 @@ def _merge_new(unique, radius: float, known):
     sorted_hash = h_kept[by_hash]
     if (sorted_hash[1:] == sorted_hash[:-1]).any():
         return None
-    at = np.minimum(np.searchsorted(sorted_hash, h), len(sorted_hash) - 1)
+    # Searched in sorted order (each answer the same): a third of the time.
+    by_h = np.argsort(h)
+    at = np.empty(len(h), np.int64)
+    at[by_h] = np.minimum(np.searchsorted(sorted_hash, h[by_h]), len(sorted_hash) - 1)
     match = by_hash[at]  # the kept vertex of the same hash, if any
     old = (sorted_hash[at] == h) & (kept[match] == unique).all(axis=1)
     fresh = np.flatnonzero(~old)
