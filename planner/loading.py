@@ -140,9 +140,9 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
             # A valid manifold has no repeated triangles: only slivers to check.
             t = _drop_degenerate(v, t, tol.merge * scale, repeats=False)[0] if scale > 0 else t[:0]
             v, t = _compact(v, t)
-            notes = []
+            notes, tets = [], None
         else:
-            v, t, notes = _repair(v, t, tol, unite=True)
+            v, t, notes, tets = _repair(v, t, tol, unite=True)
     except PartError:
         raise
     except MemoryError as err:
@@ -152,7 +152,7 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
         raise PartError("The mesh could not be checked (an internal error of PivotFeed).",
                         "Please report the file; meanwhile try repairing or re-exporting "
                         "it.") from err
-    volume, centroid = _mass(v, t)
+    volume, centroid = _mass(v, t, tets)
     if manifold_output and not volume > 0:
         raise _flat()
     part = Part(v, t, given if given is not None else centroid, source=source,
@@ -293,7 +293,9 @@ def _compact(v, t):
 def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
     """Merge, clean, check and orient a mesh, and unite overlapping shells.
 
-    Returns the repaired ``(vertices, triangles, notes)``. ``known``: the first
+    Returns the repaired ``(vertices, triangles, notes, tets)``: ``tets``,
+    ``(origin, volumes)`` of the triangles' tetrahedra with ``origin`` (as
+    :func:`_mass` computes them) where they are known, else None. ``known``: the first
     pass's merge (see :func:`_merge_vertices`), for the union's output;
     ``pieces``: its number of connected components, as manifold3d counts them.
     """
@@ -325,7 +327,8 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
 
     lo, hi = _bounds(v)
     origin = 0.5 * (lo + hi)  # near the part: less cancellation
-    volume = np.bincount(labels, _tet_volumes(v - origin, t), n_shells)
+    tets = _tet_volumes(v - origin, t)
+    volume = np.bincount(labels, tets, n_shells)
     inverted = volume.sum() < 0
     if inverted:  # inside out as a whole, as mirrored exports are
         t, volume = np.ascontiguousarray(t[:, ::-1]), -volume
@@ -353,14 +356,17 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
         notes.append(f"{_plural(turned, 'inside-out shell')} turned right side out")
     keep = ~flat[labels]
     t, labels = t[keep], labels[keep]
+    # Turned triangles' volumes would be summed in another order: not the same bits.
+    tets = None if inverted or turned else (origin, tets[keep])
     if len(cavities) > 1:
         if not unite:  # manifold3d's output is one solid; this would be our bug
             raise PartError("Uniting the shells of the mesh did not give one solid.", _REPAIR)
         *united, pieces = _unite(v, t, labels, cavities)
-        v, t, more = _repair(*united, tol, unite=False, known=known_here, pieces=pieces)
+        v, t, more, tets = _repair(*united, tol, unite=False, known=known_here,
+                                   pieces=pieces)
         notes += [f"{len(cavities)} overlapping shells were united into one solid"] + more
-        return v, t, notes
-    return (*_compact(v, t), notes)
+        return v, t, notes, tets
+    return (*_compact(v, t), notes, tets)
 
 
 def _merge_vertices(v, t, radius: float, soup: bool = True, known=None):
@@ -730,12 +736,20 @@ def _tet_volumes(v, t):
     return np.einsum("ij,ij->i", v[t[:, 0]], _cross(v[t[:, 1]], v[t[:, 2]])) / 6.0
 
 
-def _mass(v, t):
-    """Volume and centroid (uniform density) of the enclosed solid."""
+def _mass(v, t, tets=None):
+    """Volume and centroid (uniform density) of the enclosed solid.
+
+    ``tets``: ``(origin, volumes)`` from :func:`_repair`, used where ``origin``
+    is this one (the vertices' bounds did not change): ``_tet_volumes(v -
+    origin, t)`` are the products below, the same bits.
+    """
     lo, hi = _bounds(v)
     origin = 0.5 * (lo + hi)
     c = (v - origin)[t]  # one gather
-    volumes = np.einsum("ij,ij->i", c[:, 0], _cross(c[:, 1], c[:, 2])) / 6.0
+    if tets is not None and len(tets[1]) == len(t) and np.array_equal(tets[0], origin):
+        volumes = tets[1]
+    else:
+        volumes = np.einsum("ij,ij->i", c[:, 0], _cross(c[:, 1], c[:, 2])) / 6.0
     # The fourth corner is the origin. The three corners added in order, as
     # c.sum(axis=1) adds them (a reduction of 3 is no pairwise sum): the same
     # bits, without the strided reduction (a third of the time).
