@@ -581,12 +581,9 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True, closed: bool = F
                         (np.argmin(t, axis=1)[:, None] + [0, 1, 2]) % 3]
             order, new = _sorted_rows(rotated)
             t = t[np.sort(order[new])]
-    c = v[t]  # one gather: (m, 3 corners, 3)
-    e01, e12, e20 = c[:, 1] - c[:, 0], c[:, 2] - c[:, 1], c[:, 0] - c[:, 2]
-    longest = np.sqrt(np.maximum.reduce([np.einsum("ij,ij->i", s, s) for s in (e01, e12, e20)]))
+    longest, doubled = _sliver_geometry(v, t)
     # Height below the merge radius: a vertex on the line of the opposite side,
     # e.g. a sliver that fills a T-junction; removing that one would open a gap.
-    doubled = _norms(_cross(e01, c[:, 2] - c[:, 0]))
     thin = doubled <= radius * longest
     if not thin.any():
         return t, None, doubled
@@ -607,6 +604,34 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True, closed: bool = F
     if int(((left != 2) & (left > 0)).sum()) <= int((counts != 2).sum()):
         return t[~thin], None, doubled[~thin]
     return t, runs, doubled
+
+
+def _sliver_geometry(v, t):
+    """Each triangle's longest side and twice its area, for the slivers' test.
+
+    What ``c = v[t]`` gave as ``sqrt(max(einsum("ij,ij->i", e, e)))`` over the
+    sides ``e = c1 - c0, c2 - c1, c0 - c2`` and ``_norms(_cross(c1 - c0, c2 -
+    c0))``, the same bits, on contiguous coordinate columns (about 2.5 times
+    faster than on the strided (m, 3) views). numpy's einsum adds a row of
+    three squares as (x*x + z*z) + y*y; the same order here (checked bit for
+    bit on every part).
+    """
+    xyz = np.ascontiguousarray(v.T)
+    a, b, c = ([column[i] for column in xyz] for i in np.ascontiguousarray(t.T))
+
+    def side(p, q):
+        return [qk - pk for pk, qk in zip(p, q)]
+
+    def squared(e):
+        return (e[0] * e[0] + e[2] * e[2]) + e[1] * e[1]
+
+    e01, e02 = side(a, b), side(a, c)
+    longest = np.sqrt(np.maximum(np.maximum(squared(e01), squared(side(b, c))),
+                                 squared(side(c, a))))
+    n0 = e01[1] * e02[2] - e01[2] * e02[1]
+    n1 = e01[2] * e02[0] - e01[0] * e02[2]
+    n2 = e01[0] * e02[1] - e01[1] * e02[0]
+    return longest, np.sqrt((n0 * n0 + n1 * n1) + n2 * n2)
 
 
 def _has_repeats(t):
