@@ -757,8 +757,19 @@ def _areas(v, t):
 
 
 def _tet_volumes(v, t):
-    """Signed volume of each triangle's tetrahedron with the origin."""
-    return np.einsum("ij,ij->i", v[t[:, 0]], _cross(v[t[:, 1]], v[t[:, 2]])) / 6.0
+    """Signed volume of each triangle's tetrahedron with the origin.
+
+    ``einsum("ij,ij->i", v[t0], _cross(v[t1], v[t2])) / 6``, the same bits, on
+    contiguous coordinate columns (twice as fast): numpy's einsum adds a row
+    of three products as (x + z) + y, from an accumulator of 0.0 (so -0.0
+    becomes 0.0: the ``+ 0.0``); checked bit for bit on every part.
+    """
+    xyz = np.ascontiguousarray(v.T)
+    a, b, c = ([column[i] for column in xyz] for i in np.ascontiguousarray(t.T))
+    n0 = b[1] * c[2] - b[2] * c[1]
+    n1 = b[2] * c[0] - b[0] * c[2]
+    n2 = b[0] * c[1] - b[1] * c[0]
+    return (((a[0] * n0 + a[2] * n2) + a[1] * n1) + 0.0) / 6.0
 
 
 def _mass(v, t, tets=None):
