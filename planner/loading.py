@@ -781,15 +781,20 @@ def _mass(v, t, tets=None):
     """
     lo, hi = _bounds(v)
     origin = 0.5 * (lo + hi)
-    c = (v - origin)[t]  # one gather
-    if tets is not None and len(tets[1]) == len(t) and np.array_equal(tets[0], origin):
-        volumes = tets[1]
-    else:
-        volumes = np.einsum("ij,ij->i", c[:, 0], _cross(c[:, 1], c[:, 2])) / 6.0
     # The fourth corner is the origin. The three corners added in order, as
     # c.sum(axis=1) adds them (a reduction of 3 is no pairwise sum): the same
     # bits, without the strided reduction (a third of the time).
-    centroids = ((c[:, 0] + c[:, 1]) + c[:, 2]) / 4.0
+    if tets is not None and len(tets[1]) == len(t) and np.array_equal(tets[0], origin):
+        volumes = tets[1]
+        # No (m, 3, 3) gather needed: the sums on coordinate columns, the same
+        # bits, stacked into the same (m, 3) array.
+        w, corners = np.ascontiguousarray((v - origin).T), np.ascontiguousarray(t.T)
+        centroids = np.stack([((x[corners[0]] + x[corners[1]]) + x[corners[2]]) / 4.0
+                              for x in w], axis=1)
+    else:
+        c = (v - origin)[t]  # one gather
+        volumes = np.einsum("ij,ij->i", c[:, 0], _cross(c[:, 1], c[:, 2])) / 6.0
+        centroids = ((c[:, 0] + c[:, 1]) + c[:, 2]) / 4.0
     volume = float(volumes.sum())
     return volume, origin + volumes @ centroids / (volume if volume else 1.0)
 
