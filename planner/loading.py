@@ -665,7 +665,7 @@ def _edge_runs(t):
     their directions (0 when consistently wound).
     """
     # int64: scipy's clusters make int32 indices, whose key would overflow.
-    e = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
+    e = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64, copy=False)
     key = np.minimum(e[:, 0], e[:, 1]) * (int(t.max()) + 1) + np.maximum(e[:, 0], e[:, 1])
     order = argsort_stable(key)
     sorted_key = key[order]
