@@ -140,9 +140,9 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
             # A valid manifold has no repeated triangles: only slivers to check.
             t = _drop_degenerate(v, t, tol.merge * scale, repeats=False)[0] if scale > 0 else t[:0]
             v, t = _compact(v, t)
-            notes = []
+            notes, tets = [], None
         else:
-            v, t, notes = _repair(v, t, tol, unite=True)
+            v, t, notes, tets = _repair(v, t, tol, unite=True)
     except PartError:
         raise
     except MemoryError as err:
@@ -152,7 +152,7 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
         raise PartError("The mesh could not be checked (an internal error of PivotFeed).",
                         "Please report the file; meanwhile try repairing or re-exporting "
                         "it.") from err
-    volume, centroid = _mass(v, t)
+    volume, centroid = _mass(v, t, tets)
     if manifold_output and not volume > 0:
         raise _flat()
     part = Part(v, t, given if given is not None else centroid, source=source,
@@ -311,29 +311,50 @@ def _compact(v, t):
     """Drop vertices no triangle uses (a mask: cheaper than np.unique)."""
     used = np.zeros(len(v), bool)
     used[t.ravel()] = True
+    if used.all():  # the same new arrays, without the mask's copy and the gather
+        return np.array(v, order="C"), np.array(t, np.int64, order="C")
     return v[used], (np.cumsum(used) - 1)[t]
 
 
-def _repair(v, t, tol: Tolerances, unite: bool):
+def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
     """Merge, clean, check and orient a mesh, and unite overlapping shells.
 
-    Returns the repaired ``(vertices, triangles, notes)``.
+    Returns the repaired ``(vertices, triangles, notes, tets)``: ``tets``,
+    ``(origin, volumes)`` of the triangles' tetrahedra with ``origin`` (as
+    :func:`_mass` computes them) where they are known, else None. ``known``: the first
+    pass's merge (see :func:`_merge_vertices`), for the union's output;
+    ``pieces``: its number of connected components, as manifold3d counts them.
     """
     notes = []
     scale = float(np.linalg.norm(_span(v)))
     if not scale > 0:
         raise _flat()
-    v, t, merged = _merge_vertices(v, t, tol.merge * scale, soup=unite)
+    v, t, merged, known_here = _merge_vertices(v, t, tol.merge * scale, soup=unite,
+                                               known=known)
     # manifold3d's output has no repeated triangles (each directed edge once):
     # while no vertex was fused, there are none to look for.
-    t, runs, doubled = _drop_degenerate(v, t, tol.merge * scale, repeats=unite or merged)
+    # The union's output as manifold3d made it (no vertex fused): a closed,
+    # consistently oriented 2-manifold, each edge between exactly two
+    # triangles, no vertex pinched between two fans (manifold3d splits those;
+    # the copies, at one position, would have been fused here).
+    closed = pieces is not None and not merged
+    size = len(t)
+    t, runs, doubled = _drop_degenerate(v, t, tol.merge * scale, repeats=unite or merged,
+                                        closed=closed)
     if not len(t):
         raise _flat()
-    labels, n_shells = _shells(v, t, tol, runs)
+    if closed and pieces == 1 and len(t) == size:
+        # Then _shells's checks (open, shared and flipped edges) all pass, and its
+        # shells, triangles joined across edges, are manifold3d's components,
+        # joined at vertices: one, in one piece.
+        labels, n_shells = np.zeros(len(t), np.int32), 1
+    else:
+        labels, n_shells = _shells(v, t, tol, runs)
 
     lo, hi = _bounds(v)
     origin = 0.5 * (lo + hi)  # near the part: less cancellation
-    volume = np.bincount(labels, _tet_volumes(v - origin, t), n_shells)
+    tets = _tet_volumes(v - origin, t)
+    volume = np.bincount(labels, tets, n_shells)
     inverted = volume.sum() < 0
     if inverted:  # inside out as a whole, as mirrored exports are
         t, volume = np.ascontiguousarray(t[:, ::-1]), -volume
@@ -361,21 +382,29 @@ def _repair(v, t, tol: Tolerances, unite: bool):
         notes.append(f"{_plural(turned, 'inside-out shell')} turned right side out")
     keep = ~flat[labels]
     t, labels = t[keep], labels[keep]
+    # Turned triangles' volumes would be summed in another order: not the same bits.
+    tets = None if inverted or turned else (origin, tets[keep])
     if len(cavities) > 1:
         if not unite:  # manifold3d's output is one solid; this would be our bug
             raise PartError("Uniting the shells of the mesh did not give one solid.", _REPAIR)
-        v, t, more = _repair(*_unite(v, t, labels, cavities), tol, unite=False)
+        *united, pieces = _unite(v, t, labels, cavities)
+        v, t, more, tets = _repair(*united, tol, unite=False, known=known_here,
+                                   pieces=pieces)
         notes += [f"{len(cavities)} overlapping shells were united into one solid"] + more
-        return v, t, notes
-    return (*_compact(v, t), notes)
+        return v, t, notes, tets
+    return (*_compact(v, t), notes, tets)
 
 
-def _merge_vertices(v, t, radius: float, soup: bool = True):
+def _merge_vertices(v, t, radius: float, soup: bool = True, known=None):
     """Fuse vertices closer than ``radius``, keeping one of their positions.
 
-    Returns ``(vertices, triangles, merged)``: ``merged``, whether any vertex
-    was fused with another. ``soup``: many exact duplicates are likely (a
-    user's mesh); manifold3d's output has few, and a plain sort does.
+    Returns ``(vertices, triangles, merged, known)``: ``merged``, whether any
+    vertex was fused with another; ``known``, ``(tree, first, vertices,
+    radius)`` of this merge (the KD-tree of the distinct positions, which of
+    them were kept, the kept ones) for :func:`_merge_new`. ``soup``: many exact
+    duplicates are likely (a user's mesh); manifold3d's output has few, and a
+    plain sort does. ``known``: that of an earlier merge whose vertices ``v``
+    mostly are (the union's output keeps the shells' vertices).
     """
     # Exact duplicates first (all of an STL soup's): a sort is far cheaper than
     # a KD-tree over every corner.
@@ -388,12 +417,61 @@ def _merge_vertices(v, t, radius: float, soup: bool = True):
         group = np.empty(len(v), np.int64)
         group[order] = np.cumsum(new) - 1
         unique = v[order[new]]
-    pairs = cKDTree(unique).query_pairs(radius, output_type="ndarray") if radius > 0 else []
+    tree = first = None
+    pairs = _merge_new(unique, radius, known) if known is not None and radius > 0 else None
+    if pairs is None:
+        tree = cKDTree(unique) if radius > 0 else None
+        pairs = tree.query_pairs(radius, output_type="ndarray") if radius > 0 else []
     if len(pairs):
         _, cluster = _components(pairs, len(unique))
         _, first = np.unique(cluster, return_index=True)
         unique, group = unique[first], cluster[group]
-    return unique, group[t], len(unique) < len(v)
+    return unique, group[t], len(unique) < len(v), (tree, first, unique, radius)
+
+
+def _merge_new(unique, radius: float, known):
+    """The pairs of ``unique`` within ``radius`` (as ``query_pairs``), or None.
+
+    ``known = (tree, first, kept, radius0)`` of an earlier merge: any two of its
+    ``kept`` vertices are more than ``radius0`` apart (else they would have been
+    fused), so where ``radius <= radius0`` no pair joins two rows of ``unique``
+    that are ``kept`` vertices, bit for bit: only the others (on the union, the
+    vertices it made where shells cross) need a query, each against the earlier
+    tree (whose points include ``kept``) and against each other. A KD-tree
+    answers with the same distance test whatever points it holds, so the pairs
+    found are those ``query_pairs`` over all of ``unique`` finds. None (no
+    shortcut) if there is no earlier tree, ``radius`` is larger, or hashes of
+    ``kept`` collide.
+    """
+    from scipy.spatial import cKDTree
+
+    tree, first, kept, radius0 = known
+    if tree is None or not radius <= radius0 or not len(unique):
+        return None
+    h_kept, h = _row_hash(kept), _row_hash(unique)
+    if h_kept is None or h is None:
+        return None
+    by_hash = argsort_stable(h_kept)
+    sorted_hash = h_kept[by_hash]
+    if (sorted_hash[1:] == sorted_hash[:-1]).any():
+        return None
+    # Searched in sorted order (each answer the same): a third of the time.
+    by_h = np.argsort(h)
+    at = np.empty(len(h), np.int64)
+    at[by_h] = np.minimum(np.searchsorted(sorted_hash, h[by_h]), len(sorted_hash) - 1)
+    match = by_hash[at]  # the kept vertex of the same hash, if any
+    old = (sorted_hash[at] == h) & (kept[match] == unique).all(axis=1)
+    fresh = np.flatnonzero(~old)
+    # Index in ``unique`` of each of the earlier tree's points that is an old row.
+    where = np.full(tree.n, -1, np.int64)
+    where[match[old] if first is None else first[match[old]]] = np.flatnonzero(old)
+    near = tree.query_ball_point(unique[fresh], radius)
+    counts = np.fromiter(map(len, near), np.int64, len(fresh))
+    other = where[np.fromiter((j for js in near for j in js), np.int64, int(counts.sum()))]
+    with_old = np.c_[np.repeat(fresh, counts), other][other >= 0]
+    among = fresh[cKDTree(unique[fresh]).query_pairs(radius, output_type="ndarray")
+                  ] if len(fresh) > 1 else np.empty((0, 2), np.int64)
+    return np.concatenate([with_old, among.reshape(-1, 2)])
 
 
 def _group_rows(v):
@@ -503,7 +581,7 @@ def _row_key(a):
     return (b[:, 0] * n + b[:, 1]) * n + b[:, 2]
 
 
-def _drop_degenerate(v, t, radius: float, repeats: bool = True):
+def _drop_degenerate(v, t, radius: float, repeats: bool = True, closed: bool = False):
     """Remove zero-area and repeated triangles; slivers only if the mesh stays as closed.
 
     Returns
@@ -515,22 +593,34 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     doubled : (k,) float
         Twice the area of each returned triangle (``2 * _areas(v, t)``, the
         same bits), for the shells' areas.
+
+    ``closed``: ``t`` is a closed 2-manifold (each edge between exactly two
+    triangles); it stays one unless the index test below drops a triangle.
     """
+    size = len(t)
     t = t[(t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 2] != t[:, 0])]
     if repeats:
         # A triangle listed twice the same way round (a body exported twice) goes;
         # rotating the lowest index first keeps each triangle's winding.
-        rotated = t[np.arange(len(t))[:, None], (np.argmin(t, axis=1)[:, None] + [0, 1, 2]) % 3]
-        order, new = _sorted_rows(rotated)
-        t = t[np.sort(order[new])]
-    c = v[t]  # one gather: (m, 3 corners, 3)
-    e01, e12, e20 = c[:, 1] - c[:, 0], c[:, 2] - c[:, 1], c[:, 0] - c[:, 2]
-    longest = np.sqrt(np.maximum.reduce([np.einsum("ij,ij->i", s, s) for s in (e01, e12, e20)]))
+        if _has_repeats(t):
+            rotated = t[np.arange(len(t))[:, None],
+                        (np.argmin(t, axis=1)[:, None] + [0, 1, 2]) % 3]
+            order, new = _sorted_rows(rotated)
+            t = t[np.sort(order[new])]
+    longest, doubled = _sliver_geometry(v, t)
     # Height below the merge radius: a vertex on the line of the opposite side,
     # e.g. a sliver that fills a T-junction; removing that one would open a gap.
-    doubled = _norms(_cross(e01, c[:, 2] - c[:, 0]))
     thin = doubled <= radius * longest
     if not thin.any():
+        return t, None, doubled
+    if closed and len(t) == size:
+        # Every edge has two triangles (no counts != 2): the slivers go where
+        # none of their edges is left with one, i.e. where each edge of a sliver
+        # is an edge of two slivers -- the test below, on the slivers' edges only.
+        e = t[thin][:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
+        key = np.minimum(e[:, 0], e[:, 1]) * (int(t.max()) + 1) + np.maximum(e[:, 0], e[:, 1])
+        if (np.unique(key, return_counts=True)[1] == 2).all():
+            return t[~thin], None, doubled[~thin]
         return t, None, doubled
     runs = _edge_runs(t)
     order, start, counts, _ = runs
@@ -542,6 +632,56 @@ def _drop_degenerate(v, t, radius: float, repeats: bool = True):
     return t, runs, doubled
 
 
+def _sliver_geometry(v, t):
+    """Each triangle's longest side and twice its area, for the slivers' test.
+
+    What ``c = v[t]`` gave as ``sqrt(max(einsum("ij,ij->i", e, e)))`` over the
+    sides ``e = c1 - c0, c2 - c1, c0 - c2`` and ``_norms(_cross(c1 - c0, c2 -
+    c0))``, the same bits, on contiguous coordinate columns (about 2.5 times
+    faster than on the strided (m, 3) views). numpy's einsum adds a row of
+    three squares as (x*x + z*z) + y*y; the same order here (checked bit for
+    bit on every part).
+    """
+    xyz = np.ascontiguousarray(v.T)
+    a, b, c = ([column[i] for column in xyz] for i in np.ascontiguousarray(t.T))
+
+    def side(p, q):
+        return [qk - pk for pk, qk in zip(p, q)]
+
+    def squared(e):
+        return (e[0] * e[0] + e[2] * e[2]) + e[1] * e[1]
+
+    e01, e02 = side(a, b), side(a, c)
+    longest = np.sqrt(np.maximum(np.maximum(squared(e01), squared(side(b, c))),
+                                 squared(side(c, a))))
+    n0 = e01[1] * e02[2] - e01[2] * e02[1]
+    n1 = e01[2] * e02[0] - e01[0] * e02[2]
+    n2 = e01[0] * e02[1] - e01[1] * e02[0]
+    return longest, np.sqrt((n0 * n0 + n1 * n1) + n2 * n2)
+
+
+def _has_repeats(t):
+    """Whether a triangle of ``t`` (three distinct indices each) is listed twice the
+    same way round; True where unsure (the key would overflow).
+
+    One key per triangle rotated lowest index first (column-wise: the minimum is
+    unique), sorted without its order: the usual mesh has none, and then the
+    triangles stay as they are without the full sort and gather.
+    """
+    if not len(t):
+        return False
+    n = int(t.max()) + 1
+    if int(t.min()) < 0 or n ** 3 >= 2 ** 63:
+        return True
+    a, b, c = (np.ascontiguousarray(x, np.int64) for x in t.T)
+    lo = np.minimum(np.minimum(a, b), c)
+    at_a, at_b = a == lo, b == lo
+    second = np.where(at_a, b, np.where(at_b, c, a))
+    third = np.where(at_a, c, np.where(at_b, a, b))
+    key = np.sort((lo * n + second) * n + third)
+    return bool((key[1:] == key[:-1]).any())
+
+
 def _edge_runs(t):
     """Directed edges grouped by undirected edge.
 
@@ -551,7 +691,7 @@ def _edge_runs(t):
     their directions (0 when consistently wound).
     """
     # int64: scipy's clusters make int32 indices, whose key would overflow.
-    e = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
+    e = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64, copy=False)
     key = np.minimum(e[:, 0], e[:, 1]) * (int(t.max()) + 1) + np.maximum(e[:, 0], e[:, 1])
     order = argsort_stable(key)
     sorted_key = key[order]
@@ -643,17 +783,44 @@ def _areas(v, t):
 
 
 def _tet_volumes(v, t):
-    """Signed volume of each triangle's tetrahedron with the origin."""
-    return np.einsum("ij,ij->i", v[t[:, 0]], _cross(v[t[:, 1]], v[t[:, 2]])) / 6.0
+    """Signed volume of each triangle's tetrahedron with the origin.
+
+    ``einsum("ij,ij->i", v[t0], _cross(v[t1], v[t2])) / 6``, the same bits, on
+    contiguous coordinate columns (twice as fast): numpy's einsum adds a row
+    of three products as (x + z) + y, from an accumulator of 0.0 (so -0.0
+    becomes 0.0: the ``+ 0.0``); checked bit for bit on every part.
+    """
+    xyz = np.ascontiguousarray(v.T)
+    a, b, c = ([column[i] for column in xyz] for i in np.ascontiguousarray(t.T))
+    n0 = b[1] * c[2] - b[2] * c[1]
+    n1 = b[2] * c[0] - b[0] * c[2]
+    n2 = b[0] * c[1] - b[1] * c[0]
+    return (((a[0] * n0 + a[2] * n2) + a[1] * n1) + 0.0) / 6.0
 
 
-def _mass(v, t):
-    """Volume and centroid (uniform density) of the enclosed solid."""
+def _mass(v, t, tets=None):
+    """Volume and centroid (uniform density) of the enclosed solid.
+
+    ``tets``: ``(origin, volumes)`` from :func:`_repair`, used where ``origin``
+    is this one (the vertices' bounds did not change): ``_tet_volumes(v -
+    origin, t)`` are the products below, the same bits.
+    """
     lo, hi = _bounds(v)
     origin = 0.5 * (lo + hi)
-    c = (v - origin)[t]  # one gather
-    volumes = np.einsum("ij,ij->i", c[:, 0], _cross(c[:, 1], c[:, 2])) / 6.0
-    centroids = c.sum(axis=1) / 4.0  # the fourth corner is the origin
+    # The fourth corner is the origin. The three corners added in order, as
+    # c.sum(axis=1) adds them (a reduction of 3 is no pairwise sum): the same
+    # bits, without the strided reduction (a third of the time).
+    if tets is not None and len(tets[1]) == len(t) and np.array_equal(tets[0], origin):
+        volumes = tets[1]
+        # No (m, 3, 3) gather needed: the sums on coordinate columns, the same
+        # bits, stacked into the same (m, 3) array.
+        w, corners = np.ascontiguousarray((v - origin).T), np.ascontiguousarray(t.T)
+        centroids = np.stack([((x[corners[0]] + x[corners[1]]) + x[corners[2]]) / 4.0
+                              for x in w], axis=1)
+    else:
+        c = (v - origin)[t]  # one gather
+        volumes = np.einsum("ij,ij->i", c[:, 0], _cross(c[:, 1], c[:, 2])) / 6.0
+        centroids = ((c[:, 0] + c[:, 1]) + c[:, 2]) / 4.0
     volume = float(volumes.sum())
     return volume, origin + volumes @ centroids / (volume if volume else 1.0)
 
@@ -669,7 +836,12 @@ def _winding_number(point, corners):
 
 
 def _unite(v, t, labels, cavities):
-    """Union of the solids (each shell minus its cavities), with manifold3d."""
+    """Union of the solids (each shell minus its cavities), with manifold3d.
+
+    Returns its ``(vertices, triangles, pieces)``: ``pieces``, its number of
+    connected components (bodies and cavities), None if manifold3d reports an
+    error on it.
+    """
     import manifold3d
 
     try:
@@ -683,7 +855,9 @@ def _unite(v, t, labels, cavities):
             solids.append(solid)
         union = manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add)
         # Each cavity is a component of its own, with negative volume.
-        bodies = sum(1 for piece in union.decompose() if piece.volume() > 0)
+        components = union.decompose()
+        bodies = sum(1 for piece in components if piece.volume() > 0)
+        valid = union.status() == manifold3d.Error.NoError
         out = union.to_mesh64()
     except PartError:
         raise
@@ -696,7 +870,8 @@ def _unite(v, t, labels, cavities):
                         "program, and load the file again.")
     if bodies == 0:
         raise _flat()
-    return np.asarray(out.vert_properties, float)[:, :3], np.asarray(out.tri_verts, np.int64)
+    return (np.asarray(out.vert_properties, float)[:, :3], np.asarray(out.tri_verts, np.int64),
+            len(components) if valid else None)
 
 
 def _manifold(v, tris):
