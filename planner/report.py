@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from .fileio import atomic_write
+from .frames import REFERENCE, grasps_in_table, to_table
 from .transitions import TransitionMatrix
 
 __all__ = ["plan_report", "write_json", "dumps_report", "write_csv", "format_table", "format_mu"]
@@ -25,7 +26,12 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
     connected components at ``mu``), ``plans`` (shortest plans of the pairs
     that need more than one grasp), ``feeding`` (per target pose, the share of
     dropped parts that can be brought to it and the mean number of grasps),
-    ``generator``, ``criterion`` (the grasp criterion that chose each cell's
+    ``generator``, ``table_frame`` (the table frame in words: :mod:`planner.frames`),
+    per pose ``to_table`` (the 4 x 4 transform part file -> table frame of the pose:
+    the COG to ``(0, 0, distance)``, the normal to ``(0, 0, -1)``), per grasp
+    ``table`` (:func:`planner.frames.grasp_in_table`: contacts, axis height and
+    angle, opening, swing, the pose it lands on, in the start pose's table frame),
+    ``criterion`` (the grasp criterion that chose each cell's
     ``grasp``: ``id``, ``name``, ``value_label``, ``unit`` (``"length"`` for a
     value in the part's units, ``""`` for a pure number), ``higher_is_better``
     and the ``mu`` it chose at, null when it does not use friction), and per
@@ -36,13 +42,15 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
     part = matrix.part
     plans = matrix.plans(mu)
     labels = matrix.components(mu)
+    tables = {p.id: to_table(part, p) for p in matrix.poses}
     report = {
         "format": FORMAT,
         "part": part.summary(),
         "mu": mu,
-        "stable_poses": [p.as_dict() for p in matrix.poses],
-        "cells": [matrix.cells[(s.id, f.id)].as_dict(mu)
-                  for s in matrix.poses for f in matrix.poses if s is not f],
+        "stable_poses": [{**p.as_dict(), "to_table": tables[p.id].tolist()}
+                         for p in matrix.poses],
+        "cells": _cells(matrix, mu, tables),
+        "table_frame": REFERENCE,
         "tolerances": part.tol.as_dict(),
         "marginal_poses": [p.as_dict() for p in matrix.marginal],
         "options": matrix.options.as_dict(),
@@ -56,6 +64,22 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
     report["part"]["com_given"] = part.com_given
     report["part"]["notes"] = list(part.notes)
     return report
+
+
+def _cells(matrix, mu, tables) -> list[dict]:
+    """The report's cells, row by row: each grasp also in its start pose's table frame."""
+    out = []
+    for s in matrix.poses:
+        row = [matrix.cells[(s.id, f.id)] for f in matrix.poses if f is not s]
+        dicts = [cell.as_dict(mu) for cell in row]
+        with_grasp = [k for k, cell in enumerate(row) if cell.grasp is not None]
+        in_table = grasps_in_table(matrix.part, s, [matrix.poses[row[k].target - 1]
+                                                    for k in with_grasp],
+                                   [row[k].grasp for k in with_grasp], tables[s.id])
+        for k, table in zip(with_grasp, in_table):
+            dicts[k]["grasp"]["table"] = table
+        out += dicts
+    return out
 
 
 def write_json(matrix: TransitionMatrix, mu: float | None, path) -> None:
