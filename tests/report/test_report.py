@@ -84,6 +84,27 @@ def test_grasp_numbers_for_feasible_cells(report, planned):
     assert checked > 0
 
 
+def test_grasps_in_the_table_frame(report, planned):
+    """Each listed grasp also in its start pose's table frame, as planner.frames gives it."""
+    from app.render.report.formatting import decimals
+    from planner.frames import grasp_in_table
+
+    text = _squash(report["text"])
+    d = decimals(planned.part.scale)
+    poses = {p.id: p for p in planned.poses}
+    feasible = planned.feasible(0.2)
+    checked = 0
+    for (s, f), cell in planned.cells.items():
+        if not feasible[s - 1, f - 1] or cell.grasp is None:
+            continue
+        g = grasp_in_table(planned.part, poses[s], poses[f], cell.grasp)
+        p1 = ", ".join(f"{x:.{d}f}" for x in g["p1"])
+        assert f"p1 {p1}" in text
+        assert f"{g['swing_deg']:+.1f}°" in text
+        checked += 1
+    assert checked > 0 and "In the table frame of pose" in text
+
+
 def test_summary_and_plans(report, planned):
     from planner.summary import summarize
     s = summarize(planned, 0.2)

@@ -678,9 +678,49 @@ class Builder:
                 style.append(("TEXTCOLOR", (1, r), (1, r), hex_color(scene.text_color(rgb))))
             table.setStyle(TableStyle(style))
             out.append(table)
+            out += self._table_frame_rows(src, [self.matrix.cell(src.id, int(r[0])).grasp
+                                                 for r in rows[1:]],
+                                          [self.poses[int(r[0]) - 1] for r in rows[1:]])
         if not any_rows:
             out.append(self.P(f"No cell is possible at {F.mu} = {self.mu_text()}."))
         return out
+
+    def _table_frame_rows(self, src, grasps, targets):
+        """The same grasps in the table frame of ``src``: what a robot is taught."""
+        from reportlab.platypus import Table, TableStyle
+
+        from planner.frames import REFERENCE, grasps_in_table, to_table
+
+        F, d = self.f, self.dec
+        T = to_table(self.part, src)
+        k = min(d, 4)
+        clean = np.where(np.abs(T[:3]) < 0.5 * 10.0 ** -k, 0.0, T[:3])  # no "-0.0000"
+        matrix_text = "; ".join("[" + ", ".join(f"{x:.{k}f}" for x in row) + "]" for row in clean)
+        out = [self.P(f"<b>In the table frame of pose {src.id}</b> ({esc(REFERENCE)}). "
+                      f"Part file {F.arrow} table: [R | t] = {matrix_text}. Axis angle: its "
+                      f"direction about z from x; swing: the part turns about the axis "
+                      f"direction by this signed angle (right-hand rule) and lands on the "
+                      f"target pose.", "small")]
+        rows = [["To", "Contacts p1 / p2 (x, y, z), table frame", "Axis height",
+                 "Axis angle", "Opening", "Swing"]]
+        for g in grasps_in_table(self.part, src, targets, grasps, T):
+            rows.append([str(g["lands_on"]), f"p1  {vec(g['p1'], d)}\np2  {vec(g['p2'], d)}",
+                         f"{g['axis']['height']:.{d}f}", f"{g['axis']['angle_deg']:.1f}{F.deg}",
+                         f"{g['opening']:.{d}f}", f"{g['swing_deg']:+.1f}{F.deg}"])
+        widths = np.array([8, 62, 18, 16, 16, 14], float)
+        widths = widths * (self.width / MM) / widths.sum() * MM
+        table = Table(rows, colWidths=list(widths), repeatRows=1, hAlign="LEFT")
+        table.setStyle(TableStyle([
+            ("FONT", (0, 0), (-1, -1), F.cond, 7.5), ("LEADING", (0, 0), (-1, -1), 9),
+            ("FONT", (0, 0), (-1, 0), F.cond_bold, 7.5),
+            ("FONT", (0, 1), (0, -1), F.cond_bold, 7.5),
+            ("VALIGN", (0, 0), (-1, -1), "MIDDLE"), ("ALIGN", (0, 0), (0, -1), "CENTER"),
+            ("BACKGROUND", (0, 0), (-1, 0), "#e9ecef"),
+            ("LINEBELOW", (0, 0), (-1, -1), 0.25, "#bbbbbb"),
+            ("TOPPADDING", (0, 0), (-1, -1), 1.5), ("BOTTOMPADDING", (0, 0), (-1, -1), 1.5),
+            ("LEFTPADDING", (0, 0), (-1, -1), 2), ("RIGHTPADDING", (0, 0), (-1, -1), 2),
+        ]))
+        return out + [table]
 
     def plans_section(self):
         from reportlab.platypus import CondPageBreak, Table, TableStyle
