@@ -38,6 +38,7 @@ from app.gui.plugins_dialog import PluginsDialog
 from app.gui.settings import Settings
 from app.gui.widgets.edit_panel import EditPanel
 from app.gui.widgets.part_panel import PartPanel
+from app.gui.widgets.grasp_panel import GraspPanel
 from app.gui.widgets.plan_panel import PlanPanel
 from app.gui.widgets.poses_strip import ICON as POSE_ICON, PosesStrip
 from app.gui.widgets.transition_grid import TransitionGrid
@@ -114,6 +115,7 @@ class MainWindow(QMainWindow):
         self.poses = PosesStrip(self)
         self.edit_panel = EditPanel(self)
         self.plan_panel = PlanPanel(self)
+        self.grasp_panel = GraspPanel(self)
         self.part_panel = PartPanel(self)
         self.history = QUndoView(self.document.undo_stack, self)
         self.history.setEmptyLabel("<opened part>")
@@ -122,6 +124,7 @@ class MainWindow(QMainWindow):
         for key, title, widget, area in (
                 ("grid", "Transition grid", self.grid, Qt.RightDockWidgetArea),
                 ("plan", "Plan", self.plan_panel, Qt.RightDockWidgetArea),
+                ("grasp", "Grasp", self.grasp_panel, Qt.RightDockWidgetArea),
                 ("edit", "Boolean edit", self.edit_panel, Qt.LeftDockWidgetArea),
                 ("part", "Part", self.part_panel, Qt.LeftDockWidgetArea),
                 ("history", "History", self.history, Qt.LeftDockWidgetArea),
@@ -136,6 +139,7 @@ class MainWindow(QMainWindow):
         self.splitDockWidget(self.docks["grid"], self.docks["plan"], Qt.Vertical)
         self.splitDockWidget(self.docks["edit"], self.docks["part"], Qt.Vertical)
         self.tabifyDockWidget(self.docks["part"], self.docks["history"])
+        self.tabifyDockWidget(self.docks["plan"], self.docks["grasp"])
         self.docks["part"].raise_()
         self.setCorner(Qt.BottomRightCorner, Qt.RightDockWidgetArea)
         self.setCorner(Qt.BottomLeftCorner, Qt.LeftDockWidgetArea)
@@ -245,6 +249,8 @@ class MainWindow(QMainWindow):
         self.grid.criterion_changed.connect(self._on_grid_criterion_changed)
         self.poses.pose_selected.connect(self.selection.on_poses_pose_selected)
         self.viewport.animation_finished.connect(self.selection.on_viewport_animation_finished)
+        self.selection.cell_shown.connect(self._on_selection_cell_shown)
+        self.selection.cell_hidden.connect(self.grasp_panel.clear)
         self.edit_panel.edit_requested.connect(self.apply_edit)
         self.edit_panel.edit_changed.connect(self.viewport.show_tool)
         self.viewport.tool_moved.connect(self.edit_panel.set_center)
@@ -594,6 +600,9 @@ class MainWindow(QMainWindow):
             self.status(f"{what}: no cell changed visibly")
 
     # ------------------------------------------------------------------ viewport
+    def _on_selection_cell_shown(self, cell, poses) -> None:
+        self.grasp_panel.set_cell(self.document.part, poses, cell, self.labels)
+
     def _on_plan_step_selected(self, source: int, target: int) -> None:
         if self.matrix is not None:
             self.grid.select(self.model.row_of(source), self.model.row_of(target))

@@ -6,7 +6,7 @@ kept as numbers and found again in each new matrix.
 """
 from __future__ import annotations
 
-from PySide6.QtCore import QObject, QSignalBlocker, Qt
+from PySide6.QtCore import QObject, QSignalBlocker, Qt, Signal
 
 __all__ = ["Selection"]
 
@@ -23,6 +23,10 @@ class Selection(QObject):
     poses : PosesStrip
     viewport : Viewport
     """
+
+    cell_shown = Signal(object, object)  # the cell on screen, the poses it refers to
+    cell_hidden = Signal()  # a pose (no cell) on screen
+
 
     def __init__(self, document, numbering, model, grid, poses, viewport, parent=None):
         super().__init__(parent)
@@ -75,6 +79,7 @@ class Selection(QObject):
         self.pose = a
         self.viewport.show_cell(self.document.part, poses, cell, f"pose {a} to pose {b}")
         self.strip.select_pose(cell.source)
+        self.cell_shown.emit(cell, tuple(poses))
 
     def on_grid_cell_selected(self, row: int, col: int) -> None:
         cell = self.model.index(row, col).data(Qt.UserRole + 1)
@@ -100,6 +105,7 @@ class Selection(QObject):
         if pose is None:
             return
         self.cell = None
+        self.cell_hidden.emit()
         self.pose = self.numbering.labels.get(pose_id)
         self.grid.view.selectionModel().clearSelection()
         self.viewport.show_part(self.document.part, pose)

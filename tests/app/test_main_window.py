@@ -484,3 +484,34 @@ def test_change_outlines_ignore_rounding_noise_and_say_undone(qtbot, fake_window
         w.undo_action.trigger()
     qtbot.waitUntil(w.is_idle, timeout=15000)
     assert w.status_label.text().startswith("Undone")
+
+
+def test_grasp_panel_shows_and_copies_the_selected_grasp(qtbot, fake_window):
+    """The selected cell's grasp in numbers, both frames, and on the clipboard as JSON."""
+    import json
+
+    from PySide6.QtGui import QGuiApplication
+
+    from planner.frames import grasp_in_table
+
+    w = fake_window
+    m = w.model
+    r, c = next((r, c) for r in range(m.rowCount()) for c in range(m.rowCount())
+                if r != c and m.index(r, c).data(Qt.UserRole + 1) is not None
+                and m.index(r, c).data(Qt.UserRole + 1).grasp is not None)
+    w.grid.select(r, c)
+    cell = m.index(r, c).data(Qt.UserRole + 1)
+    panel = w.grasp_panel
+    assert panel.copy_button.isEnabled()
+    poses = {p.id: p for p in w.matrix.poses}
+    want = grasp_in_table(w.document.part, poses[cell.source], poses[cell.target], cell.grasp)
+    text = panel.text.text()
+    assert f"swing {want['swing_deg']:+.1f}°" in text and "Part file frame" in text
+    data = json.loads(panel.copy())
+    assert json.loads(QGuiApplication.clipboard().text()) == data
+    assert data["table"]["p1"] == pytest.approx(want["p1"])
+    assert data["p1"] == pytest.approx(list(cell.grasp.p1))
+    assert data["from"] == w.labels[cell.source] and data["table"]["lands_on"] == data["to"]
+    other = next(k for k in range(w.poses.count()) if k != w.poses.currentRow())
+    w.poses.setCurrentRow(other)  # a pose, no cell: the panel empties
+    assert not panel.copy_button.isEnabled()

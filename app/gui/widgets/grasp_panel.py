@@ -1,0 +1,83 @@
+"""Grasp panel: the selected cell's recommended grasp in numbers, table and part frames.
+
+What a robot programmer copies: the contacts, the axis (height above the table
+and its angle about z), the jaw opening and the swing, in the start pose's
+table frame (:mod:`planner.frames`), and the contacts and axis in the part
+file's frame. Copy puts the same numbers on the clipboard as JSON (the plan
+report's ``grasp`` with its ``table``).
+"""
+from __future__ import annotations
+
+import json
+
+from PySide6.QtCore import Qt
+from PySide6.QtGui import QGuiApplication
+from PySide6.QtWidgets import QLabel, QPushButton, QVBoxLayout, QWidget
+
+from planner.frames import REFERENCE, grasp_in_table
+
+__all__ = ["GraspPanel"]
+
+
+def _vec(v, d: int = 4) -> str:
+    return "(" + ", ".join(f"{0.0 if abs(x) < 0.5 * 10 ** -d else x:.{d}f}" for x in v) + ")"
+
+
+class GraspPanel(QWidget):
+    """Shows one cell's grasp; :meth:`clear` when no cell is selected."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.text = QLabel("Select a cell of the grid to see its grasp in numbers.", self)
+        self.text.setWordWrap(True)
+        self.text.setTextInteractionFlags(Qt.TextSelectableByMouse)
+        self.copy_button = QPushButton("Copy grasp (JSON)", self)
+        self.copy_button.setToolTip("both frames, as in the plan report's JSON")
+        self.copy_button.setEnabled(False)
+        layout = QVBoxLayout(self)
+        layout.addWidget(self.text)
+        layout.addWidget(self.copy_button)
+        layout.addStretch(1)
+        self.copy_button.clicked.connect(self.copy)
+        self._data: dict | None = None
+
+    def set_cell(self, part, poses, cell, labels: dict) -> None:
+        """The grasp of ``cell`` (planner pose ids; ``labels`` give the display numbers)."""
+        by_id = {p.id: p for p in poses}
+        a, b = labels.get(cell.source, cell.source), labels.get(cell.target, cell.target)
+        if cell.grasp is None:
+            self._data = None
+            self.copy_button.setEnabled(False)
+            why = ("the normals are parallel: no pivot axis" if cell.parallel else
+                   "no exact pivot grasp" if not cell.intervals else
+                   "no grasp meets the grasp criterion at this friction")
+            self.text.setText(f"<b>Pose {a} → pose {b}</b>: {why}.")
+            return
+        g = cell.grasp
+        table = grasp_in_table(part, by_id[cell.source], by_id[cell.target], g)
+        self._data = {"from": a, "to": b, "table_frame": REFERENCE, **g.as_dict(),
+                      "table": {**table, "lands_on": b}}
+        axis = table["axis"]
+        self.text.setText(
+            f"<b>Pose {a} → pose {b}</b>, needs μ ≥ {g.mu:.3f}<br>"
+            f"<b>Table frame of pose {a}</b> (origin under the COG, z up):<br>"
+            f"p1 {_vec(table['p1'])}<br>p2 {_vec(table['p2'])}<br>"
+            f"axis at height {axis['height']:.4f}, angle {axis['angle_deg']:.1f}° about z<br>"
+            f"jaw opening {table['opening']:.4f}; swing {table['swing_deg']:+.1f}° about the "
+            f"axis, lands on pose {b}<br>"
+            f"<b>Part file frame</b>:<br>p1 {_vec(g.p1)}<br>p2 {_vec(g.p2)}<br>"
+            f"axis {_vec(g.axis, 3)}, λ = {g.lam:.4f}")
+        self.copy_button.setEnabled(True)
+
+    def clear(self) -> None:
+        self._data = None
+        self.copy_button.setEnabled(False)
+        self.text.setText("Select a cell of the grid to see its grasp in numbers.")
+
+    def copy(self) -> str:
+        """Put the grasp on the clipboard as JSON; returns the text."""
+        if self._data is None:
+            return ""
+        text = json.dumps(self._data, indent=2)
+        QGuiApplication.clipboard().setText(text)
+        return text
