@@ -302,8 +302,50 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
                 for fut in futures:
                     fut.cancel()
                 raise
+    if options.active:
+        explained = _explain_exclusions(part, poses, options, cells)
+        for c in explained:
+            cells[(c.source, c.target)] = c
+            src, dst = poses[c.source - 1], poses[c.target - 1]
+            CACHE.put(_cell_key(part, src, dst, options), c)
+            if not fast:
+                CACHE.put(_cell_key(part, src, dst, options, choice), c)
+        if on_cells is not None and explained:
+            on_cells(explained)  # the same cells again, now saying why they are empty
     return assemble_matrix(part, poses, options, cells, time.perf_counter() - start_time,
                            criterion=info)
+
+
+_LIMITS = ("max_opening", "min_height", "edge_margin")
+
+
+def _explain_exclusions(part: Part, poses, options: GripperOptions, cells: dict) -> list:
+    """Cells without a grasp that have one without the gripper limits, saying which limit.
+
+    Only empty, non-parallel cells are solved again: without limits, then with
+    each active limit alone (a designer asks "which limit do I relax?").
+    """
+    import dataclasses
+
+    empty = [c for c in cells.values() if not c.intervals and not c.parallel
+             and not c.excluded_by]
+    if not empty:
+        return []
+    pairs = [(poses[c.source - 1], poses[c.target - 1]) for c in empty]
+    free = pivot_cells(part, pairs, GripperOptions())
+    blocked = [(c, pair) for c, pair, f in zip(empty, pairs, free) if f.intervals]
+    if not blocked:
+        return []
+    active = [name for name in _LIMITS if getattr(options, name) is not None
+              and getattr(options, name) != 0]
+    alone = {name: pivot_cells(part, [pair for _, pair in blocked],
+                               GripperOptions(**{name: getattr(options, name)}))
+             for name in active}
+    out = []
+    for k, (cell, _) in enumerate(blocked):
+        names = tuple(n for n in active if not alone[n][k].intervals) or tuple(active)
+        out.append(dataclasses.replace(cell, excluded_by=names))
+    return out
 
 
 def assemble_matrix(part: Part, poses, options: GripperOptions, cells: dict,

@@ -187,6 +187,10 @@ class Cell:
     value: float | None = None
     """The grid's number for ``grasp`` under the matrix's grasp criterion (for the
     default, least friction, the friction it needs); None where no grasp is recommended."""
+    excluded_by: tuple[str, ...] = ()
+    """For a cell with no grasp that has one without the gripper limits: the limits
+    (``max_opening``, ``min_height``, ``edge_margin``) that each alone rule it out, or
+    all the active ones when only together they do. Empty otherwise."""
 
     @property
     def accessible(self) -> bool:
@@ -209,6 +213,7 @@ class Cell:
                 "feasible": min_mu is not None and (mu is None or min_mu <= mu),
                 "grasp": self.grasp.as_dict() if self.grasp else None,
                 "value": self.value,
+                "excluded_by": list(self.excluded_by),
                 "intervals": [iv.as_dict() for iv in self.intervals]}
 
 

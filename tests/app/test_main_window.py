@@ -515,3 +515,19 @@ def test_grasp_panel_shows_and_copies_the_selected_grasp(qtbot, fake_window):
     other = next(k for k in range(w.poses.count()) if k != w.poses.currentRow())
     w.poses.setCurrentRow(other)  # a pose, no cell: the panel empties
     assert not panel.copy_button.isEnabled()
+
+
+def test_grey_cell_says_which_gripper_limit_excludes_it(qtbot, fake_window):
+    """'no grasp' apart from 'excluded by the max jaw opening', in the cell's tooltip."""
+    from planner import GripperOptions
+
+    w = fake_window
+    with qtbot.waitSignal(w.grid_completed, timeout=15000):
+        w.document.set_options(GripperOptions(max_opening=1e-3 * w.document.part.scale))
+    qtbot.waitUntil(w.is_idle, timeout=15000)
+    m = w.model
+    tips = [m.index(r, c).data(Qt.ToolTipRole) for r in range(m.rowCount())
+            for c in range(m.columnCount()) if r != c]
+    excluded = [t for t in tips if "excluded by the max jaw opening" in t]
+    assert excluded, tips[:3]
+    assert all("gripper limits" in t for t in excluded)

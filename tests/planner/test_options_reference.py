@@ -69,3 +69,29 @@ def test_limits_against_reference(name, vertices, triangles):
             assert not false.any(), f"{name} {s.id}->{f.id} {options}: false {lam[false][:3]}"
             checked += 1
     assert checked
+
+
+def test_cells_say_which_gripper_limit_excludes_them():
+    """An empty cell that has grasps without the limits names the limit that rules it out."""
+    import planner
+    from planner import GripperOptions
+    from tests.conftest import sample_part_path
+
+    part = planner.load_part(sample_part_path("angle_block.STL"))
+    free = planner.transition_matrix(part)
+    limit = 1e-3 * part.scale  # jaws that barely open: no grasp of this part fits
+    limited = planner.transition_matrix(part, GripperOptions(max_opening=limit))
+    checked = 0
+    for key, cell in limited.cells.items():
+        if free.cells[key].accessible and not cell.accessible:
+            assert cell.excluded_by == ("max_opening",)
+            checked += 1
+        else:
+            assert cell.excluded_by == ()  # a grasp, or the geometry rules it out
+    assert checked
+    # Two limits, one of which alone excludes: only that one is named.
+    both = planner.transition_matrix(part, GripperOptions(max_opening=limit, min_height=0.0))
+    assert all(c.excluded_by in ((), ("max_opening",)) for c in both.cells.values())
+    from planner.report import plan_report
+    report = plan_report(limited, None)
+    assert any(c["excluded_by"] == ["max_opening"] for c in report["cells"])

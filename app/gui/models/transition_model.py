@@ -434,7 +434,7 @@ class TransitionModel(QAbstractTableModel):
         if state == "pending":
             return f"{a} → {b}: planning…"
         if state == "none":
-            return f"{a} → {b}: no exact pivot grasp" + self._change_text(r, c)
+            return f"{a} → {b}: {self._why_none(r, c)}" + self._change_text(r, c)
         cell = self._cells[(r, c)]
         text = f"{a} → {b}: needs μ ≥ {self._min_mu[r, c]:.3f}, {len(cell.intervals)} interval(s)"
         if cell.grasp is not None:
@@ -448,6 +448,23 @@ class TransitionModel(QAbstractTableModel):
         if state == "infeasible":
             text += f"\nNOT possible at the current μ = {self._mu:.2f}"
         return text + self._change_text(r, c)
+
+    _LIMIT_NAMES = {"max_opening": "the max jaw opening", "min_height": "the min contact height",
+                    "edge_margin": "the edge margin"}
+
+    def _why_none(self, r, c) -> str:
+        """Why a grey cell has no grasp: the geometry, or the gripper limits (which)."""
+        cell = self._cells.get((r, c))
+        if cell is None:
+            return "no exact pivot grasp"
+        if cell.parallel:
+            return "no exact pivot grasp (opposite faces: no pivot axis)"
+        if cell.excluded_by:
+            names = [self._LIMIT_NAMES.get(n, n) for n in cell.excluded_by]
+            which = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+            return (f"no grasp within the gripper limits: excluded by {which} "
+                    f"(the part has grasps without the limits)")
+        return "no exact pivot grasp"
 
     def _change_text(self, r, c) -> str:
         """What the last change did to the cell, for its tooltip."""
