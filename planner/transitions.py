@@ -303,15 +303,9 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
                     fut.cancel()
                 raise
     if options.active:
-        explained = _explain_exclusions(part, poses, options, cells)
-        for c in explained:
-            cells[(c.source, c.target)] = c
-            src, dst = poses[c.source - 1], poses[c.target - 1]
-            CACHE.put(_cell_key(part, src, dst, options), c)
-            if not fast:
-                CACHE.put(_cell_key(part, src, dst, options, choice), c)
-        if on_cells is not None and explained:
-            on_cells(explained)  # the same cells again, now saying why they are empty
+        # The same cells again, now saying why they are empty (an empty cell is the
+        # same under every criterion: plain and picked are one).
+        store([(c, c) for c in _explain_exclusions(part, poses, options, cells)])
     return assemble_matrix(part, poses, options, cells, time.perf_counter() - start_time,
                            criterion=info)
 
