@@ -216,16 +216,16 @@ def _load(args, what: str):
 def _matrix(args, part, options):
     """The transition matrix with the criterion of ``--criterion`` (None: unknown, said why)."""
     from planner import transition_matrix
+    from planner.types import UserError
 
     if args.criterion == "least-friction":
         return transition_matrix(part, options)
     from app import plugins
 
-    criteria = plugins.grasp_criteria()
-    criterion = criteria.get(args.criterion)
-    if criterion is None:
-        print(f"pivotfeed: no grasp criterion {args.criterion!r} is installed", file=sys.stderr)
-        print("  Use one of " + ", ".join(criteria) + ".", file=sys.stderr)
+    try:
+        criterion = plugins.grasp_criterion(args.criterion)
+    except UserError as err:
+        _say_error(f"cannot plan {args.part}", err)
         return None
     return transition_matrix(part, options, criterion=criterion, mu=args.mu)
 

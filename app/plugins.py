@@ -341,3 +341,12 @@ def edit_tools() -> dict[str, EditTool]:
 def grasp_criteria() -> dict[str, GraspCriterion]:
     """See :meth:`Registry.grasp_criteria`."""
     return _default().grasp_criteria()
+
+
+def grasp_criterion(criterion_id: str) -> GraspCriterion:
+    """The installed criterion ``criterion_id``, or a :class:`UserError` naming the installed ones."""
+    criteria = grasp_criteria()
+    if criterion_id not in criteria:
+        raise UserError(f"No grasp criterion {criterion_id!r} is installed.",
+                        "Use one of " + ", ".join(criteria) + " (Help → Plugins lists them).")
+    return criteria[criterion_id]

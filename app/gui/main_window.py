@@ -369,7 +369,6 @@ class MainWindow(QMainWindow):
         self.status_label.setStyleSheet("color: #c92a2a;" if error else "")
         self.status_label.setText(text)
 
-    _status = status  # the old name
 
     def show_plugins(self) -> PluginsDialog:
         """Help → Plugins: every plugin found, its version, and why a failed one failed."""

@@ -126,33 +126,13 @@ FRICTION_LEGEND = tuple((mu, friction_color(mu)) for mu in (0.0, 0.25, 0.5, 0.75
 # Transforms and meshes
 # ---------------------------------------------------------------------------
 
-def _rotation_to_minus_z(n: np.ndarray) -> np.ndarray:
-    """Rotation R with R @ n = -z and a deterministic spin about z.
-
-    The spin: the first of the part axes x, y, z that is not nearly parallel to
-    ``n`` is projected into the table plane and turned onto world +x, so the
-    same pose always looks the same (and neighbouring poses of a prism share
-    their orientation as far as possible).
-    """
-    n = np.asarray(n, float)
-    n = n / np.linalg.norm(n)
-    down = -n  # world +z expressed in the part frame (up = against gravity)
-    for axis in np.eye(3):
-        x = axis - (axis @ down) * down
-        if np.linalg.norm(x) > 0.3:  # > ~17 deg away from the normal: a stable choice
-            break
-    x = x / np.linalg.norm(x)
-    y = np.cross(down, x)
-    # Rows are the world axes expressed in the part frame.
-    return np.vstack([x, y, down])
-
-
 def pose_transform(part, pose) -> np.ndarray:
     """Part file frame -> world frame with the part resting in ``pose``.
 
-    The pose normal (gravity in the part frame) maps to world -z, the COG lies
-    above the world origin at height ``pose.distance``, so the resting face is
-    on the table plane z = 0 and the rest of the part above it.
+    The world frame is the planner's table frame (:func:`planner.frames.to_table`),
+    so the pictures show the part as the grasp numbers (JSON, PDF, Grasp dock)
+    measure it: the pose normal maps to -z, the COG lies above the origin at
+    height ``pose.distance``, and the part file's x axis, seen from above, is +x.
 
     Parameters
     ----------
@@ -164,11 +144,9 @@ def pose_transform(part, pose) -> np.ndarray:
     T : (4, 4) float ndarray
         Homogeneous transform, ``world = T @ [x, y, z, 1]``.
     """
-    R = _rotation_to_minus_z(pose.normal)
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = np.array([0.0, 0.0, float(pose.distance)]) - R @ np.asarray(part.com, float)
-    return T
+    from planner.frames import to_table
+
+    return to_table(part, pose)
 
 
 def part_polydata(part) -> pv.PolyData:

@@ -155,10 +155,7 @@ def _criterion_arguments(request: p.PlanRequest) -> dict:
         return {}  # the planner's own fast path
     from app import plugins
 
-    criterion = plugins.grasp_criteria().get(request.criterion)
-    if criterion is None:
-        raise LookupError(f"no grasp criterion {request.criterion!r} is installed "
-                          "(Help → Plugins lists them)")
+    criterion = plugins.grasp_criterion(request.criterion)
     return {"criterion": criterion, "mu": request.mu}
 
 

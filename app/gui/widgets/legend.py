@@ -27,12 +27,13 @@ class FrictionLegend(QWidget):
         self.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Fixed)
         self.setMinimumHeight(54)
         self._scale = None  # None: friction; else (label, unit, low, high, higher_is_better)
+        self.setToolTip(self.caption())
 
     def set_friction_scale(self) -> None:
         """Back to the friction scale (least friction)."""
         if self._scale is not None:
             self._scale = None
-            self.update()
+            self._changed()
 
     def set_value_scale(self, label: str, unit: str, low: float, high: float,
                         higher_is_better: bool = False) -> None:
@@ -40,7 +41,11 @@ class FrictionLegend(QWidget):
         scale = (label, unit, float(low), float(high), bool(higher_is_better))
         if scale != self._scale:
             self._scale = scale
-            self.update()
+            self._changed()
+
+    def _changed(self) -> None:
+        self.setToolTip(self.caption())
+        self.update()
 
     def caption(self) -> str:
         """The line under the bar: what the colours measure."""
@@ -95,8 +100,6 @@ class FrictionLegend(QWidget):
         p.drawRect(box)
         p.setPen(QPen(QColor("#444")))
         p.drawText(int(box.right()) + 4, int(box.top()) + fm.ascent(), "needs > μ")
-        caption = self.caption()
         # A narrow dock elides the caption; the tooltip keeps it whole.
-        p.drawText(8, h - 2, fm.elidedText(caption, Qt.ElideRight, w - 12))
-        self.setToolTip(caption)
+        p.drawText(8, h - 2, fm.elidedText(self.caption(), Qt.ElideRight, w - 12))
         p.end()

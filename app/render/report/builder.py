@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from planner.frames import REFERENCE, grasps_in_table, to_table
 from planner.summary import FRAGILE_TIP_DEG, MARGIN, chosen_interval, summarize
 
 from .. import scene
@@ -622,9 +623,7 @@ class Builder:
         widths = widths * (self.width / MM) / widths.sum() * MM
         any_rows = False
         for i, src in enumerate(self.poses):
-            T = scene.pose_transform(self.part, src)
-            rows = [header]
-            skipped = 0
+            listed, skipped = [], 0  # (target, cell, interval) of the cells shown
             for j, dst in enumerate(self.poses):
                 if i == j:
                     continue
@@ -632,17 +631,21 @@ class Builder:
                 if not feasible[i, j]:
                     skipped += bool(cell.accessible)
                     continue
-                g = cell.grasp
                 iv = chosen_interval(cell)
-                if g is None or iv is None:
-                    continue
-                # The axis is horizontal in the start pose: one height for both.
-                height = 0.5 * ((T @ np.append(g.p1, 1.0))[2] + (T @ np.append(g.p2, 1.0))[2])
+                if cell.grasp is not None and iv is not None:
+                    listed.append((dst, cell, iv))
+            T = to_table(self.part, src)
+            in_table = grasps_in_table(self.part, src, [dst for dst, _, _ in listed],
+                                       [cell.grasp for _, cell, _ in listed], T)
+            rows = [header]
+            for (dst, cell, iv), table in zip(listed, in_table):
+                g = cell.grasp
                 rows.append([
                     str(dst.id), fmt_mu(cell.min_mu),
                     f"p1  {vec(g.p1, d)}\np2  {vec(g.p2, d)}",
                     f"{iv.face_p1}\n{iv.face_p2}",
-                    unit_vector(g.axis, 3), f"{height:.{d}f}", f"{g.lam:.{d}f}" + (" !" if g.lam < 0.01 * self.part.scale else ""),
+                    unit_vector(g.axis, 3), f"{table['axis']['height']:.{d}f}",
+                    f"{g.lam:.{d}f}" + (" !" if g.lam < 0.01 * self.part.scale else ""),
                     f"{iv.lo:.{d}f} {F.dash} {iv.hi:.{d}f}", f"{g.opening:.{d}f}",
                 ])
             if len(rows) == 1 and not skipped:
@@ -678,21 +681,16 @@ class Builder:
                 style.append(("TEXTCOLOR", (1, r), (1, r), hex_color(scene.text_color(rgb))))
             table.setStyle(TableStyle(style))
             out.append(table)
-            out += self._table_frame_rows(src, [self.matrix.cell(src.id, int(r[0])).grasp
-                                                 for r in rows[1:]],
-                                          [self.poses[int(r[0]) - 1] for r in rows[1:]])
+            out += self._table_frame_rows(src, T, in_table)
         if not any_rows:
             out.append(self.P(f"No cell is possible at {F.mu} = {self.mu_text()}."))
         return out
 
-    def _table_frame_rows(self, src, grasps, targets):
-        """The same grasps in the table frame of ``src``: what a robot is taught."""
+    def _table_frame_rows(self, src, T, in_table):
+        """The grasps listed for ``src`` in its table frame ``T``: what a robot is taught."""
         from reportlab.platypus import Table, TableStyle
 
-        from planner.frames import REFERENCE, grasps_in_table, to_table
-
         F, d = self.f, self.dec
-        T = to_table(self.part, src)
         k = min(d, 4)
         clean = np.where(np.abs(T[:3]) < 0.5 * 10.0 ** -k, 0.0, T[:3])  # no "-0.0000"
         matrix_text = "; ".join("[" + ", ".join(f"{x:.{k}f}" for x in row) + "]" for row in clean)
@@ -703,7 +701,7 @@ class Builder:
                       f"target pose.", "small")]
         rows = [["To", "Contacts p1 / p2 (x, y, z), table frame", "Axis height",
                  "Axis angle", "Opening", "Swing"]]
-        for g in grasps_in_table(self.part, src, targets, grasps, T):
+        for g in in_table:
             rows.append([str(g["lands_on"]), f"p1  {vec(g['p1'], d)}\np2  {vec(g['p2'], d)}",
                          f"{g['axis']['height']:.{d}f}", f"{g['axis']['angle_deg']:.1f}{F.deg}",
                          f"{g['opening']:.{d}f}", f"{g['swing_deg']:+.1f}{F.deg}"])
