@@ -7,20 +7,23 @@ import gc
 import io
 import json
 import math
+import os
+import types
 
 import numpy as np
 
-from .fileio import atomic_write
+from .fileio import atomic_path, atomic_write
 from .frames import REFERENCE, grasps_in_table, to_table
 from .transitions import TransitionMatrix
 
-__all__ = ["plan_report", "write_json", "dumps_report", "write_csv", "format_table", "format_mu"]
+__all__ = ["dumps_report", "format_mu", "format_table", "plan_report", "report_fields",
+           "write_csv", "write_json", "write_report"]
 
 FORMAT = "pivotfeed.plan/1"
 
 
 def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
-    """The report of ``CONTRACT-plan-json.md``, plus a few extra fields.
+    """The report of ``CONTRACT-plan-json.md``, plus a few extra fields, as one dict.
 
     Extra fields: ``marginal_poses``, ``options``, ``components`` (strongly
     connected components at ``mu``), ``plans`` (shortest plans of the pairs
@@ -38,17 +41,30 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
     cell ``value``: that criterion's number for the cell's grasp. Under a
     criterion other than least friction a cell's ``grasp`` is null where no
     interval is feasible at the criterion's ``mu``, though it is accessible.
+
+    :func:`write_json` writes the same fields without building this dict (a
+    part with hundreds of poses has tens of thousands of cells).
+    """
+    return {key: list(value) if isinstance(value, types.GeneratorType) else value
+            for key, value in report_fields(matrix, mu).items()}
+
+
+def report_fields(matrix: TransitionMatrix, mu: float | None) -> dict:
+    """The report's top-level fields, in order; ``cells`` is a generator, row by row.
+
+    One line per field: a new top-level field is one line here, a new pose field one
+    line in :func:`_pose`.
     """
     part = matrix.part
     plans = matrix.plans(mu)
     labels = matrix.components(mu)
     tables = {p.id: to_table(part, p) for p in matrix.poses}
-    report = {
+    summary = {**part.summary(), "com_given": part.com_given, "notes": list(part.notes)}
+    return {
         "format": FORMAT,
-        "part": part.summary(),
+        "part": summary,
         "mu": mu,
-        "stable_poses": [{**p.as_dict(), "to_table": tables[p.id].tolist()}
-                         for p in matrix.poses],
+        "stable_poses": [_pose(p, tables[p.id]) for p in matrix.poses],
         "cells": _cells(matrix, mu, tables),
         "table_frame": REFERENCE,
         "tolerances": part.tol.as_dict(),
@@ -61,32 +77,39 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
         "generator": "pivotfeed",
         "criterion": matrix.criterion_info.as_dict(),
     }
-    report["part"]["com_given"] = part.com_given
-    report["part"]["notes"] = list(part.notes)
-    return report
 
 
-def _cells(matrix, mu, tables) -> list[dict]:
+def _pose(pose, table: np.ndarray) -> dict:
+    """A stable pose of the report: :meth:`planner.types.Pose.as_dict` and its table frame."""
+    return {**pose.as_dict(), "to_table": table.tolist()}
+
+
+def _cells(matrix, mu, tables):
     """The report's cells, row by row: each grasp also in its start pose's table frame."""
-    out = []
+    index = {p.id: k for k, p in enumerate(matrix.poses)}
     for s in matrix.poses:
         row = [matrix.cells[(s.id, f.id)] for f in matrix.poses if f is not s]
         dicts = [cell.as_dict(mu) for cell in row]
         with_grasp = [k for k, cell in enumerate(row) if cell.grasp is not None]
-        in_table = grasps_in_table(matrix.part, s, [matrix.poses[row[k].target - 1]
+        in_table = grasps_in_table(matrix.part, s, [matrix.poses[index[row[k].target]]
                                                     for k in with_grasp],
                                    [row[k].grasp for k in with_grasp], tables[s.id])
         for k, table in zip(with_grasp, in_table):
             dicts[k]["grasp"]["table"] = table
-        out += dicts
-    return out
+        yield from dicts
 
 
-def write_json(matrix: TransitionMatrix, mu: float | None, path) -> None:
-    """Write :func:`plan_report` as JSON, atomically."""
-    with _gc_paused():
-        text = dumps_report(plan_report(matrix, mu))
-    atomic_write(path, text)
+def write_json(matrix: TransitionMatrix, mu: float | None, path) -> int:
+    """Write the report of :func:`plan_report` as JSON, atomically, streamed.
+
+    The cells go to the file a row at a time, never all in memory as dicts or
+    as text. Returns the file's size in bytes.
+    """
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8", newline="\n") as fh, _gc_paused():
+            write_report(report_fields(matrix, mu), fh)
+        size = os.path.getsize(tmp)
+    return size
 
 
 @contextlib.contextmanager
@@ -106,27 +129,45 @@ def _gc_paused():
             gc.enable()
 
 
-def dumps_report(report: dict) -> str:
-    """A report as JSON text: one line per field, and per entry of a list field.
+def write_report(report: dict, fh) -> None:
+    """A report as JSON to the text file ``fh``: one line per field, and per list entry.
 
     ``indent`` would send ``json`` to its pure-Python encoder, about ten times
     slower (a part with 64 poses has 4032 cells: seconds); each line is
     written by the C encoder instead, and the file stays readable and diffs
-    well, one pose, cell or plan a line. json writes floats with repr: full
-    double precision, as the contract asks.
+    well, one pose, cell or plan a line. Separators are compact (no space after
+    ``,`` and ``:``: a tenth of a big report). json writes floats with repr:
+    full double precision, as the contract asks. A generator (the cells) is
+    written as a list, entry by entry, as it yields.
     """
-    lines = []
+    fh.write("{")
+    first = True
     for key, value in report.items():
-        name = json.dumps(key)
-        if isinstance(value, list) and value:
-            items = ",\n".join("  " + _compact(item) for item in value)
-            lines.append(f" {name}: [\n{items}\n ]")
+        fh.write("\n" if first else ",\n")
+        first = False
+        name = _compact(key)
+        if isinstance(value, (list, types.GeneratorType)):
+            fh.write(f" {name}:[")
+            sep = "\n  "
+            for item in value:
+                fh.write(sep)
+                fh.write(_compact(item))
+                sep = ",\n  "
+            fh.write("]" if sep == "\n  " else "\n ]")
         else:
-            lines.append(f" {name}: {_compact(value)}")
-    return "{\n" + ",\n".join(lines) + "\n}\n"
+            fh.write(f" {name}:{_compact(value)}")
+    fh.write("\n}\n")
 
 
-_ENCODER = json.JSONEncoder(allow_nan=False)  # one for the thousands of lines of a report
+def dumps_report(report: dict) -> str:
+    """:func:`write_report` to a string."""
+    out = io.StringIO()
+    write_report(report, out)
+    return out.getvalue()
+
+
+# One for the thousands of lines of a report; compact separators.
+_ENCODER = json.JSONEncoder(allow_nan=False, separators=(",", ":"))
 
 
 def _compact(value) -> str:
