@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["main", "build_parser"]
+__all__ = ["build_parser", "main"]
 
 DEFAULT_MAX_PICTURES = 400  # cell pictures in a report, unless --max-pictures says otherwise
 
@@ -43,6 +43,17 @@ def _mu(text: str):
     if not value >= 0:
         raise argparse.ArgumentTypeError(f"friction must be zero or positive, got {text!r}")
     return None if math.isinf(value) else value
+
+
+def _angle(text: str):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an angle in degrees, got {text!r}")
+    if not (math.isfinite(value) and 0 <= value < 90):
+        raise argparse.ArgumentTypeError(f"expected an angle from 0 to under 90 degrees, "
+                                         f"got {text!r}")
+    return value
 
 
 def _length(text: str):
@@ -73,8 +84,14 @@ def _add_part(p: argparse.ArgumentParser) -> None:
                         ".pivotfeed project (with its edits)")
 
 
+_MU_UNSET = object()  # --mu not given: the project's, else planner.types.DEFAULT_MU
+DEFAULT_MU_TEXT = "0.5"  # planner.types.DEFAULT_MU, without importing the planner for --help
+
+
 def _add_mu(p: argparse.ArgumentParser, what: str = "static friction coefficient of the fingers") -> None:
-    p.add_argument("--mu", type=_mu, default=None, metavar="MU", help=f"{what} (default: infinite)")
+    p.add_argument("--mu", type=_mu, default=_MU_UNSET, metavar="MU",
+                   help=f"{what} (default: {DEFAULT_MU_TEXT}, what a rubber pad reaches, or a "
+                        f"project's own; 'inf' for infinite friction, every accessible grasp)")
 
 
 def _add_criterion(p: argparse.ArgumentParser) -> None:
@@ -92,6 +109,10 @@ def _add_part_options(p: argparse.ArgumentParser) -> None:
                    help="lowest contact height above the table (finger clearance); off by default")
     p.add_argument("--edge-margin", type=_length, metavar="L",
                    help="keep contacts this far from the edges of their face; off by default")
+    p.add_argument("--min-tip-angle", type=_angle, metavar="DEG",
+                   help="leave out of planning the stable poses whose tip angle is under DEG "
+                        "degrees (a disc on its rim, a gear on a tooth tip: a part set down "
+                        "there rolls off); they are listed as removed; off by default")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -174,10 +195,35 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def _options(args):
+_OPTION_NAMES = ("max_opening", "min_height", "edge_margin", "min_tip_angle")
+
+
+def _options(args, project=None):
+    """The planning options: each one given here, else the project's, else off."""
     from planner.types import GripperOptions
-    return GripperOptions(max_opening=args.max_opening, min_height=args.min_height,
-                          edge_margin=args.edge_margin)
+    saved = project.options if project is not None else GripperOptions()
+    return GripperOptions(**{name: getattr(saved, name) if getattr(args, name) is None
+                             else getattr(args, name) for name in _OPTION_NAMES})
+
+
+def _resolve_mu(args, project=None) -> None:
+    """``args.mu``: as given, else the project's, else the default; ``args.mu_default``
+    says it is the default (the CLI's output says so)."""
+    from planner.types import DEFAULT_MU
+    args.mu_default = False
+    if args.mu is _MU_UNSET:
+        if project is not None:
+            args.mu = project.mu
+        else:
+            args.mu, args.mu_default = DEFAULT_MU, True
+
+
+def _size(n: int) -> str:
+    """A file size for people: ``812 kB``, ``118 MB``."""
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{n} bytes"
 
 
 def _say_error(what: str, err) -> int:
@@ -207,10 +253,8 @@ def _load(args, what: str):
               f"failed ({type(err).__name__}: {err}).", file=sys.stderr)
         print("  A plugin's importer has a bug; report it to its authors.", file=sys.stderr)
         return 2, None
-    options = _options(args)
-    if project is not None and not options.active:
-        options = project.options  # the project's gripper limits unless given here
-    return part, options
+    _resolve_mu(args, project)
+    return part, _options(args, project)
 
 
 def _matrix(args, part, options):
@@ -258,14 +302,15 @@ def _plan_matrix(args, part, options) -> int:
     matrix = _matrix(args, part, options)
     if matrix is None:
         return 2
-    print(format_table(matrix, args.mu), end="")
+    print(format_table(matrix, args.mu, mu_default=args.mu_default), end="")
     print(f"(planned in {matrix.seconds:.3f} s)")
     target = None
     try:
         if args.json:
             target = args.json
-            write_json(matrix, args.mu, args.json)
-            print(f"wrote {args.json}")
+            start = time.perf_counter()
+            size = write_json(matrix, args.mu, args.json)
+            print(f"wrote {args.json}: {_size(size)} in {time.perf_counter() - start:.1f} s")
         if args.csv:
             target = args.csv
             write_csv(matrix, args.csv)

@@ -16,7 +16,7 @@ from .fileio import atomic_path, atomic_write
 from .frames import REFERENCE, grasps_in_table, to_table
 from .transitions import TransitionMatrix
 
-__all__ = ["dumps_report", "format_mu", "format_table", "plan_report", "report_fields",
+__all__ = ["dumps_report", "format_mu", "format_table", "id_ranges", "plan_report", "report_fields",
            "write_csv", "write_json", "write_report"]
 
 FORMAT = "pivotfeed.plan/1"
@@ -25,7 +25,9 @@ FORMAT = "pivotfeed.plan/1"
 def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
     """The report of ``CONTRACT-plan-json.md``, plus a few extra fields, as one dict.
 
-    Extra fields: ``marginal_poses``, ``options``, ``components`` (strongly
+    Extra fields: ``marginal_poses``, ``removed_poses`` (the stable poses that
+    ``options.min_tip_angle`` left out of planning: not in ``stable_poses`` nor in
+    any cell, their parts counted as not fed in ``feeding``), ``options``, ``components`` (strongly
     connected components at ``mu``), ``plans`` (shortest plans of the pairs
     that need more than one grasp), ``feeding`` (per target pose, the share of
     dropped parts that can be brought to it and the mean number of grasps),
@@ -69,6 +71,7 @@ def report_fields(matrix: TransitionMatrix, mu: float | None) -> dict:
         "table_frame": REFERENCE,
         "tolerances": part.tol.as_dict(),
         "marginal_poses": [p.as_dict() for p in matrix.marginal],
+        "removed_poses": [p.as_dict() for p in matrix.removed_poses],
         "options": matrix.options.as_dict(),
         "components": [[matrix.poses[i].id for i in np.flatnonzero(labels == k)]
                        for k in np.unique(labels)],
@@ -207,8 +210,29 @@ def format_mu(mu: float | None) -> str:
     return "infinite" if mu is None else f"{mu:g}"
 
 
-def format_table(matrix: TransitionMatrix, mu: float | None) -> str:
-    """Poses and the matrix as plain text, for the terminal."""
+def id_ranges(ids) -> str:
+    """Pose ids compactly: ``3-64, 70, 72-75``."""
+    ids = sorted(ids)
+    runs, k = [], 0
+    while k < len(ids):
+        j = k
+        while j + 1 < len(ids) and ids[j + 1] == ids[j] + 1:
+            j += 1
+        runs.append(str(ids[k]) if j == k else f"{ids[k]}-{ids[j]}")
+        k = j + 1
+    return ", ".join(runs)
+
+
+WIDE_POSES = 2 * 12
+"""Above this many poses the terminal gets no matrix (blocks of 12 columns would run
+to thousands of lines) but, per pose, its one-grasp ways out and in; ``--csv`` has it."""
+
+
+def format_table(matrix: TransitionMatrix, mu: float | None, *, mu_default: bool = False) -> str:
+    """Poses and the matrix as plain text, for the terminal.
+
+    ``mu_default``: ``mu`` is :data:`planner.types.DEFAULT_MU`, not asked for (said so).
+    """
     part = matrix.part
     lines = []
     summary = part.summary()
@@ -218,31 +242,55 @@ def format_table(matrix: TransitionMatrix, mu: float | None) -> str:
     lines.append(f"COG       ({com}){' (given)' if part.com_given else ''}")
     for note in part.notes:
         lines.append(f"note      {note}")
-    lines.append(f"friction  mu = {format_mu(mu)}")
+    lines.append(f"friction  μ = {format_mu(mu)}"
+                 + (" (default; --mu to change)" if mu_default else ""))
     lines.append("")
-    lines.append(f"{len(matrix.poses)} stable poses (normal = direction of gravity in the part frame)")
-    lines.append("  pose  normal                          COG height   tip angle   probability")
-    for p in matrix.poses:
+    m = len(matrix.poses)
+    wide = m > WIDE_POSES
+    feasible = matrix.feasible(mu)
+    planned = "planned " if matrix.removed_poses else ""
+    lines.append(f"{m} {planned}stable poses (normal = direction of gravity in the part frame)")
+    lines.append("  pose  normal                          COG height   tip angle   probability"
+                 + ("   out   in" if wide else ""))
+    for k, p in enumerate(matrix.poses):
         n = " ".join(f"{x:+.4f}" for x in p.normal)
         prob = "" if p.probability is None else f"{100 * p.probability:10.1f} %"
-        lines.append(f"  {p.id:4d}  {n:30s}  {p.distance:10.5g}   {math.degrees(p.tip_angle):6.2f} deg"
-                     f"  {prob}")
+        line = (f"  {p.id:4d}  {n:30s}  {p.distance:10.5g}   "
+                f"{math.degrees(p.tip_angle):6.2f} deg  {prob}")
+        if wide:  # the row's and the column's feasible cells (the diagonal is nan: False)
+            line = f"{line:77s}  {int(feasible[k].sum()):4d} {int(feasible[:, k].sum()):4d}"
+        lines.append(line)
     lines.append("  (probability: quasi-static estimate of how often a dropped part lands in the pose)")
     for p in matrix.marginal:
         n = " ".join(f"{x:+.4f}" for x in p.normal)
         lines.append(f"  (marginal, not planned: normal {n}, COG projection on the face's edge)")
+    removed = matrix.removed_poses
+    if removed:
+        tips = [math.degrees(p.tip_angle) for p in removed]
+        limit = matrix.options.min_tip_angle
+        low, high = f"{min(tips):.2f}", f"{max(tips):.2f}"
+        span = f" {low}°" if low == high else f"s {low}-{high}°"
+        lines.append(f"removed {len(removed)} poses with tip angle under {limit:g}°: "
+                     f"{id_ranges(p.id for p in removed)} (tip angle{span}; "
+                     f"{100 * matrix.removed_probability:.1f} % of drops "
+                     "land on them, counted as not fed)")
     lines.append("")
-    m = len(matrix.poses)
     if not m:
         lines.append("no stable poses: the COG does not project inside any face of the convex hull")
         return "\n".join(lines) + "\n"
-    feasible = matrix.feasible(mu)
-    lines.append("minimum friction to pivot from pose (row) to pose (column)")
-    lines.append("  '-' no exact pivot grasp; '*' needs more friction than mu")
-    lines += _matrix_blocks(matrix, feasible)
+    if wide:
+        lines.append(f"minimum friction matrix: {m} x {m}, too wide to print; 'out' and 'in' "
+                     f"above count each")
+        lines.append(f"  pose's one-grasp transitions at μ = {format_mu(mu)}. --csv OUT writes "
+                     "the whole matrix,")
+        lines.append("  --json OUT every grasp.")
+    else:
+        lines.append("minimum friction to pivot from pose (row) to pose (column)")
+        lines.append("  '-' no exact pivot grasp; '*' needs more friction than μ")
+        lines += _matrix_blocks(matrix, feasible)
     n_ok = int(feasible.sum())
     lines.append("")
-    lines.append(f"{n_ok} of {m * (m - 1)} transitions possible in one grasp at mu = {format_mu(mu)}")
+    lines.append(f"{n_ok} of {m * (m - 1)} transitions possible in one grasp at μ = {format_mu(mu)}")
     labels = matrix.components(mu)
     n_comp = len(np.unique(labels))
     if n_comp == 1:
@@ -253,7 +301,7 @@ def format_table(matrix: TransitionMatrix, mu: float | None) -> str:
                      + "  ".join("{" + ",".join(map(str, g)) + "}" for g in groups))
     best = matrix.feeding(mu)[0]
     lines.append(f"best feeding target: pose {best['target']} — {100 * best['reachable']:.1f} % of "
-                 f"dropped parts can be brought to it, {best['expected_grasps']:.2f} grasps on average")
+                 f"dropped parts reach it, {best['expected_grasps']:.2f} grasps on average")
     multi = [p for p in matrix.plans(mu).values() if len(p.steps) > 1]
     if multi:
         lines.append(f"{len(multi)} pairs need several grasps, e.g.:")

@@ -1,6 +1,7 @@
 """The transition matrix of exact pivot grasps, its graph, and shortest plans."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import types
@@ -14,9 +15,19 @@ from .criteria import DEFAULT_INFO, CriterionInfo, info_of, is_default, pick
 from .part import Part
 from .pivot import grasp_axes, pivot_cells, prepare
 from .poses import marginal_poses, stable_poses
-from .types import Cancelled, CancelToken, Cell, GripperOptions, Pose, RowCallback, readonly
+from .types import (
+    Cancelled,
+    CancelToken,
+    Cell,
+    Grasp,
+    GripperOptions,
+    Interval,
+    Pose,
+    RowCallback,
+    readonly,
+)
 
-__all__ = ["TransitionMatrix", "Plan", "transition_matrix", "assemble_matrix"]
+__all__ = ["Plan", "TransitionMatrix", "assemble_matrix", "planned_poses", "transition_matrix"]
 
 _CELLS_PER_CHUNK = 512  # big enough to amortise numpy's per-call cost
 _INLINE_WORK = 200_000  # triangles x rows below which threads do not pay
@@ -53,7 +64,10 @@ class TransitionMatrix:
     exact pivot grasp exists, ``nan`` on the diagonal. ``criterion_info`` says
     which grasp criterion chose the cells' grasps (and at which friction);
     ``values[i-1, j-1]`` is that criterion's value of cell (i, j)'s grasp,
-    ``nan`` where it recommends none (and on the diagonal).
+    ``nan`` where it recommends none (and on the diagonal). Rows and columns
+    follow ``poses`` (``index_of`` maps a pose id to its row): the ids are the
+    stable poses' own, with gaps where ``options.min_tip_angle`` removed poses,
+    which ``removed_poses`` lists (their tip angles are under the limit).
     """
 
     part: Part
@@ -65,6 +79,20 @@ class TransitionMatrix:
     seconds: float = 0.0
     criterion_info: CriterionInfo = DEFAULT_INFO
     values: np.ndarray | None = None
+    removed_poses: tuple[Pose, ...] = ()
+
+    @property
+    def index_of(self) -> dict:
+        """Pose id -> its row (and column) in ``min_mu`` and ``values``."""
+        cache = self.__dict__.get("_index_of")
+        if cache is None:
+            cache = self.__dict__["_index_of"] = {p.id: k for k, p in enumerate(self.poses)}
+        return cache
+
+    @property
+    def removed_probability(self) -> float:
+        """Share of dropped parts that land on a removed pose (0 when none is removed)."""
+        return float(sum(p.probability or 0.0 for p in self.removed_poses))
 
     @property
     def criterion(self) -> str:
@@ -150,7 +178,12 @@ class TransitionMatrix:
         """For each target pose: how well a feeder can deliver parts in it.
 
         Parts arrive in each pose with its (quasi-static) probability; a part
-        in pose p needs the shortest plan p -> target. Returns one dict per
+        in pose p needs the shortest plan p -> target. Parts that land on a pose
+        the tip-angle filter removed (``removed_poses``) count as not fed: the
+        planned poses keep their own probabilities, not renormalised, so
+        ``reachable`` is a lower bound (such a part does not stay where it
+        landed, but where it rolls on to is a question of dynamics the
+        quasi-static model cannot answer). Returns one dict per
         target pose, best first: ``target``, ``reachable`` (probability that an
         arriving part can be brought to the target), ``expected_grasps``
         (mean plan length over the reachable ones), ``worst_mu`` (the friction
@@ -169,7 +202,8 @@ class TransitionMatrix:
             reach, grasps, worst = 0.0, 0.0, 0.0
             for start in self.poses:
                 plan = plans.get((start.id, goal.id))
-                weight = start.probability if start.probability is not None else 1 / self.n_poses
+                weight = (start.probability if start.probability is not None
+                          else 1 / (self.n_poses + len(self.removed_poses)))
                 if plan is not None:
                     reach += weight
                     grasps += weight * len(plan.steps)
@@ -215,42 +249,58 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
         return cell if fast else pick(part, cell, criterion, info.mu)
 
     prepare(part, workers)
-    poses = stable_poses(part)
+    poses, removed = planned_poses(part, options)
+    limits = options.limits  # what a cell depends on: the filter only picks the poses
     m = len(poses)
+    row_of = {p.id: k for k, p in enumerate(poses)}
     cells: dict = {}
     free = []  # known without work
     todo = []  # (i, j) pose indices, in row order
     repick = []  # plain cells known, their criterion's grasp not yet
     normals = np.array([p.normal for p in poses], float).reshape(-1, 3)
-    parallel = grasp_axes(part, np.repeat(normals, m, axis=0),
-                          np.tile(normals, (m, 1)))[1].reshape(m, m)
+    axes, parallel = grasp_axes(part, np.repeat(normals, m, axis=0), np.tile(normals, (m, 1)))
+    axes, parallel = axes.reshape(m, m, 3), parallel.reshape(m, m)
     for i, src in enumerate(poses):
         for j, dst in enumerate(poses):
             if i == j:
                 continue
-            cell = CACHE.get(_cell_key(part, src, dst, options, choice))
+            cell = CACHE.get(_cell_key(part, src, dst, limits, choice))
             if cell is None and not fast:
-                plain = CACHE.get(_cell_key(part, src, dst, options))
+                plain = CACHE.get(_cell_key(part, src, dst, limits))
                 if plain is not None:
                     repick.append(plain)
                     continue
             if cell is None and parallel[i, j]:
                 cell = Cell(src.id, dst.id, parallel=True)
-                CACHE.put(_cell_key(part, src, dst, options), cell)
+                CACHE.put(_cell_key(part, src, dst, limits), cell)
                 if not fast:
-                    CACHE.put(_cell_key(part, src, dst, options, choice), cell)
+                    CACHE.put(_cell_key(part, src, dst, limits, choice), cell)
             if cell is None:
                 todo.append((i, j))
             else:
                 cells[(cell.source, cell.target)] = cell
                 free.append(cell)
+    todo, followers = _shared_problems(todo, axes, limits)
     chunks = _chunks(todo, m, workers)
 
     def run(pairs):
         if cancel is not None and cancel.is_set():
             raise Cancelled()
-        plain = pivot_cells(part, [(poses[i], poses[j]) for i, j in pairs], options)
+        plain = pivot_cells(part, [(poses[i], poses[j]) for i, j in pairs], limits)
         return [(c, picked(c)) for c in plain]
+
+    def store_solved(result):
+        """The solved cells, then (a chunk of their own, after the first answer) the
+        cells that are the same problems from other poses."""
+        store(result)
+        twins = []
+        for plain, _ in result:
+            for i, j, mirrored in followers.get((row_of[plain.source], row_of[plain.target]),
+                                                ()):
+                twin = _twin(plain, poses[i], poses[j], axes[i, j], mirrored)
+                twins.append((twin, picked(twin)))
+        if twins:
+            store(twins)
 
     emitted = 0
 
@@ -266,10 +316,10 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
     def store(result):
         for plain, c in result:
             cells[(c.source, c.target)] = c
-            src, dst = poses[c.source - 1], poses[c.target - 1]
-            CACHE.put(_cell_key(part, src, dst, options), plain)
+            src, dst = poses[row_of[c.source]], poses[row_of[c.target]]
+            CACHE.put(_cell_key(part, src, dst, limits), plain)
             if not fast:
-                CACHE.put(_cell_key(part, src, dst, options, choice), c)
+                CACHE.put(_cell_key(part, src, dst, limits, choice), c)
         if on_cells is not None and result:
             on_cells([c for _, c in result])
         emit_rows()
@@ -288,26 +338,106 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
     if chunks and part.n_triangles * len(todo) < _INLINE_WORK * max(m - 1, 1):
         # Small jobs: a thread pool would cost more than it saves.
         for pairs in chunks:
-            store(run(pairs))
+            store_solved(run(pairs))
     elif chunks:
         # The small first chunk alone: beside another chunk it would share the
         # GIL and arrive later.
-        store(run(chunks[0]))
+        store_solved(run(chunks[0]))
         with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
             futures = [pool.submit(run, pairs) for pairs in chunks[1:]]
             try:
                 for fut in futures:
-                    store(fut.result())
+                    store_solved(fut.result())
             except BaseException:
                 for fut in futures:
                     fut.cancel()
                 raise
-    if options.active:
+    if limits.active:
         # The same cells again, now saying why they are empty (an empty cell is the
         # same under every criterion: plain and picked are one).
-        store([(c, c) for c in _explain_exclusions(part, poses, options, cells)])
+        store([(c, c) for c in _explain_exclusions(part, poses, limits, cells)])
     return assemble_matrix(part, poses, options, cells, time.perf_counter() - start_time,
-                           criterion=info)
+                           criterion=info, removed=removed)
+
+
+def planned_poses(part: Part, options: GripperOptions | None = None):
+    """``(planned, removed)``: the stable poses, split by ``options.min_tip_angle``.
+
+    Removed poses are those whose tip angle (degrees) is under the limit; every
+    pose keeps its id (the numbers a designer has seen), so the planned ids may
+    have gaps. With the filter off, ``planned`` is :func:`stable_poses` and
+    ``removed`` is empty.
+    """
+    poses = stable_poses(part)
+    if options is None or options.min_tip_angle is None:
+        return poses, ()
+    return (tuple(p for p in poses if not options.removes(p)),
+            tuple(p for p in poses if options.removes(p)))
+
+
+_AXIS_QUANTUM = 1e-12
+"""Grasp axes closer than this (unit vectors, per component) are the same axis when
+cells are shared: a thousandth of ``tol.zero``, the planner's own noise on unit vectors
+(s x f of different poses lands the same axis a few 1e-17 apart)."""
+
+
+def _shared_problems(todo, axes, limits: GripperOptions):
+    """Cells that are one geometric problem: solved once, copied to the others.
+
+    A cell s -> f depends on s only through its axis a = s x f / |s x f| and,
+    under a minimum contact height, through s itself: the grasp plane, its
+    cross-section, the envelopes, the friction and the other limits are fixed
+    by (a, f). With the axis reversed (-a, f) the problem is the mirror image:
+    the same plane and intervals, the fingers (p1 from +inf, p2 from -inf along
+    the axis) swapped. Parts with many poses have many such cells: every pose of
+    a disc standing on its rim, or of a gear on a tooth tip, has the disc's axis
+    (either way) as its axis to every other rim pose (a gear's 58,000 cells are
+    some 700 problems).
+
+    Returns
+    -------
+    leaders : list of (i, j)
+        The pairs to solve, in the order of ``todo``.
+    followers : dict
+        ``(i, j)`` of a leader -> ``[(i', j', mirrored), ...]``, the pairs that are
+        the same problem (``mirrored``: with the axis reversed).
+    """
+    if not todo or limits.min_height is not None:
+        return todo, {}
+    pairs = np.asarray(todo, np.int64).reshape(-1, 2)
+    quantized = np.round(axes[pairs[:, 0], pairs[:, 1]] / _AXIS_QUANTUM).astype(np.int64)
+    # One sign per axis line: the first non-zero component positive.
+    lead = quantized[np.arange(len(quantized)), (quantized != 0).argmax(axis=1)]
+    sign = np.where(lead < 0, -1, 1)
+    keys = np.column_stack([pairs[:, 1], quantized * sign[:, None]])
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    is_leader = np.zeros(len(todo), bool)
+    is_leader[first] = True
+    leaders = [todo[k] for k in np.flatnonzero(is_leader)]
+    followers: dict = {}
+    for k in np.flatnonzero(~is_leader):
+        head = first[inverse[k]]
+        followers.setdefault(todo[head], []).append((*todo[k], bool(sign[k] != sign[head])))
+    return leaders, followers
+
+
+def _twin(cell: Cell, src: Pose, dst: Pose, axis, mirrored: bool) -> Cell:
+    """``cell``'s solution for the pair ``src -> dst`` of the same problem, with its own axis.
+
+    ``mirrored``: the pair's axis is ``cell``'s reversed, so the fingers swap roles.
+    """
+    axis = readonly(axis)
+    grasp, intervals = cell.grasp, cell.intervals
+    if mirrored:
+        intervals = tuple(Interval(iv.lo, iv.hi, iv.mu, iv.face_p2, iv.face_p1)
+                          for iv in intervals)
+        if grasp is not None:
+            grasp = Grasp(axis=axis, lam=grasp.lam, p1=grasp.p2, p2=grasp.p1, mu=grasp.mu)
+    elif grasp is not None:
+        grasp = Grasp(axis=axis, lam=grasp.lam, p1=grasp.p1, p2=grasp.p2, mu=grasp.mu)
+    return Cell(src.id, dst.id, parallel=False, intervals=intervals, grasp=grasp,
+                axis=axis, value=cell.value)
 
 
 _LIMITS = ("max_opening", "min_height", "edge_margin")
@@ -319,13 +449,12 @@ def _explain_exclusions(part: Part, poses, options: GripperOptions, cells: dict)
     Only empty, non-parallel cells are solved again: without limits, then with
     each active limit alone (a designer asks "which limit do I relax?").
     """
-    import dataclasses
-
     empty = [c for c in cells.values() if not c.intervals and not c.parallel
              and not c.excluded_by]
     if not empty:
         return []
-    pairs = [(poses[c.source - 1], poses[c.target - 1]) for c in empty]
+    by_id = {p.id: p for p in poses}
+    pairs = [(by_id[c.source], by_id[c.target]) for c in empty]
     free = pivot_cells(part, pairs, GripperOptions())
     blocked = [(c, pair) for c, pair, f in zip(empty, pairs, free) if f.intervals]
     if not blocked:
@@ -344,31 +473,34 @@ def _explain_exclusions(part: Part, poses, options: GripperOptions, cells: dict)
 
 def assemble_matrix(part: Part, poses, options: GripperOptions, cells: dict,
                     seconds: float = 0.0, marginal=None, *, criterion=None,
-                    mu: float | None = None) -> TransitionMatrix:
+                    mu: float | None = None, removed=None) -> TransitionMatrix:
     """The matrix of ``cells`` (keyed by ``(source id, target id)``), all m(m-1) of them.
 
     For results computed elsewhere (another process): the same object
     :func:`transition_matrix` returns. ``marginal`` defaults to
-    :func:`marginal_poses` of the part. ``criterion`` is the criterion object
-    (or its :class:`planner.criteria.CriterionInfo`) that chose the cells'
-    grasps, ``mu`` the friction it chose at; None: least friction.
+    :func:`marginal_poses` of the part, ``removed`` to the poses
+    ``options.min_tip_angle`` removes (:func:`planned_poses`). ``criterion`` is
+    the criterion object (or its :class:`planner.criteria.CriterionInfo`) that
+    chose the cells' grasps, ``mu`` the friction it chose at; None: least friction.
     """
     poses = tuple(poses)
     m = len(poses)
     if len(cells) != m * (m - 1):
         raise ValueError(f"{len(cells)} cells for {m} poses; expected {m * (m - 1)}")
+    row_of = {p.id: k for k, p in enumerate(poses)}
     min_mu = np.full((m, m), np.inf)
     np.fill_diagonal(min_mu, np.nan)
     values = np.full((m, m), np.nan)
     for (i, j), c in cells.items():
         if c.min_mu is not None:
-            min_mu[i - 1, j - 1] = c.min_mu
+            min_mu[row_of[i], row_of[j]] = c.min_mu
         if c.value is not None:
-            values[i - 1, j - 1] = c.value
+            values[row_of[i], row_of[j]] = c.value
     marginal = marginal_poses(part) if marginal is None else tuple(marginal)
+    removed = planned_poses(part, options)[1] if removed is None else tuple(removed)
     return TransitionMatrix(part, poses, marginal, options,
                             types.MappingProxyType(dict(cells)), readonly(min_mu), seconds,
-                            info_of(criterion, mu), readonly(values))
+                            info_of(criterion, mu), readonly(values), removed)
 
 
 def _chunks(todo, m, workers):
@@ -392,6 +524,9 @@ def _chunks(todo, m, workers):
 
 
 def _cell_key(part: Part, src: Pose, dst: Pose, options: GripperOptions, choice=None):
-    """``choice``: None for the plain (least-friction) cell, else ``(criterion id, mu or None)``."""
+    """``choice``: None for the plain (least-friction) cell, else ``(criterion id, mu or None)``.
+
+    ``options``: the gripper limits (:attr:`GripperOptions.limits`), not the tip-angle
+    filter, which changes which cells are planned, not what any cell is."""
     return ("cell", part.key, src.id, dst.id, src.normal.tobytes(), dst.normal.tobytes(),
             src.distance, options, choice)

@@ -6,14 +6,24 @@ Nothing here imports Qt: the GUI passes its own objects that satisfy
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, NamedTuple, Protocol, Sequence
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
 __all__ = [
-    "CancelToken", "RowCallback", "Cancelled", "UserError", "GripperOptions", "Pose",
-    "Interval", "Grasp", "Cell", "readonly",
+    "DEFAULT_MU",
+    "CancelToken",
+    "Cancelled",
+    "Cell",
+    "Grasp",
+    "GripperOptions",
+    "Interval",
+    "Pose",
+    "RowCallback",
+    "UserError",
+    "readonly",
 ]
 
 
@@ -68,9 +78,25 @@ def _setstate_readonly(self, state) -> None:
         object.__setattr__(self, name, value)
 
 
+DEFAULT_MU = 0.5
+"""The finger friction the window, the CLI and the reports start at, unless told otherwise.
+
+A static coefficient a real pad reaches: rubber or polyurethane pads on machined
+aluminium, steel or ABS measure about 0.5 to 1 dry, less when oily or dusty, so 0.5
+is a fair floor rather than a best case. Infinite friction (``mu=None``, the paper's
+accessibility) counts grasps that need pads no material has (a few cells need
+mu > 10); a designer's report must not claim them, so infinity is something to ask
+for (``--mu inf``, the window's "∞"), never the default. The report's pad advice
+(:data:`planner.summary.MARGIN`) multiplies the friction a plan needs, whatever
+friction was asked for.
+"""
+
+
 @dataclass(frozen=True)
 class GripperOptions:
-    """Practical limits of a real gripper; all off by default (paper semantics).
+    """Planning options: the gripper's practical limits and the tip-angle filter.
+
+    All off by default (the paper's semantics: every stable pose, ideal fingers).
 
     Attributes
     ----------
@@ -81,25 +107,49 @@ class GripperOptions:
     edge_margin : float or None
         Contacts closer than this to an edge of their face are dropped (the
         paper's epsilon: faces shrunk by the margin).
+    min_tip_angle : float or None
+        Degrees, in [0, 90). Stable poses whose tip angle is below it are removed
+        from planning (:func:`planner.transitions.planned_poses`): a part set down on
+        such a face rolls off it under the smallest error (a disc on its rim, a gear
+        on a tooth tip). They are listed as removed, never silently dropped. Not a
+        gripper limit: it changes which poses are planned, not any cell's grasps.
     """
 
     max_opening: float | None = None
     min_height: float | None = None
     edge_margin: float | None = None
+    min_tip_angle: float | None = None
 
     def __post_init__(self):
         for name in ("max_opening", "min_height", "edge_margin"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a non-negative number, got {value!r}")
+        angle = self.min_tip_angle
+        if angle is not None and not (math.isfinite(angle) and 0 <= angle < 90):
+            raise ValueError(f"min_tip_angle must be a number of degrees from 0 to under 90, "
+                             f"got {angle!r}")
 
     @property
     def active(self) -> bool:
+        """A gripper limit is set (the tip-angle filter is not one: see :attr:`limits`)."""
         return any(v is not None for v in (self.max_opening, self.min_height, self.edge_margin))
+
+    @property
+    def limits(self) -> GripperOptions:
+        """The gripper limits alone, without the tip-angle filter: what a cell depends on."""
+        if self.min_tip_angle is None:
+            return self
+        return GripperOptions(self.max_opening, self.min_height, self.edge_margin)
+
+    def removes(self, pose: Pose) -> bool:
+        """Whether the tip-angle filter removes ``pose`` from planning."""
+        return (self.min_tip_angle is not None
+                and math.degrees(pose.tip_angle) < self.min_tip_angle)
 
     def as_dict(self) -> dict:
         return {"max_opening": self.max_opening, "min_height": self.min_height,
-                "edge_margin": self.edge_margin}
+                "edge_margin": self.edge_margin, "min_tip_angle": self.min_tip_angle}
 
 
 @dataclass(frozen=True)

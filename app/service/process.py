@@ -187,8 +187,10 @@ def _plan(service: Service, request: p.PlanRequest) -> None:
 
         try:
             _prepare(service, part)
-            held.append(p.PosesReady(job, tuple(planner.stable_poses(part)),
-                                     planner.marginal_poses(part)))
+            # The planned poses (without those the tip-angle filter removes).
+            from planner.transitions import planned_poses
+            poses, _ = planned_poses(part, request.options)
+            held.append(p.PosesReady(job, tuple(poses), planner.marginal_poses(part)))
             matrix = planner.transition_matrix(part, request.options, cancel=token,
                                                on_cells=on_cells,
                                                **_criterion_arguments(request))

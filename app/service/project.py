@@ -6,7 +6,8 @@ A ``.pivotfeed`` file is a zip holding ``project.json`` and the meshes:
 
     {"format": "pivotfeed.project/1", "app_version": "0.1.0",
      "base_mesh": "meshes/base.ply", "source": "bracket.stl", "com": null,
-     "options": {"max_opening": null, "min_height": null, "edge_margin": null},
+     "options": {"max_opening": null, "min_height": null, "edge_margin": null,
+                 "min_tip_angle": null},
      "mu": 0.5, "edits": [...], "undo_index": 2}
 
 Project files come from other people: nothing is pickled or evaluated, the zip
@@ -395,7 +396,7 @@ def _field(doc, key, kind, name):
 def _options(raw, name) -> GripperOptions:
     if not isinstance(raw, Mapping):
         raise ProjectError(f"The gripper options in {name} are not a JSON object.", _DAMAGED)
-    known = {"max_opening", "min_height", "edge_margin"}
+    known = {"max_opening", "min_height", "edge_margin", "min_tip_angle"}
     extra = sorted(set(raw) - known)
     if extra:
         raise ProjectError(f"The gripper options in {name} have an unknown field "

@@ -131,10 +131,25 @@ def test_missing_file_and_bad_arguments(tmp_path):
 
 def test_infinite_mu_is_null_in_json(tmp_path):
     out = tmp_path / "r.json"
-    assert _run("plan", SAMPLE, "--json", out).returncode == 0
+    assert _run("plan", SAMPLE, "--mu", "inf", "--json", out).returncode == 0
     report = json.loads(out.read_text())
     assert report["mu"] is None
     assert all(c["feasible"] == c["accessible"] for c in report["cells"])
+
+
+def test_default_friction_is_the_planner_s_and_said(tmp_path):
+    from planner.types import DEFAULT_MU
+
+    out = tmp_path / "r.json"
+    proc = _run("plan", SAMPLE, "--json", out)
+    assert proc.returncode == 0
+    assert f"μ = {DEFAULT_MU:g} (default; --mu to change)" in proc.stdout
+    report = json.loads(out.read_text())
+    assert report["mu"] == DEFAULT_MU
+    assert all(c["feasible"] == (c["min_mu"] is not None and c["min_mu"] <= DEFAULT_MU)
+               for c in report["cells"])
+    proc = _run("plan", SAMPLE, "--mu", str(DEFAULT_MU))
+    assert "(default" not in proc.stdout  # asked for, not assumed
 
 
 def test_plan_with_a_grasp_criterion(tmp_path):
@@ -188,10 +203,20 @@ def test_gui_without_a_display_says_so(tmp_path):
     assert proc.returncode == 2 and "no display" in proc.stderr
 
 
-def test_wide_matrices_print_in_blocks():
-    """A disc with 64 poses prints its matrix in blocks that fit a terminal."""
+def test_wide_matrices_print_a_summary():
+    """A disc with 64 poses prints, per pose, its ways out and in, and points to --csv."""
     counter = ROOT / "tests" / "data" / "parts" / "counter.unitsmm.STL"
-    proc = _run("plan", counter)
+    proc = _run("plan", counter, "--mu", "inf")
     assert proc.returncode == 0, proc.stderr
-    assert max(len(line) for line in proc.stdout.splitlines()) <= 100
-    assert "--csv writes the whole matrix" in proc.stdout
+    lines = proc.stdout.splitlines()
+    assert max(len(line) for line in lines) <= 100
+    assert "--csv OUT writes the whole matrix" in proc.stdout
+    assert len(lines) < 120  # not 6 blocks of 64 rows
+    from planner import load_part, transition_matrix
+    matrix = transition_matrix(load_part(counter))
+    feasible = matrix.feasible(None)
+    rows = {int(line.split()[0]): line.split()[-2:] for line in lines
+            if line.strip() and line.split()[0].isdigit() and "deg" in line}
+    assert len(rows) == matrix.n_poses
+    for k, pose in enumerate(matrix.poses):
+        assert rows[pose.id] == [str(feasible[k].sum()), str(feasible[:, k].sum())]
