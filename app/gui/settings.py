@@ -9,6 +9,8 @@ from pathlib import Path
 
 from PySide6.QtCore import QSettings
 
+from planner.types import DEFAULT_MU
+
 __all__ = ["Settings", "MAX_RECENT"]
 
 MAX_RECENT = 8
@@ -44,10 +46,10 @@ class Settings:
     # -- friction -----------------------------------------------------------
     @property
     def mu(self) -> float | None:
-        """Current friction; ``None`` is infinite."""
+        """Current friction; ``None`` is infinite. First run: :data:`planner.types.DEFAULT_MU`."""
         if self._s.value("plan/mu_infinite", False, type=bool):
             return None
-        return float(self._s.value("plan/mu", 0.5, type=float))
+        return float(self._s.value("plan/mu", DEFAULT_MU, type=float))
 
     @mu.setter
     def mu(self, value: float | None) -> None:

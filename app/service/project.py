@@ -32,7 +32,7 @@ import numpy as np
 
 from planner import GripperOptions, Part, PartError, make_part
 from planner.fileio import atomic_write
-from planner.types import UserError
+from planner.types import DEFAULT_MU, UserError
 
 from app import plugins
 from app.editing import EditError, apply_edit, validate_edit
@@ -96,7 +96,7 @@ class Project:
     edits: list = field(default_factory=list)
     undo_index: int | None = None
     options: GripperOptions = field(default_factory=GripperOptions)
-    mu: float | None = None
+    mu: float | None = DEFAULT_MU
     source: str = ""
     meshes: dict = field(default_factory=dict)
     app_version: str = field(default_factory=app_version)
@@ -340,7 +340,7 @@ def _read(zf, members, name: str) -> Project:
         raise ProjectError(f"The project's centre of gravity {com!r:.60} is not three numbers.",
                            _DAMAGED)
     options = _options(doc.get("options", {}), name)
-    mu = doc.get("mu")
+    mu = doc.get("mu", DEFAULT_MU)  # null: infinite friction (the window's ∞)
     if mu is not None and not (_is_number(mu) and math.isfinite(mu) and mu >= 0):
         raise ProjectError(f"The project's friction coefficient {mu!r:.60} is not a "
                            "non-negative number.", _DAMAGED)

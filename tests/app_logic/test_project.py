@@ -11,6 +11,7 @@ import pytest
 import trimesh
 
 from planner import GripperOptions, load_part
+from planner.types import DEFAULT_MU
 
 from app.editing import apply_edit
 from app.service.project import (FORMAT, Project, ProjectError, export_mesh, load_project,
@@ -61,7 +62,8 @@ def test_round_trip_user_com_and_no_edits(tmp_path):
     save_project(tmp_path / "a.pivotfeed", Project(base=part))
     loaded = load_project(tmp_path / "a.pivotfeed")
     assert loaded.base.key == part.key and loaded.base.com_given
-    assert loaded.edits == [] and loaded.undo_index == 0 and loaded.mu is None
+    assert loaded.edits == [] and loaded.undo_index == 0
+    assert loaded.mu == DEFAULT_MU  # a new project starts at the default friction
     assert loaded.options == GripperOptions()
 
 

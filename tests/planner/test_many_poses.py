@@ -224,3 +224,19 @@ def test_streamed_json_is_the_report(tmp_path):
     assert json.loads(text) == json.loads(json.dumps(plan_report(matrix, 0.5)))
     assert ", " not in text.split('"table_frame"')[0]  # compact separators in the numbers
     assert len(text.splitlines()) > len(matrix.cells)  # still one cell a line
+
+
+def test_pdf_lists_the_removed_poses_and_the_default_friction(tmp_path):
+    import pypdf
+
+    from app.render.report import build_report
+    from planner.report import id_ranges
+    from planner.types import DEFAULT_MU
+
+    part = _gear(None)
+    matrix = transition_matrix(part, GripperOptions(min_tip_angle=2.0))
+    build_report(matrix, DEFAULT_MU, tmp_path / "r.pdf", pictures=False)
+    text = pypdf.PdfReader(str(tmp_path / "r.pdf")).pages[0].extract_text()
+    assert f"μ = {DEFAULT_MU:g} (the default;" in text
+    assert f"{len(matrix.removed_poses)} with a tip angle under 2°" in " ".join(text.split())
+    assert id_ranges(p.id for p in matrix.removed_poses) in " ".join(text.split())

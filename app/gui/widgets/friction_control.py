@@ -4,6 +4,8 @@ from __future__ import annotations
 from PySide6.QtCore import QSignalBlocker, Qt, Signal
 from PySide6.QtWidgets import QCheckBox, QDoubleSpinBox, QHBoxLayout, QLabel, QSlider, QWidget
 
+from planner.types import DEFAULT_MU
+
 __all__ = ["FrictionControl"]
 
 _STEPS_PER_UNIT = 100
@@ -15,11 +17,13 @@ class FrictionControl(QWidget):
 
     mu_changed = Signal(object)
 
-    def __init__(self, mu: float | None = 0.5, parent=None):
+    def __init__(self, mu: float | None = DEFAULT_MU, parent=None):
         super().__init__(parent)
         self.slider = QSlider(Qt.Horizontal, self)
         self.slider.setRange(0, int(_SLIDER_MAX * _STEPS_PER_UNIT))
-        self.slider.setToolTip("friction coefficient μ between the jaws and the part")
+        self.slider.setToolTip(f"friction coefficient μ between the jaws and the part (default "
+                               f"{DEFAULT_MU:g}: what a rubber pad reaches on metal or ABS; the "
+                               f"CLI and the reports start there too)")
         self.spin = QDoubleSpinBox(self)
         self.spin.setRange(0.0, 10.0)
         self.spin.setDecimals(2)

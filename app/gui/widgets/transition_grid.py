@@ -6,6 +6,7 @@ from PySide6.QtWidgets import (QAbstractItemView, QCheckBox, QComboBox, QHBoxLay
                                QHeaderView, QTableView, QVBoxLayout, QWidget)
 
 from planner.criteria import DEFAULT_INFO, LEAST_FRICTION
+from planner.types import DEFAULT_MU
 
 from app.gui.models.transition_model import CellRole, TransitionModel
 from app.gui.widgets.cell_delegate import CellDelegate
@@ -32,7 +33,7 @@ class TransitionGrid(QWidget):
     criterion_changed = Signal(str)
     PICTURE_SIZE = QSize(132, 104)
 
-    def __init__(self, model: TransitionModel, mu: float | None = 0.5, parent=None, *,
+    def __init__(self, model: TransitionModel, mu: float | None = DEFAULT_MU, parent=None, *,
                  criteria=()):
         super().__init__(parent)
         self.model = model

@@ -9,6 +9,7 @@ import numpy as np
 
 from planner.frames import REFERENCE, grasps_in_table, to_table
 from planner.summary import FRAGILE_TIP_DEG, MARGIN, chosen_interval, summarize
+from planner.types import DEFAULT_MU
 
 from .. import scene
 from .formatting import decimals, esc, fmt_mu, hex_color, ranges, tint, unit_vector, vec
@@ -199,8 +200,10 @@ class Builder:
         rows = [
             ("Part", self.name),
             ("Date", self.date),
-            ("Finger friction", f"{F.mu} = {self.mu_text()}"
-             + ("" if self.mu is None else "  (cells needing more are marked *)")),
+            ("Finger friction", f"{F.mu} = {self.mu_text()}  ("
+             + ("the default; " if self.mu == DEFAULT_MU else "")
+             + ("every accessible grasp counts)" if self.mu is None
+                else "cells needing more are marked *)")),
             ("Recommended grasp", self.criterion_text()),
             ("Gripper limits", f"max opening {opt(opts.max_opening)}, min contact height "
                                f"{opt(opts.min_height)}, edge margin {opt(opts.edge_margin)}"),
@@ -210,6 +213,7 @@ class Builder:
             ("COG", f"({com})  {com_src}"),
             ("Stable poses", f"{m}" + (f"  (+{len(self.matrix.marginal)} marginal, not planned)"
                                        if self.matrix.marginal else "")),
+            *self._removed_rows(),
             ("Cells", f"{self.summary.accessible} of {self.summary.pairs} ordered pairs have an "
                       f"exact pivot grasp; {self.summary.single} possible at {F.mu} = "
                       f"{self.mu_text()}"),
@@ -308,6 +312,21 @@ class Builder:
         return out
 
     # -- pictures -------------------------------------------------------------
+    def _removed_rows(self) -> list:
+        """The title block's row for the poses the tip-angle filter left out, if any."""
+        removed = getattr(self.matrix, "removed_poses", ())
+        if not removed:
+            return []
+        low, high = (f"{x:.2f}{self.f.deg}" for x in (
+            min(math.degrees(p.tip_angle) for p in removed),
+            max(math.degrees(p.tip_angle) for p in removed)))
+        share = sum(p.probability or 0.0 for p in removed)
+        text = (f"{len(removed)} with a tip angle under {self.matrix.options.min_tip_angle:g}"
+                f"{self.f.deg} ({low if low == high else f'{low}-{high}'}), not planned: "
+                f"poses {ranges(p.id for p in removed)}; {100 * share:.1f} % of drops land "
+                f"on them and count as not fed")
+        return [("Removed poses", text)]
+
     def _png(self, image):
         from PIL import Image
         buf = io.BytesIO()
