@@ -8,6 +8,12 @@ counter --json OUT``, start to exit, every import included; and, for
 comparison, the load with the imports it sets off, and the planner's matrix
 time. Every measurement is a fresh process; medians of 5.
 
+And a part with many poses, issue #9's spur gear (:func:`tests.gears.spur_gear`: 80
+teeth with a hub, 53 mm, 46k triangles, 242 stable poses, 58,322 cells), generated
+once by this checkout and planned by each: ``pivotfeed plan gear`` with and without
+``--json`` (the difference is the JSON's writing), the planner's own time, the JSON's
+size and the process's peak memory; medians of :data:`GEAR_RUNS` (``--quick``: no gear).
+
 ``--against DIR`` measures another checkout (e.g. ``git worktree add /tmp/base
 COMMIT``) in the same run, interleaved with this one, so the two columns share
 the machine's load: it is shared, so compare columns of one run, not runs.
@@ -22,7 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["run_cli_bench", "TARGETS"]
+__all__ = ["TARGETS", "run_cli_bench"]
 
 REPO = Path(__file__).resolve().parent.parent
 PART = Path("tests") / "data" / "parts" / "counter.unitsmm.STL"  # in each checkout
@@ -38,8 +44,14 @@ TARGETS = {
     "matrix": ("matrix (planner, for comparison)", None),
 }
 
+GEAR_RUNS = 3
+
 # The console script's own two lines, so that any checkout runs the same way.
 _MAIN = "import sys; from app.cli import main; sys.exit(main())"
+# The same, saying its peak memory (the maximum resident set) at exit, on stderr.
+_MAIN_PEAK = ("import atexit, resource, sys; atexit.register(lambda: print('peak_mb', "
+              "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, file=sys.stderr)); "
+              "from app.cli import main; sys.exit(main())")
 # Timed inside the child. The load and the matrix are timed after importing
 # what an eager ``import planner`` imports (as before the imports were made
 # lazy), so that they time the work alike in any checkout; the imports that
@@ -57,7 +69,7 @@ def _run(tree: Path, argv: list[str], timed_inside: bool) -> float:
     env = dict(os.environ, PYTHONPATH=str(tree))
     start = time.perf_counter()
     proc = subprocess.run([sys.executable, *argv], cwd=tree, env=env, capture_output=True,
-                          text=True)
+                          text=True, check=False)
     wall = time.perf_counter() - start
     if proc.returncode != 0:
         tail = (proc.stderr.strip().splitlines() or ["?"])[-1]
@@ -86,6 +98,71 @@ def measure(trees: list[Path], runs: int = RUNS) -> dict:
                 for name, (argv, inside) in commands.items():
                     times[tree][name].append(_run(tree, argv, inside))
     return times
+
+
+def _gear(folder: Path) -> Path:
+    """Issue #9's gear as an STL in ``folder`` (this checkout's generator, every tree's part)."""
+    import trimesh
+
+    from tests.gears import spur_gear
+    path = folder / "spur-gear-80.stl"
+    trimesh.Trimesh(*spur_gear(), process=False).export(path)
+    return path
+
+
+def _plan_gear(tree: Path, gear: Path, out: Path | None) -> dict:
+    """One ``pivotfeed plan gear [--json out]`` in ``tree``: wall, matrix s, peak MB, size."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    argv = [sys.executable, "-c", _MAIN_PEAK, "plan", str(gear), "--mu", "inf"]
+    if out is not None:
+        argv += ["--json", str(out)]
+    start = time.perf_counter()
+    proc = subprocess.run(argv, cwd=tree, env=env, capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - start
+    if proc.returncode != 0:
+        tail = (proc.stderr.strip().splitlines() or ["?"])[-1]
+        raise RuntimeError(f"plan {gear.name} failed in {tree}: {tail}")
+    planned = next(float(line.split()[2]) for line in proc.stdout.splitlines()
+                   if line.startswith("(planned in "))
+    peak = next(float(line.split()[1]) for line in proc.stderr.splitlines()
+                if line.startswith("peak_mb "))
+    size = out.stat().st_size if out is not None else 0
+    return {"wall": wall, "matrix": planned, "peak": peak, "size": size}
+
+
+def measure_gear(trees: list[Path], runs: int = GEAR_RUNS) -> dict:
+    """``{tree: {"plan": [...], "json": [...]}}`` of :func:`_plan_gear` runs, interleaved."""
+    out = {tree: {"plan": [], "json": []} for tree in trees}
+    with tempfile.TemporaryDirectory(prefix="pivotfeed-cli-bench-gear-") as scratch:
+        gear = _gear(Path(scratch))
+        for _ in range(runs):
+            for tree in trees:
+                out[tree]["plan"].append(_plan_gear(tree, gear, None))
+                json_out = Path(scratch) / "gear.json"
+                out[tree]["json"].append(_plan_gear(tree, gear, json_out))
+                json_out.unlink()
+    return out
+
+
+def report_gear(results: dict) -> str:
+    """The gear's table: medians, one column per tree."""
+    trees = list(results)
+    names = [str(t) if t != REPO else "this checkout" for t in trees]
+    med = statistics.median
+    rows = [
+        ("plan gear, start to exit (s)", lambda r: med(x["wall"] for x in r["plan"])),
+        ("plan gear --json, start to exit (s)", lambda r: med(x["wall"] for x in r["json"])),
+        ("  of which the matrix (s)", lambda r: med(x["matrix"] for x in r["json"])),
+        ("  writing the JSON, the difference (s)",
+         lambda r: med(x["wall"] for x in r["json"]) - med(x["wall"] for x in r["plan"])),
+        ("JSON size (MB)", lambda r: med(x["size"] for x in r["json"]) / 1e6),
+        ("peak memory, plan --json (MB)", lambda r: med(x["peak"] for x in r["json"])),
+        ("peak memory, plan (MB)", lambda r: med(x["peak"] for x in r["plan"])),
+    ]
+    lines = [f"{'spur gear, 242 poses: median':40s} " + "  ".join(f"{n[-14:]:>14s}" for n in names)]
+    for label, value in rows:
+        lines.append(f"{label:40s} " + "  ".join(f"{value(results[t]):14.2f}" for t in trees))
+    return "\n".join(lines)
 
 
 def _cell(seconds: float, target: float | None) -> str:
@@ -119,7 +196,16 @@ def run_cli_bench(args) -> int:
     except RuntimeError as err:  # a checkout that cannot plan counter: say which
         print(f"pivotfeed: {err}", file=sys.stderr)
         return 2
-    print(report(times))
+    print(report(times), flush=True)
+    if getattr(args, "quick", False):
+        return 0
+    print(f"\nissue #9's spur gear (tests/gears.py), median of {GEAR_RUNS}", flush=True)
+    try:
+        gear = measure_gear(trees)
+    except RuntimeError as err:
+        print(f"pivotfeed: {err}", file=sys.stderr)
+        return 2
+    print(report_gear(gear))
     return 0
 
 
@@ -128,4 +214,5 @@ if __name__ == "__main__":
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--against", nargs="*", default=[], metavar="DIR")
+    parser.add_argument("--quick", action="store_true", help="without the gear")
     sys.exit(run_cli_bench(parser.parse_args()))

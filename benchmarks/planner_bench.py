@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tests.gears import spur_gear
 from tests.generated import plate_with_holes
 
 __all__ = ["run_bench"]
@@ -42,7 +43,7 @@ def _measure(spec: dict) -> dict:
         with np.load(spec["path"]) as data:
             v, t = data["vertices"], data["triangles"]
         t0 = time.perf_counter()
-        part = make_part(v, t, source=f"plate-{spec['triangles']}")
+        part = make_part(v, t, source=f"{spec['kind']}-{spec['triangles']}")
     load_s = time.perf_counter() - t0
     out = {"name": spec["name"], "triangles": part.n_triangles, "load_s": load_s}
     poses_s, matrix_s, prep_s = [], [], []
@@ -111,6 +112,10 @@ def _specs(args) -> list[dict]:
     if counter.exists():
         specs.append({"name": counter.name, "kind": "file", "path": str(counter),
                       "reference": 400})
+    if not args.quick:
+        # Issue #9's gear: hundreds of poses, most on tooth tips (cells shared by axis).
+        specs.append({"name": "spur gear 80 teeth", "kind": "gear", "reference": None,
+                      "repeat": 1})
     sizes = [1_000, 20_000] if args.quick else [1_000, 10_000, 20_000, 100_000, 1_000_000]
     for n in sizes:
         if n <= args.max_triangles:
@@ -138,10 +143,11 @@ def run_bench(args) -> int:
     rows = []
     scratch = tempfile.TemporaryDirectory(prefix="pivotfeed-bench-")
     for spec in specs:
-        if spec["kind"] == "plate":
+        if spec["kind"] in ("plate", "gear"):
             # Generated here, so the child's peak memory is the planner's alone.
-            v, t = plate_with_holes(spec["triangles"])
-            spec["path"] = os.path.join(scratch.name, f"plate-{spec['triangles']}.npz")
+            v, t = plate_with_holes(spec["triangles"]) if spec["kind"] == "plate" else spur_gear()
+            spec["path"] = os.path.join(scratch.name, f"{spec['kind']}-{len(t)}.npz")
+            spec["triangles"] = len(t)
             np.savez(spec["path"], vertices=v, triangles=t)
         cmd = [sys.executable, "-c",
                "import sys; from benchmarks.planner_bench import _measure; import json; "
