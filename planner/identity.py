@@ -106,7 +106,8 @@ def changed_cells(old_matrix, new_matrix, mapping: Mapping[int, int], *,
     Parameters
     ----------
     old_matrix, new_matrix : TransitionMatrix or (m, m) float
-        ``min_mu`` indexed by pose id - 1 (inf: no grasp, nan: diagonal).
+        ``min_mu`` in the order of its poses (an array: indexed by pose id - 1; inf: no
+        grasp, nan: diagonal).
     mapping : dict
         ``{new_id: old_id}`` from :func:`match_poses`.
     tol : float
@@ -131,8 +132,12 @@ def cell_changes(old_matrix, new_matrix, mapping: Mapping[int, int], *,
     old = np.asarray(getattr(old_matrix, "min_mu", old_matrix), float)
     new = np.asarray(getattr(new_matrix, "min_mu", new_matrix), float)
     n_old, n_new = len(old), len(new)
+    # A matrix's rows follow its poses, whose ids may have gaps (the tip-angle filter).
+    new_ids = [p.id for p in new_matrix.poses] if hasattr(new_matrix, "poses") else \
+        list(range(1, n_new + 1))
+    old_row = getattr(old_matrix, "index_of", None) or {i: i - 1 for i in range(1, n_old + 1)}
     # Old index of each new pose, -1 where the pose is new.
-    back = np.array([mapping.get(i, 0) - 1 for i in range(1, n_new + 1)], int).reshape(-1)
+    back = np.array([old_row.get(mapping.get(i, 0), -1) for i in new_ids], int).reshape(-1)
     back[(back < 0) | (back >= n_old)] = -1
     known = (back[:, None] >= 0) & (back[None, :] >= 0)
     before = np.full((n_new, n_new), np.nan)
@@ -143,7 +148,7 @@ def cell_changes(old_matrix, new_matrix, mapping: Mapping[int, int], *,
                                   & (np.abs(before - new) <= tol))
     changed = ~known | ~same
     np.fill_diagonal(changed, False)
-    return {(int(i) + 1, int(j) + 1): (None if not known[i, j] else float(before[i, j]),
+    return {(new_ids[i], new_ids[j]): (None if not known[i, j] else float(before[i, j]),
                                        float(new[i, j]))
             for i, j in zip(*np.nonzero(changed))}
 

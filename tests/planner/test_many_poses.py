@@ -240,3 +240,24 @@ def test_pdf_lists_the_removed_poses_and_the_default_friction(tmp_path):
     assert f"μ = {DEFAULT_MU:g} (the default;" in text
     assert f"{len(matrix.removed_poses)} with a tip angle under 2°" in " ".join(text.split())
     assert id_ranges(p.id for p in matrix.removed_poses) in " ".join(text.split())
+
+
+def test_edit_changes_are_found_where_pose_ids_have_gaps():
+    """planner.identity.cell_changes indexes a matrix by its poses, not by id - 1."""
+    from manifold3d import Manifold
+
+    from planner.identity import cell_changes, match_poses
+
+    # A long 40-sided rod: its sides (tip angle 4.5°, the lowest COG) come first.
+    v, t = generated.to_arrays(Manifold.cylinder(30.0, 4.0, 4.0, 40))
+    v, t = generated.rotated((v, t), np.random.default_rng(2), shift=50.0)
+    part = Part(v, t, trimesh.Trimesh(v, t, process=False).center_mass)
+    matrix = transition_matrix(part, GripperOptions(min_tip_angle=10.0))
+    ids = [p.id for p in matrix.poses]
+    assert len(matrix.removed_poses) == 40 and ids == [41, 42]  # gaps: the test means something
+    assert cell_changes(matrix, matrix, match_poses(matrix.poses, matrix.poses)) == {}
+    full = transition_matrix(part)
+    assert cell_changes(full, matrix, match_poses(full.poses, matrix.poses)) == {}
+    # The other way, the rod's sides come back: exactly their cells are new.
+    back = cell_changes(matrix, full, match_poses(matrix.poses, full.poses))
+    assert set(back) == {key for key in full.cells if min(key) <= 40}

@@ -258,7 +258,8 @@ class TransitionModel(QAbstractTableModel):
         """(m, m) minimum friction in planner pose-id order (for checks)."""
         m = len(self._poses)
         out = np.full((m, m), np.nan)
-        ids = [p.id - 1 for p in self._poses]
+        rank = {pid: k for k, pid in enumerate(sorted(p.id for p in self._poses))}
+        ids = [rank[p.id] for p in self._poses]  # id - 1, also where ids have gaps
         for r in range(m):
             for c in range(m):
                 if r != c and self._known[r, c]:
