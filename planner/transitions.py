@@ -32,6 +32,7 @@ __all__ = ["Plan", "TransitionMatrix", "assemble_matrix", "planned_poses", "tran
 _CELLS_PER_CHUNK = 512  # big enough to amortise numpy's per-call cost
 _INLINE_WORK = 200_000  # triangles x rows below which threads do not pay
 _FIRST_CHUNK = 3  # cells in the first chunk: a first answer after a few cells' work
+_TWINS_PER_CHUNK = 2048  # copied cells (same problem, other poses) streamed together
 
 
 @dataclass(frozen=True)
@@ -60,14 +61,14 @@ class Plan:
 class TransitionMatrix:
     """All cells of a part, at every friction: feasibility is decided later.
 
-    ``min_mu[i-1, j-1]`` is the least friction of cell (i, j): ``inf`` where no
-    exact pivot grasp exists, ``nan`` on the diagonal. ``criterion_info`` says
-    which grasp criterion chose the cells' grasps (and at which friction);
-    ``values[i-1, j-1]`` is that criterion's value of cell (i, j)'s grasp,
-    ``nan`` where it recommends none (and on the diagonal). Rows and columns
-    follow ``poses`` (``index_of`` maps a pose id to its row): the ids are the
-    stable poses' own, with gaps where ``options.min_tip_angle`` removed poses,
-    which ``removed_poses`` lists (their tip angles are under the limit).
+    ``min_mu[r, c]`` is the least friction of the cell ``poses[r] -> poses[c]``:
+    ``inf`` where no exact pivot grasp exists, ``nan`` on the diagonal.
+    ``criterion_info`` says which grasp criterion chose the cells' grasps (and
+    at which friction); ``values[r, c]`` is that criterion's value of the cell's
+    grasp, ``nan`` where it recommends none (and on the diagonal). ``index_of``
+    maps a pose id to its row: the ids are the stable poses' own (row = id - 1
+    with every pose planned), with gaps where ``options.min_tip_angle`` removed
+    poses, which ``removed_poses`` lists (their tip angles are under the limit).
     """
 
     part: Part
@@ -281,7 +282,7 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
                 cells[(cell.source, cell.target)] = cell
                 free.append(cell)
     todo, followers = _shared_problems(todo, axes, limits)
-    chunks = _chunks(todo, m, workers)
+    chunks = _chunks(todo, m, workers, {pair: len(group) for pair, group in followers.items()})
 
     def run(pairs):
         if cancel is not None and cancel.is_set():
@@ -299,8 +300,10 @@ def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
                                                 ()):
                 twin = _twin(plain, poses[i], poses[j], axes[i, j], mirrored)
                 twins.append((twin, picked(twin)))
-        if twins:
-            store(twins)
+        # In pieces: one solved row of a gear's tip poses is the whole matrix's problems,
+        # and a window takes tens of thousands of cells better a few thousand at a time.
+        for k in range(0, len(twins), _TWINS_PER_CHUNK):
+            store(twins[k:k + _TWINS_PER_CHUNK])
 
     emitted = 0
 
@@ -503,19 +506,27 @@ def assemble_matrix(part: Part, poses, options: GripperOptions, cells: dict,
                             info_of(criterion, mu), readonly(values), removed)
 
 
-def _chunks(todo, m, workers):
+def _chunks(todo, m, workers, shares=None):
     """Pairs split into chunks: a small first one, then about equal ones.
 
     The first chunk is a few cells of the first row, so the designer sees a
     first answer early; then the rest of that row, then chunks sized to keep
-    every worker busy and the temporaries bounded.
+    every worker busy and the temporaries bounded. ``shares`` (pair -> how
+    many other cells its solution is copied to, :func:`_shared_problems`):
+    after the first chunk, the pairs that fill the most cells go first (a
+    gear's tip-to-tip problems fill 98% of its grid in a tenth of the work),
+    instead of the rest of the first row.
     """
     if not todo:
         return []
     first = todo[:_FIRST_CHUNK]
     rest = todo[len(first):]
-    head_row = [p for p in rest if p[0] == first[0][0]]
-    rest = rest[len(head_row):]
+    if shares:
+        rest = sorted(rest, key=lambda p: -shares.get(p, 0))  # stable: row order in ties
+        head_row = []
+    else:
+        head_row = [p for p in rest if p[0] == first[0][0]]
+        rest = rest[len(head_row):]
     rows = -(-len(rest) // max(m - 1, 1))
     n_chunks = max(min(rows, 2 * max(1, workers)), -(-len(rest) // _CELLS_PER_CHUNK))
     tail = [[tuple(p) for p in c.tolist()] for c in

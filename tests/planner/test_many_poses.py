@@ -261,3 +261,25 @@ def test_edit_changes_are_found_where_pose_ids_have_gaps():
     # The other way, the rod's sides come back: exactly their cells are new.
     back = cell_changes(matrix, full, match_poses(matrix.poses, full.poses))
     assert set(back) == {key for key in full.cells if min(key) <= 40}
+
+
+def test_shared_problems_are_solved_most_shared_first():
+    """After a first answer, the problems that fill the most cells stream first."""
+    from planner.transitions import _FIRST_CHUNK, _chunks
+
+    part = _gear(3)
+    chunks = []
+    CACHE.clear()
+    matrix = transition_matrix(part, on_cells=lambda cells: chunks.append(len(cells)),
+                               workers=1)
+    total = len(matrix.cells)
+    # The problems without copies (the flat sides' rows, the costliest) come last:
+    # 80% of the grid is there before them.
+    done = np.cumsum(chunks)
+    assert done[-3] >= 0.8 * total, chunks
+    todo = [(0, j) for j in range(1, 9)] + [(1, j) for j in range(2, 9)]
+    shares = {(1, 5): 40, (1, 6): 3}
+    order = [p for c in _chunks(todo, 9, 1, shares) for p in c]
+    assert order[:_FIRST_CHUNK] == todo[:_FIRST_CHUNK]
+    assert order[_FIRST_CHUNK:_FIRST_CHUNK + 2] == [(1, 5), (1, 6)]
+    assert sorted(order) == sorted(todo)
