@@ -51,11 +51,12 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
             for key, value in report_fields(matrix, mu).items()}
 
 
-def report_fields(matrix: TransitionMatrix, mu: float | None) -> dict:
+def report_fields(matrix: TransitionMatrix, mu: float | None, *, encoded: bool = False) -> dict:
     """The report's top-level fields, in order; ``cells`` is a generator, row by row.
 
     One line per field: a new top-level field is one line here, a new pose field one
-    line in :func:`_pose`.
+    line in :func:`_pose`, a new cell field one in :meth:`planner.types.Cell.as_dict`.
+    ``encoded``: the cells come as JSON text (for :func:`write_report`).
     """
     part = matrix.part
     plans = matrix.plans(mu)
@@ -67,7 +68,7 @@ def report_fields(matrix: TransitionMatrix, mu: float | None) -> dict:
         "part": summary,
         "mu": mu,
         "stable_poses": [_pose(p, tables[p.id]) for p in matrix.poses],
-        "cells": _cells(matrix, mu, tables),
+        "cells": _cells(matrix, mu, tables, encoded=encoded),
         "table_frame": REFERENCE,
         "tolerances": part.tol.as_dict(),
         "marginal_poses": [p.as_dict() for p in matrix.marginal],
@@ -87,19 +88,55 @@ def _pose(pose, table: np.ndarray) -> dict:
     return {**pose.as_dict(), "to_table": table.tolist()}
 
 
-def _cells(matrix, mu, tables):
-    """The report's cells, row by row: each grasp also in its start pose's table frame."""
+def _cells(matrix, mu, tables, *, encoded: bool = False):
+    """The report's cells, row by row: each grasp also in its start pose's table frame.
+
+    ``encoded``: each cell as its JSON text (:class:`_Encoded`), its intervals
+    written by :func:`_intervals_json` (the bulk of a big report).
+    """
     index = {p.id: k for k, p in enumerate(matrix.poses)}
+    memo: dict = {}
     for s in matrix.poses:
         row = [matrix.cells[(s.id, f.id)] for f in matrix.poses if f is not s]
-        dicts = [cell.as_dict(mu) for cell in row]
+        dicts = [cell.as_dict(mu, intervals=not encoded) for cell in row]
         with_grasp = [k for k, cell in enumerate(row) if cell.grasp is not None]
         in_table = grasps_in_table(matrix.part, s, [matrix.poses[index[row[k].target]]
                                                     for k in with_grasp],
                                    [row[k].grasp for k in with_grasp], tables[s.id])
         for k, table in zip(with_grasp, in_table):
             dicts[k]["grasp"]["table"] = table
-        yield from dicts
+        if not encoded:
+            yield from dicts
+            continue
+        for cell, d in zip(row, dicts):
+            # The dict's closing brace, then the last field.
+            yield _Encoded(f'{_compact(d)[:-1]},"intervals":{_intervals_json(cell.intervals, memo)}}}')
+
+
+class _Encoded(str):
+    """A list entry that is JSON text already (:func:`write_report` writes it as is)."""
+
+
+_INTERVAL = '{"lambda":[%s,%s],"mu_required":%s,"faces":[%d,%d]}'
+""":meth:`planner.types.Interval.as_dict` as text. ``%s`` of a float is its repr (the
+shortest text that reads back as the same double, what json writes), also for numpy's."""
+
+
+def _intervals_json(intervals, memo: dict) -> str:
+    """A cell's intervals as JSON text, as ``json`` would write them, compactly.
+
+    Several times faster than dicts through the encoder (a gear's report has 820,000
+    intervals); cells that share one tuple of intervals (copied solutions) share
+    the text (``memo``: id -> (intervals, text), the tuple kept alive with it).
+    """
+    known = memo.get(id(intervals))
+    if known is not None and known[0] is intervals:
+        return known[1]
+    text = "[" + ",".join([_INTERVAL % iv for iv in intervals]) + "]"
+    if "n" in text:  # inf or nan: no key and no finite number has an n
+        raise ValueError(f"non-finite number in intervals {intervals!r:.200}")
+    memo[id(intervals)] = (intervals, text)
+    return text
 
 
 def write_json(matrix: TransitionMatrix, mu: float | None, path) -> int:
@@ -110,7 +147,7 @@ def write_json(matrix: TransitionMatrix, mu: float | None, path) -> int:
     """
     with atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8", newline="\n") as fh, _gc_paused():
-            write_report(report_fields(matrix, mu), fh)
+            write_report(report_fields(matrix, mu, encoded=True), fh)
         size = os.path.getsize(tmp)
     return size
 
@@ -154,7 +191,7 @@ def write_report(report: dict, fh) -> None:
             sep = "\n  "
             for item in value:
                 fh.write(sep)
-                fh.write(_compact(item))
+                fh.write(item if isinstance(item, _Encoded) else _compact(item))
                 sep = ",\n  "
             fh.write("]" if sep == "\n  " else "\n ]")
         else:

@@ -430,8 +430,14 @@ def _twin(cell: Cell, src: Pose, dst: Pose, axis, mirrored: bool) -> Cell:
 
     ``mirrored``: the pair's axis is ``cell``'s reversed, so the fingers swap roles.
     """
-    axis = readonly(axis)
+    # Most copies have the very same axis (a gear's tip poses: exactly the gear's axis):
+    # then they share the solved cell's read-only arrays, and its grasp when not mirrored.
+    same = cell.axis is not None and np.array_equal(axis, cell.axis)
+    axis = cell.axis if same else readonly(axis)
     grasp, intervals = cell.grasp, cell.intervals
+    if same and not mirrored:
+        return Cell(src.id, dst.id, parallel=False, intervals=intervals, grasp=grasp,
+                    axis=axis, value=cell.value)
     if mirrored:
         intervals = tuple(Interval(iv.lo, iv.hi, iv.mu, iv.face_p2, iv.face_p1)
                           for iv in intervals)

@@ -256,15 +256,19 @@ class Cell:
             return False
         return mu is None or self.min_mu <= mu
 
-    def as_dict(self, mu: float | None) -> dict:
+    def as_dict(self, mu: float | None, *, intervals: bool = True) -> dict:
+        """The cell of the plan report; ``intervals=False``: without its last field,
+        ``intervals`` (:func:`planner.report.write_json` writes them itself)."""
         min_mu = self.min_mu  # once: feasible() would search the intervals again
-        return {"from": self.source, "to": self.target,
-                "accessible": self.accessible, "min_mu": min_mu,
-                "feasible": min_mu is not None and (mu is None or min_mu <= mu),
-                "grasp": self.grasp.as_dict() if self.grasp else None,
-                "value": self.value,
-                "excluded_by": list(self.excluded_by),
-                "intervals": [iv.as_dict() for iv in self.intervals]}
+        out = {"from": self.source, "to": self.target,
+               "accessible": self.accessible, "min_mu": min_mu,
+               "feasible": min_mu is not None and (mu is None or min_mu <= mu),
+               "grasp": self.grasp.as_dict() if self.grasp else None,
+               "value": self.value,
+               "excluded_by": list(self.excluded_by)}
+        if intervals:
+            out["intervals"] = [iv.as_dict() for iv in self.intervals]
+        return out
 
 
 def _floats(values) -> list:

@@ -283,3 +283,22 @@ def test_shared_problems_are_solved_most_shared_first():
     assert order[:_FIRST_CHUNK] == todo[:_FIRST_CHUNK]
     assert order[_FIRST_CHUNK:_FIRST_CHUNK + 2] == [(1, 5), (1, 6)]
     assert sorted(order) == sorted(todo)
+
+
+def test_intervals_text_is_what_json_writes():
+    from planner.report import _intervals_json
+    from planner.types import Interval
+
+    values = [0.1, 1 / 3, 1e-17, 1e16, -0.0, 0.0, 123456789.123456789, 5e-324, 2.0 ** 0.5]
+    rng = np.random.default_rng(1)
+    intervals = tuple(Interval(lo, hi, mu, int(f1), int(f2)) for lo, hi, mu, f1, f2 in
+                      zip(values, values[::-1], rng.permutation(values), range(9), range(9, 18)))
+    expected = json.dumps([iv.as_dict() for iv in intervals], separators=(",", ":"),
+                          allow_nan=False)
+    assert _intervals_json(intervals, {}) == expected
+    numpy_floats = tuple(Interval(np.float64(iv.lo), np.float64(iv.hi), np.float64(iv.mu),
+                                  np.int64(iv.face_p1), iv.face_p2) for iv in intervals)
+    assert _intervals_json(numpy_floats, {}) == expected
+    for bad in (math.inf, math.nan, -math.inf):
+        with pytest.raises(ValueError, match="non-finite"):
+            _intervals_json((Interval(0.0, 1.0, bad, 1, 2),), {})
