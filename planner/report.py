@@ -8,6 +8,7 @@ import io
 import json
 import math
 import os
+import textwrap
 import types
 
 import numpy as np
@@ -307,10 +308,11 @@ def format_table(matrix: TransitionMatrix, mu: float | None, *, mu_default: bool
         limit = matrix.options.min_tip_angle
         low, high = f"{min(tips):.2f}", f"{max(tips):.2f}"
         span = f" {low}°" if low == high else f"s {low}-{high}°"
-        lines.append(f"removed {len(removed)} poses with tip angle under {limit:g}°: "
-                     f"{id_ranges(p.id for p in removed)} (tip angle{span}; "
-                     f"{100 * matrix.removed_probability:.1f} % of drops "
-                     "land on them, counted as not fed)")
+        text = (f"removed {len(removed)} poses with tip angle under {limit:g}°: "
+                f"{id_ranges(p.id for p in removed)} (tip angle{span}; "
+                f"{100 * matrix.removed_probability:.1f} % of drops land on them, counted as "
+                "not fed)")
+        lines += textwrap.wrap(text, 96, subsequent_indent="  ", break_on_hyphens=False)
     lines.append("")
     if not m:
         lines.append("no stable poses: the COG does not project inside any face of the convex hull")
