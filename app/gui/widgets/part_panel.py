@@ -34,6 +34,7 @@ class PartPanel(QWidget):
         opts = QGroupBox("Gripper limits (replan on change)", self)
         oform = QFormLayout(opts)
         self.checks, self.spins = {}, {}
+        self._other = {}  # options without a field here (kept as set, e.g. min_tip_angle)
         for key, text, tip in _OPTIONS:
             check = QCheckBox(text)
             check.setToolTip(tip)
@@ -78,10 +79,13 @@ class PartPanel(QWidget):
 
     def options(self) -> GripperOptions:
         return GripperOptions(**{k: (float(self.spins[k].value()) if self.checks[k].isChecked()
-                                     else None) for k in self.checks})
+                                     else None) for k in self.checks}, **self._other)
 
     def set_options(self, options: GripperOptions) -> None:
+        self._other = {k: v for k, v in options.as_dict().items() if k not in self.checks}
         for key, value in options.as_dict().items():
+            if key in self._other:
+                continue
             with QSignalBlocker(self.checks[key]), QSignalBlocker(self.spins[key]):
                 self.checks[key].setChecked(value is not None)
                 self.spins[key].setEnabled(value is not None)
