@@ -1,4 +1,10 @@
-"""The convex hull of a part as ``trimesh.convex.convex_hull`` builds it, without trimesh.
+"""The convex hull of a part without trimesh, and the merge of flat faces.
+
+:func:`merge_faces` groups the triangles of a mesh (the part's or its hull's)
+into the flat faces of the contract: coplanar adjacent triangles, where
+"coplanar" allows an exporter's noise (see :class:`planner.tolerances.Tolerances`).
+
+The hull is the one ``trimesh.convex.convex_hull`` builds.
 
 Importing trimesh (networkx, scipy.optimize and more) costs about as much as
 planning a small part, and the stable poses need nothing of it but the hull.
@@ -11,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["convex_hull"]
+__all__ = ["convex_hull", "merge_faces"]
 
 _QHULL_OPTIONS = "Qt QbB Pp"  # trimesh.convex.QHULL_DEFAULT
 _ZERO = float(np.finfo(np.float64).resolution * 100)  # trimesh.util.TOL_ZERO
@@ -103,3 +109,197 @@ def _unrepaired(vertices, faces, normals) -> bool:
     corners = vertices[faces]
     volume = np.einsum("ij,ij->", corners[:, 0], np.cross(corners[:, 1], corners[:, 2]))
     return bool(volume > 0)
+
+
+def merge_faces(vertices, triangles, *, scale: float, tol, adjacency=None, frame=None):
+    """Group adjacent triangles into flat faces, allowing an exporter's noise.
+
+    Two levels. First :func:`planner.part.merge_coplanar` at ``tol.planar``
+    (exactly coplanar within float noise: the faces of a clean mesh). Then
+    those faces are joined into larger ones where the union is flat: a CAD
+    face exported with its corners off its plane by up to ``tol.flat`` (a
+    printer design's flat side, coplanar only to 1e-5 of the part's size)
+    is one face whatever the noise shattered it into. A union is flat when
+
+    - its corners lie in a slab no thicker than ``tol.flat * scale``
+      (flatness in the sense of GD&T, about its area-weighted normal), and
+    - that thickness is at most ``tol.angle / 4`` times the union's width
+      (its smallest extent in its plane): two facets at an angle ``a``, each
+      ``w`` wide, make a slab ``w a / 2`` thick over a width ``2 w``, so they
+      are fused only where ``a <= tol.angle``, as exactly coplanar faces are
+      in :func:`~planner.part.merge_coplanar`, however narrow they are.
+
+    The second test is what separates noise from facets: the tip lands of a
+    finely tessellated gear (two facets 0.56 degrees apart, 0.3 mm wide on a
+    77 mm gear) are flat to 3e-5 of the part, as flat as a noisy face, but
+    only 7e-3 of it wide; a noisy flat face is flat to 2e-5 of the part
+    over a tenth of it or more. Candidates are adjacent first-level faces
+    whose smaller one's corners all lie within ``tol.flat * scale`` of the
+    larger one's plane; a connected set of candidates that fails the tests
+    keeps its first-level faces (a noisy face that runs tangentially into a
+    finely tessellated fillet stays split: the fillet makes the set thick).
+
+    Parameters
+    ----------
+    vertices : (n_vertices, 3) float
+    triangles : (n, 3) int
+        Closed, consistently wound.
+    scale : float
+        The part's size (its bounding-box diagonal).
+    tol : Tolerances
+    adjacency, frame : tuple, optional
+        As for :func:`planner.part.merge_coplanar`.
+
+    Returns
+    -------
+    labels : (n,) int
+        Face id of each triangle, numbered in order of first triangle.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from .part import _triangle_frame, edge_adjacency, merge_coplanar
+
+    vertices = np.asarray(vertices, float)
+    triangles = np.asarray(triangles, np.int64)
+    frame = _triangle_frame(vertices, triangles) if frame is None else frame
+    adjacency = (edge_adjacency(triangles, len(vertices)) if adjacency is None
+                 else adjacency[:2])
+    strict = merge_coplanar(vertices, triangles, angle=tol.angle, planar=tol.planar * scale,
+                            adjacency=adjacency, frame=frame)
+    pairs = np.asarray(adjacency[0], np.int64)
+    flat = tol.flat * scale
+    if not len(pairs) or not flat > 0:
+        return strict
+    normals, double_area, longest = frame
+    k = int(strict.max()) + 1
+    fa, fb = strict[pairs[:, 0]], strict[pairs[:, 1]]
+    between = fa != fb
+    fa, fb = fa[between], fb[between]
+    if not len(fa):
+        return strict
+    # The first-level faces' planes: area-weighted normal, mean height.
+    weighted = normals * double_area[:, None]
+    face_normal = np.stack([np.bincount(strict, weights=weighted[:, j], minlength=k)
+                            for j in range(3)], axis=1)
+    face_normal /= np.linalg.norm(face_normal, axis=1, keepdims=True).clip(1e-300)
+    area = np.bincount(strict, weights=double_area, minlength=k)
+    # A face at an angle to its neighbour rises from its plane by the sine
+    # times its extent, at least its largest triangle's smallest altitude;
+    # above 2 * flat no corner test is needed (most pairs, at a fraction of
+    # the cost).
+    reach = np.zeros(k)
+    np.maximum.at(reach, strict, double_area / np.asarray(longest).clip(1e-300))
+    cos = np.einsum("ij,ij->i", face_normal[fa], face_normal[fb])
+    a_small = area[fa] <= area[fb]
+    small = np.where(a_small, fa, fb)
+    sine = np.sqrt(np.maximum(1.0 - cos * cos, 0.0))
+    maybe = (cos > 0.0) & (sine * reach[small] <= 2.0 * (flat + tol.planar * scale))
+    if not maybe.any():
+        return strict
+    a_small, small = a_small[maybe], small[maybe]
+    big = np.where(a_small, fb[maybe], fa[maybe])
+    centre_height = np.einsum("ij,ij->i", vertices[triangles].mean(axis=1), face_normal[strict])
+    offset = (np.bincount(strict, weights=double_area * centre_height, minlength=k)
+              / np.where(area > 0, area, 1.0))
+    # Every corner of the smaller face against the larger one's plane: the
+    # smaller's own plane may be a sliver's, tilted by the noise, and a sliver
+    # along the edge between two faces lies near both (so triangles' far
+    # corners say nothing). Most small faces are one triangle: the pair's own.
+    n_tris = np.bincount(strict, minlength=k)
+    one = n_tris[small] == 1
+    own = np.where(a_small, pairs[between, 0][maybe], pairs[between, 1][maybe])[one]
+    off = np.abs(np.einsum("mcj,mj->mc", vertices[triangles[own]], face_normal[big[one]])
+                 - offset[big[one], None]).max(axis=1)
+    joined = [np.c_[small[one], big[one]][off <= flat]]
+    if not one.all():
+        key = np.unique(small[~one] * np.int64(k) + big[~one])
+        many_small, many_big = key // k, key % k
+        by_face = np.argsort(strict, kind="stable")
+        first = np.cumsum(n_tris) - n_tris
+        reps = n_tris[many_small]
+        which = np.repeat(np.arange(len(key)), reps)
+        within = np.arange(int(reps.sum())) - np.repeat(np.cumsum(reps) - reps, reps)
+        tris = by_face[first[many_small][which] + within]
+        off = np.abs(np.einsum("mcj,mj->mc", vertices[triangles[tris]],
+                               face_normal[many_big][which])
+                     - offset[many_big][which, None]).max(axis=1)
+        # ``which`` runs 0, 0, ..., 1, 1, ...: each pair's corners in one run.
+        deviation = np.maximum.reduceat(off, np.cumsum(reps) - reps)
+        joined.append(np.c_[many_small, many_big][deviation <= flat])
+    joined = np.concatenate(joined)
+    if not len(joined):
+        return strict
+    n_groups, loose_face = connected_components(
+        coo_matrix((np.ones(len(joined)), (joined[:, 0], joined[:, 1])), shape=(k, k)),
+        directed=False)
+    if n_groups == k:
+        return strict
+    loose = loose_face[strict]
+    # Only groups of more than one first-level face need the tests, each
+    # group's triangles in one run.
+    todo = np.flatnonzero(np.bincount(loose_face, minlength=n_groups)[loose] > 1)
+    todo = todo[np.argsort(loose[todo], kind="stable")]
+    ok = np.zeros(n_groups, bool)
+    groups, starts = np.unique(loose[todo], return_index=True)
+    ok[groups] = _flat_runs(vertices, triangles[todo], weighted[todo], starts, flat, tol.angle)
+    use_loose = ok[loose]
+    if not use_loose.any():
+        return strict
+    # One id space: loose groups after the first-level faces.
+    key = np.where(use_loose, loose + int(strict.max()) + 1, strict)
+    # Numbered in order of first triangle, as merge_coplanar numbers.
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), np.int64)
+    rank[np.argsort(first)] = np.arange(len(first))
+    return rank[inverse.reshape(-1)]
+
+
+def _flat_runs(vertices, triangles, weighted, starts, flat, angle):
+    """Which runs of triangles are flat faces (the tests of :func:`merge_faces`).
+
+    ``triangles[starts[i]:starts[i + 1]]`` is run ``i``; ``weighted``: their
+    normals times their doubled areas. Returns (n_runs,) bool.
+    """
+    n_tris = np.diff(np.r_[starts, len(triangles)])
+    normal = np.add.reduceat(weighted, starts, axis=0)
+    length = np.linalg.norm(normal, axis=1)
+    normal /= np.where(length > 0, length, 1.0)[:, None]
+    corners = vertices[triangles]  # (m, 3, 3)
+    # About each run's first corner: less cancellation far from the origin.
+    rel = corners - np.repeat(corners[starts, 0], n_tris, axis=0)[:, None, :]
+    corner_starts = 3 * starts
+    height = np.einsum("mcj,mj->mc", rel, np.repeat(normal, n_tris, axis=0)).reshape(-1)
+    thickness = (np.maximum.reduceat(height, corner_starts)
+                 - np.minimum.reduceat(height, corner_starts))
+    ok = (length > 0) & (thickness <= flat)
+    if not ok.any():
+        return ok
+    # The width (smallest extent in the plane) only where the thickness passed.
+    keep = np.repeat(ok, n_tris)
+    sub_tris = n_tris[ok]
+    sub_starts = 3 * (np.cumsum(sub_tris) - sub_tris)
+    n = normal[ok]
+    helper = np.where((np.abs(n[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    u = np.cross(n, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    w = np.cross(n, u)
+    points = rel[keep].reshape(-1, 3)
+    repeat = 3 * sub_tris
+    x = np.einsum("ij,ij->i", points, np.repeat(u, repeat, axis=0))
+    y = np.einsum("ij,ij->i", points, np.repeat(w, repeat, axis=0))
+
+    def mean(values):
+        return np.add.reduceat(values, sub_starts) / repeat
+
+    dx = x - np.repeat(mean(x), repeat)
+    dy = y - np.repeat(mean(y), repeat)
+    sxx, syy, sxy = mean(dx * dx), mean(dy * dy), mean(dx * dy)
+    # The in-plane direction of least spread, and the extent along it.
+    phi = 0.5 * np.arctan2(2.0 * sxy, sxx - syy) + 0.5 * np.pi
+    along = dx * np.repeat(np.cos(phi), repeat) + dy * np.repeat(np.sin(phi), repeat)
+    width = np.maximum.reduceat(along, sub_starts) - np.minimum.reduceat(along, sub_starts)
+    # Two facets at an angle a, each w wide, make a slab w a / 2 thick over a
+    # width 2 w: they pass where a <= angle, as in merge_coplanar.
+    ok[ok] = thickness[ok] <= 0.25 * angle * width
+    return ok

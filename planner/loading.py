@@ -316,7 +316,7 @@ def _compact(v, t):
     return v[used], (np.cumsum(used) - 1)[t]
 
 
-def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
+def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None, debris=True):
     """Merge, clean, check and orient a mesh, and unite overlapping shells.
 
     Returns the repaired ``(vertices, triangles, notes, tets)``: ``tets``,
@@ -324,6 +324,8 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
     :func:`_mass` computes them) where they are known, else None. ``known``: the first
     pass's merge (see :func:`_merge_vertices`), for the union's output;
     ``pieces``: its number of connected components, as manifold3d counts them.
+    ``debris``: where the mesh is refused, look for debris (:func:`_debris`),
+    drop it and try again.
     """
     notes = []
     scale = float(np.linalg.norm(_span(v)))
@@ -349,7 +351,16 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
         # joined at vertices: one, in one piece.
         labels, n_shells = np.zeros(len(t), np.int32), 1
     else:
-        labels, n_shells = _shells(v, t, tol, runs)
+        try:
+            labels, n_shells = _shells(v, t, tol, runs)
+        except PartError:
+            # CAD exports glue zero-volume specks onto good solids (a flattened
+            # tetrahedron on an edge): without them the solid may be fine.
+            dropped = _debris(v, t, tol, scale) if debris and unite else None
+            if dropped is None:
+                raise
+            v, t, more, tets = _repair(v, t[~dropped[0]], tol, unite, debris=False)
+            return v, t, [dropped[1]] + more, tets
 
     lo, hi = _bounds(v)
     origin = 0.5 * (lo + hi)  # near the part: less cancellation
@@ -367,6 +378,13 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
         raise _flat()
     if flat.any():
         notes.append(f"{_plural(int(flat.sum()), 'flat shell')} without volume removed")
+    if n_shells - int(flat.sum()) > 1 and debris:
+        # A speck thin at the part's scale, not its own, is debris too (a 0.07
+        # mm fragment whose float noise is a volume for its size).
+        specks = _debris_shells(volume, area, tol, scale) & ~flat
+        if specks.any():
+            flat |= specks
+            notes.append(_debris_note(v, t, specks[labels], int(specks.sum())))
 
     cavities = {i: [] for i in np.flatnonzero((volume > 0) & ~flat)}
     positive, turned = list(cavities), 0
@@ -393,6 +411,54 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
         notes += [f"{len(cavities)} overlapping shells were united into one solid"] + more
         return v, t, notes, tets
     return (*_compact(v, t), notes, tets)
+
+
+def _debris(v, t, tol: Tolerances, scale: float):
+    """Triangles of debris in a mesh that was refused, and a note; None if none.
+
+    Debris: pieces of surface (triangles joined across edges of exactly two
+    triangles, so a speck glued onto an edge of the solid is a piece of its
+    own) that enclose no volume at the part's tolerance (thinner than
+    ``tol.planar * scale``, closed or not) and have less area than a square
+    ``tol.debris * scale`` on a side. What is left is checked again as it would have been: a real
+    defect of the solid (a hole, a fin, a second body with volume) is still
+    refused.
+    """
+    order, start, counts, _ = _edge_runs(t)
+    two = counts == 2
+    pairs = np.c_[order[start[two]], order[start[two] + 1]] // 3
+    n_pieces, labels = _components(pairs, len(t))
+    if n_pieces < 2:
+        return None
+    corners = v[t]
+    # Volumes about each piece's own corner: an open piece's "volume" is then
+    # zero where it is flat.
+    rel = corners - corners[np.unique(labels, return_index=True)[1][labels], 0][:, None, :]
+    tet = np.einsum("ij,ij->i", rel[:, 0], np.cross(rel[:, 1], rel[:, 2])) / 6.0
+    volume = np.abs(np.bincount(labels, weights=tet, minlength=n_pieces))
+    area = np.bincount(labels, weights=_areas(v, t), minlength=n_pieces)
+    specks = (area <= (tol.debris * scale) ** 2) & (volume <= tol.planar * scale * area)
+    if not specks.any() or specks.all():
+        return None
+    dropped = specks[labels]
+    return dropped, _debris_note(v, t, dropped, int(specks.sum()))
+
+
+def _debris_shells(volume, area, tol: Tolerances, scale: float):
+    """Which shells are debris (see :func:`_debris`): (n_shells,) bool."""
+    specks = ((area <= (tol.debris * scale) ** 2)
+              & (np.abs(volume) <= tol.planar * scale * area))
+    return specks if not specks.all() else np.zeros(len(area), bool)
+
+
+def _debris_note(v, t, dropped, n_pieces: int) -> str:
+    """What was dropped as debris, for the part's notes."""
+    corners = v[t[dropped]].reshape(-1, 3)
+    size = float(np.linalg.norm(np.ptp(corners, axis=0)))
+    area = float(_areas(v, t[dropped]).sum())
+    return (f"{_plural(n_pieces, 'speck')} of debris without volume dropped "
+            f"({_plural(int(dropped.sum()), 'triangle')}, {area:.2g} square units of "
+            f"area, within {size:.2g} units)")
 
 
 def _merge_vertices(v, t, radius: float, soup: bool = True, known=None):

@@ -282,9 +282,10 @@ class Part:
     @cached_property
     def face_ids(self) -> np.ndarray:
         """(n_triangles,) int: the planar face each triangle belongs to."""
-        return readonly(merge_coplanar(self.vertices, self.triangles, angle=self.tol.angle,
-                                       planar=self.tol.planar * self.scale,
-                                       adjacency=self.adjacency, frame=self._frame))
+        from .hull import merge_faces  # the same merge as the hull's faces
+
+        return readonly(merge_faces(self.vertices, self.triangles, scale=self.scale,
+                                    tol=self.tol, adjacency=self.adjacency, frame=self._frame))
 
     @property
     def n_faces(self) -> int:

@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 
 from .caching import CACHE
-from .hull import convex_hull
-from .part import Part, merge_coplanar
+from .hull import convex_hull, merge_faces
+from .part import Part
 from .types import Pose, readonly
 
 __all__ = ["stable_poses", "marginal_poses", "hull_faces"]
@@ -44,7 +44,9 @@ def _hull_faces(part: Part) -> dict:
     hull_vertices, faces, normals_t, area_t = _hull(part)
     tol = part.tol
     planar = tol.planar * part.scale
-    labels = merge_coplanar(hull_vertices, faces, angle=tol.angle, planar=planar)
+    # The faces of the hull merged as the part's faces are (a CAD face flat to
+    # tol.flat is one face, whatever the exporter's noise split it into).
+    labels = merge_faces(hull_vertices, faces, scale=part.scale, tol=tol)
     k = labels.max() + 1
     normals = np.zeros((k, 3))
     np.add.at(normals, labels, normals_t * area_t[:, None])
