@@ -15,9 +15,11 @@ and the caller asks trimesh (tests/planner/test_hull.py compares the two).
 """
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
-__all__ = ["convex_hull", "merge_faces"]
+__all__ = ["close_t_junctions", "convex_hull", "merge_faces"]
 
 _QHULL_OPTIONS = "Qt QbB Pp"  # trimesh.convex.QHULL_DEFAULT
 _ZERO = float(np.finfo(np.float64).resolution * 100)  # trimesh.util.TOL_ZERO
@@ -109,6 +111,64 @@ def _unrepaired(vertices, faces, normals) -> bool:
     corners = vertices[faces]
     volume = np.einsum("ij,ij->", corners[:, 0], np.cross(corners[:, 1], corners[:, 2]))
     return bool(volume > 0)
+
+
+def close_t_junctions(vertices, faces, normals):
+    """Split triangles whose edge has a hull vertex on it, so every edge has a twin.
+
+    trimesh drops the zero-area triangles qhull leaves where a vertex lies on
+    an edge (float32 noise on a subdivided face): the triangle across keeps
+    the long edge, and a merged face's boundary would run through its middle.
+    Returns ``(faces, normals)``, the split triangles keeping their normals.
+    """
+    faces = np.asarray(faces, np.int64)
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    n = len(vertices)
+    key = directed[:, 0] * n + directed[:, 1]
+    twin = np.isin(directed[:, 1] * n + directed[:, 0], key)
+    if twin.all():
+        return faces, normals
+    # The unpaired edges run the other way round along the long edge's line.
+    ahead = {}
+    for u, w in directed[~twin].tolist():
+        ahead.setdefault(u, []).append(w)
+    out_faces, out_normals, drop = [], [], []
+    for e in np.flatnonzero(~twin):
+        tri, side = divmod(int(e), 3)
+        a, c = faces[tri, side], faces[tri, (side + 1) % 3]
+        x = faces[tri, (side + 2) % 3]
+        # Walk c -> ... -> a along unpaired edges: the vertices on the edge a -> c.
+        chain, at = [], c
+        for _ in range(64):
+            step = [w for w in ahead.get(at, ()) if w != c]
+            nxt = next((w for w in step if w == a), step[0] if step else None)
+            if nxt is None:
+                break
+            if nxt == a:
+                break
+            chain.append(nxt)
+            at = nxt
+        else:
+            continue
+        if nxt != a or not chain:
+            continue
+        # Only vertices on the segment a -> c (its own short edges have none).
+        along = vertices[c] - vertices[a]
+        rel = vertices[chain] - vertices[a]
+        t = rel @ along / (along @ along)
+        off = np.linalg.norm(rel - np.outer(t, along), axis=1)
+        if not ((t > 0) & (t < 1) & (off <= 1e-6 * np.sqrt(along @ along))).all():
+            continue
+        points = [a] + chain[::-1] + [c]
+        drop.append(tri)
+        out_faces += [[p, q, x] for p, q in itertools.pairwise(points)]
+        out_normals += [normals[tri]] * (len(points) - 1)
+    if not drop:
+        return faces, normals
+    keep = np.ones(len(faces), bool)
+    keep[drop] = False
+    return (np.r_[faces[keep], np.array(out_faces, np.int64)],
+            np.r_[np.asarray(normals)[keep], np.array(out_normals)])
 
 
 def merge_faces(vertices, triangles, *, scale: float, tol, adjacency=None, frame=None):
@@ -212,6 +272,7 @@ def merge_faces(vertices, triangles, *, scale: float, tol, adjacency=None, frame
     off = np.abs(np.einsum("mcj,mj->mc", vertices[triangles[own]], face_normal[big[one]])
                  - offset[big[one], None]).max(axis=1)
     joined = [np.c_[small[one], big[one]][off <= flat]]
+    deviations = [off[off <= flat]]
     if not one.all():
         key = np.unique(small[~one] * np.int64(k) + big[~one])
         many_small, many_big = key // k, key % k
@@ -227,13 +288,28 @@ def merge_faces(vertices, triangles, *, scale: float, tol, adjacency=None, frame
         # ``which`` runs 0, 0, ..., 1, 1, ...: each pair's corners in one run.
         deviation = np.maximum.reduceat(off, np.cumsum(reps) - reps)
         joined.append(np.c_[many_small, many_big][deviation <= flat])
-    joined = np.concatenate(joined)
+        deviations.append(deviation[deviation <= flat])
+    joined, deviations = np.concatenate(joined), np.concatenate(deviations)
     if not len(joined):
         return strict
+    # A sliver (no wider than 2 flat) lies within flat of any plane through its
+    # edge: it joins one neighbour, the nearest, and never bridges two faces.
+    sliver = reach <= 2.0 * flat
+    bridge = sliver[joined[:, 0]] | sliver[joined[:, 1]]
+    solid = joined[~bridge]
     n_groups, loose_face = connected_components(
-        coo_matrix((np.ones(len(joined)), (joined[:, 0], joined[:, 1])), shape=(k, k)),
+        coo_matrix((np.ones(len(solid)), (solid[:, 0], solid[:, 1])), shape=(k, k)),
         directed=False)
-    if n_groups == k:
+    thin = joined[bridge]
+    onto = ~sliver[thin[:, 1]] | ~sliver[thin[:, 0]]
+    # Each sliver's link to a face that is no sliver, nearest first.
+    ends = np.where(sliver[thin[:, 0]], thin[:, 0], thin[:, 1])[onto]
+    others = np.where(sliver[thin[:, 0]], thin[:, 1], thin[:, 0])[onto]
+    order = np.lexsort((deviations[bridge][onto], ends))
+    ends, others = ends[order], others[order]
+    nearest = np.r_[True, ends[1:] != ends[:-1]][:len(ends)]
+    loose_face[ends[nearest]] = loose_face[others[nearest]]
+    if len(np.unique(loose_face)) == k:
         return strict
     loose = loose_face[strict]
     # Only groups of more than one first-level face need the tests, each

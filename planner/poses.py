@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from .caching import CACHE
-from .hull import convex_hull, merge_faces
+from .hull import close_t_junctions, convex_hull, merge_faces
 from .part import Part
 from .types import Pose, readonly
 
@@ -36,8 +36,12 @@ def _hull(part: Part):
     if hull is not None:
         return hull
     mesh = part.mesh.convex_hull
-    return (np.asarray(mesh.vertices), np.asarray(mesh.faces), np.asarray(mesh.face_normals),
-            np.asarray(mesh.area_faces))
+    vertices = np.asarray(mesh.vertices)
+    faces, normals = close_t_junctions(vertices, mesh.faces, np.asarray(mesh.face_normals))
+    corners = vertices[faces]
+    areas = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
+                           axis=1) / 2.0
+    return vertices, faces, normals, areas
 
 
 def _hull_faces(part: Part) -> dict:
@@ -72,6 +76,7 @@ def _hull_faces(part: Part) -> dict:
     edge_margin = np.einsum("ij,ij->i", foot - p, inward)
     margin = np.full(k, np.inf)
     np.minimum.at(margin, g, edge_margin)
+    _outline_margins(margin, vertices, faces, labels, normals, planar)
     stable = (margin > planar) & (distance > planar)
     # Quasi-static pose statistics (Goldberg, Mirtich et al. 1999): a part
     # dropped with a random orientation first lands on the hull face its
@@ -103,6 +108,39 @@ def _hull_faces(part: Part) -> dict:
     return {"normals": readonly(normals), "distance": readonly(distance),
             "margin": readonly(margin), "area": readonly(area), "planar": planar,
             "probability": readonly(probability)}
+
+
+def _outline_margins(margin, vertices, faces, labels, normals, planar):
+    """Margins of merged faces against the convex outline of their corners, in place.
+
+    A merged face of the hull is convex, its outline the convex hull of its
+    corners. Its boundary edges say the same unless the hull's triangles do not
+    pair up there (a vertex on an edge, a sliver of float32 noise given to a
+    neighbour): an edge inside the face then cuts it. Such an edge can only
+    lower a margin, so only merged faces that came out unstable are measured
+    again (``vertices`` relative to the COG: its foot is the origin of each
+    face's plane).
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    counts = np.bincount(labels, minlength=len(margin))
+    redo = np.flatnonzero((counts > 2) & (margin <= planar))
+    if not len(redo):
+        return
+    order = np.argsort(labels, kind="stable")
+    first = np.cumsum(counts) - counts
+    for j in redo:
+        corners = vertices[faces[order[first[j]:first[j] + counts[j]]]].reshape(-1, 3)
+        n = normals[j]
+        u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        flat = np.c_[corners @ u, corners @ np.cross(n, u)]
+        try:
+            outline = ConvexHull(flat)
+        except QhullError:
+            continue
+        # equations: a . x + b <= 0 inside, |a| = 1; at the origin, -b is the margin.
+        margin[j] = max(margin[j], float(-outline.equations[:, 2].max()))
 
 
 def _solid_angles(triangles):
