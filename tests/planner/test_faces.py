@@ -47,7 +47,9 @@ def involute_outline(teeth: int, module: float, *, n_flank: int = 12, n_tip: int
     """An involute spur gear's outline; its tip lands are ``n_tip - 1`` facets."""
     rp = teeth * module / 2
     rb, ra, rf = rp * np.cos(pressure), rp + module, rp - 1.25 * module
-    inv = lambda t: t - np.arctan(t)  # noqa: E731
+    def inv(t):
+        return t - np.arctan(t)
+
     ts = np.linspace(np.sqrt(max((max(rb, rf) / rb) ** 2 - 1, 0)),
                      np.sqrt((ra / rb) ** 2 - 1), n_flank)
     half = np.pi / (2 * teeth) + inv(np.tan(pressure))
@@ -97,9 +99,9 @@ def as_exported(vertices, rng, *, far: float = 40.0):
     return moved, rotation, shift
 
 
-def _match(poses, normals, rotation=np.eye(3)):
+def _match(poses, normals, rotation=None):
     """For each expected normal (part frame) the index of the pose facing it, or -1."""
-    got = np.array([p.normal for p in poses]) @ rotation  # back into the part frame
+    got = np.array([p.normal for p in poses]) @ (np.eye(3) if rotation is None else rotation)  # back into the part frame
     best = np.argmax(normals @ got.T, axis=1)
     return np.where((normals * got[best]).sum(axis=1) > np.cos(2e-3), best, -1)
 
@@ -288,12 +290,11 @@ def _boundary_edges(triangles):
 
 def test_counter_keeps_its_rim_poses():
     """The 64-pose counter: 62 rim poses of 1.44 degrees, as the reference finds them."""
+    from planner import load_part
     from tests.conftest import sample_part_path
 
-    from planner import load_part
-
     part = load_part(sample_part_path("counter.unitsmm.STL"))
-    normals, distances, margins = reference_stable_poses(part.vertices, part.com)
+    normals, _, margins = reference_stable_poses(part.vertices, part.com)
     poses = stable_poses(part)
     assert len(poses) == 64 == int((margins > 1e-6).sum())
     assert (_match(poses, normals) >= 0).all()

@@ -13,6 +13,7 @@ import trimesh
 
 from planner.loading import MESH_FORMATS, PartError, load_part, make_part
 from planner.part import Part
+from planner.tolerances import TOL
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -35,7 +36,7 @@ def sample(parts_dir: Path, name: str) -> Path:
     return sample_part_path(name)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def load_sample(path: Path) -> Part:
     """Parts are immutable: load each sample once (counter takes ~1 s)."""
     return load_part(path)
@@ -433,3 +434,140 @@ def test_pose_probabilities_sum_to_one(parts_dir, name):
         pytest.skip(f"{name} is not a closed mesh")
     poses = stable_poses(load_sample(path))
     assert sum(q.probability for q in poses) == pytest.approx(1.0, abs=1e-9)
+
+
+# --- debris (issue 9): zero-volume specks of a CAD export ------------------------------
+# A flattened 4-triangle tetrahedron of 5.6e-4 mm^2 on an edge, a 2-triangle sheet of
+# 2.4e-7 mm^2 on an edge, a 0.07 mm fragment whose float noise gave it a volume for its
+# size: each refused before (non-manifold, two bodies). They are dropped with a note, and
+# the part plans as it does without them.
+
+
+def _shortest_edge(v, f):
+    """``(a, b, c)``: the shortest edge a -> b of the mesh and the third corner of its triangle."""
+    sides = np.stack([f[:, [0, 1, 2]], f[:, [1, 2, 0]], f[:, [2, 0, 1]]], axis=1).reshape(-1, 3)
+    length = np.linalg.norm(v[sides[:, 1]] - v[sides[:, 0]], axis=1)
+    return sides[np.argmin(length)]
+
+
+def _into(v, a, b, c, height):
+    """A point ``height`` from the middle of edge a-b, in the plane of triangle (a, b, c),
+    towards c (on the surface of the part)."""
+    mid = 0.5 * (v[a] + v[b])
+    along = (v[b] - v[a]) / np.linalg.norm(v[b] - v[a])
+    towards = v[c] - mid
+    towards -= (towards @ along) * along
+    return mid + height * towards / np.linalg.norm(towards)
+
+
+def flat_tetrahedron(v, f, area=5.6e-4):
+    """A tetrahedron flattened into the surface, sharing the part's shortest edge."""
+    a, b, c = _shortest_edge(v, f)
+    length = np.linalg.norm(v[b] - v[a])
+    h = area / (2 * length)  # two of its four triangles cover the outline
+    p, q = _into(v, a, b, c, h), _into(v, a, b, c, 0.4 * h) + 0.2 * (v[b] - v[a])
+    k = len(v)
+    tet = [[a, b, k], [a, k, k + 1], [a, k + 1, b], [b, k + 1, k]]
+    return np.r_[v, [p, q]], np.r_[f, tet]
+
+
+def sheet(v, f, area=2.4e-7):
+    """Two triangles back to back on the part's shortest edge: a sheet without volume."""
+    a, b, c = _shortest_edge(v, f)
+    h = 2 * (area / 2) / np.linalg.norm(v[b] - v[a])
+    k = len(v)
+    return np.r_[v, [_into(v, a, b, c, h)]], np.r_[f, [[a, b, k], [b, a, k]]]
+
+
+def fragment(v, f, size=0.07, thickness=1e-5, gap=1.0):
+    """A flattened octahedron ``size`` across, ``thickness`` thick, ``gap`` beside the part."""
+    corner = v.max(axis=0) + gap
+    s = size / 2
+    oct_v = np.array([[s, 0, 0], [-s, 0, 0], [0, s, 0], [0, -s, 0],
+                      [0, 0, thickness / 2], [0, 0, -thickness / 2]]) + corner
+    oct_f = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
+                      [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    return np.r_[v, oct_v], np.r_[f, oct_f + len(v)]
+
+
+def _debris_parts():
+    """Real and generated parts in mm: a CAD sample, and a star prism rotated, moved and
+    rounded to float32 as an STL stores it."""
+    from tests import generated
+
+    part = load_part(REPO / "resources" / "parts" / "angle_block.STL")
+    yield "angle_block", part.vertices * 25.4, part.triangles  # inches to mm
+    rng = np.random.default_rng(5)
+    v, f = generated.rotated(generated.star_prism(rng), rng, shift=200.0)
+    yield "star_prism-rot-f32", (v * 20).astype(np.float32).astype(float), f
+
+
+DEBRIS = [(name, kind) for name in ("angle_block", "star_prism-rot-f32")
+          for kind in ("tetrahedron", "sheet", "fragment")]
+
+
+@pytest.mark.parametrize("name, kind", DEBRIS)
+def test_debris_dropped_with_a_note(name, kind):
+    from planner.poses import stable_poses
+
+    v, f = next((v, f) for n, v, f in _debris_parts() if n == name)
+    clean = make_part(v, f)
+    glue = {"tetrahedron": flat_tetrahedron, "sheet": sheet, "fragment": fragment}[kind]
+    dirty_v, dirty_f = glue(v, f)
+    part = make_part(dirty_v, dirty_f)
+    notes = [n for n in part.notes if "debris" in n]
+    added = dirty_f[len(f):]
+    corners = dirty_v[added]
+    height = (np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
+                             axis=1) / np.linalg.norm(corners[:, 1] - corners[:, 0], axis=1))
+    if kind == "sheet" and height.max() <= TOL.merge * clean.scale:
+        assert not notes  # slivers thinner than the merge radius: dropped as ever, silently
+    else:
+        assert len(notes) == 1 and "dropped" in notes[0], part.notes
+    assert part.n_triangles == clean.n_triangles
+    assert part.volume == pytest.approx(clean.volume, rel=1e-9)
+    np.testing.assert_allclose(part.com, clean.com, atol=1e-9 * clean.scale)
+    mine, theirs = stable_poses(part), stable_poses(clean)
+    assert len(mine) == len(theirs)
+    for p, q in zip(mine, theirs):
+        np.testing.assert_allclose(p.normal, q.normal, atol=1e-9)
+        assert p.probability == pytest.approx(q.probability, abs=1e-9)
+    check_part(part)
+
+
+def test_debris_note_reaches_the_cli_text_and_report(tmp_path):
+    from planner import transition_matrix
+    from planner.report import format_table, plan_report
+
+    v, f = next((v, f) for n, v, f in _debris_parts() if n == "angle_block")
+    part = load_part(write_stl(tmp_path / "specked.stl", *flat_tetrahedron(v, f)))
+    assert any("debris" in n for n in part.notes)
+    matrix = transition_matrix(part)
+    assert "note      1 speck of debris without volume dropped" in format_table(matrix, None)
+    assert any("debris" in n for n in plan_report(matrix, None)["part"]["notes"])
+
+
+def test_real_defects_beside_debris_still_refused():
+    v, f = next((v, f) for n, v, f in _debris_parts() if n == "angle_block")
+    scale = float(np.linalg.norm(np.ptp(v, axis=0)))
+    # A second body of 0.07 mm with volume: not debris.
+    box = trimesh.creation.box(extents=(0.07, 0.07, 0.07))
+    far = v.max(axis=0) + 1.0
+    two_v, two_f = np.r_[v, box.vertices + far], np.r_[f, box.faces + len(v)]
+    assert "2 separate bodies" in refused(make_part, two_v, two_f).message
+    # A small tetrahedron with volume on an edge: a real non-manifold edge.
+    a, b, c = _shortest_edge(v, f)
+    tip = _into(v, a, b, c, 0.3 * np.linalg.norm(v[b] - v[a]))
+    lifted = tip + 0.2 * np.linalg.norm(v[b] - v[a]) * np.cross(v[b] - v[a], v[c] - v[a]) \
+        / np.linalg.norm(np.cross(v[b] - v[a], v[c] - v[a]))
+    k = len(v)
+    tet = [[a, b, k], [a, k, k + 1], [a, k + 1, b], [b, k + 1, k]]
+    err = refused(make_part, np.r_[v, [tip, lifted]], np.r_[f, tet])
+    assert "more than two triangles" in err.message
+    # A hole in the part, with debris on it: still a hole.
+    holed_v, holed_f = flat_tetrahedron(v, f[1:])
+    assert "open edge" in refused(make_part, holed_v, holed_f).message
+    # A flat fin as large as the part: a defect, not debris.
+    fin_v = np.r_[v, [v[a] + 0.2 * scale * np.array([1.0, 1.0, 1.0])]]
+    err = refused(make_part, fin_v, np.r_[f, [[a, b, len(v)]]])
+    assert "more than two triangles" in err.message
