@@ -267,14 +267,16 @@ def merge_faces(vertices, triangles, *, scale: float, tol, adjacency=None, frame
     # along the edge between two faces lies near both (so triangles' far
     # corners say nothing). Most small faces are one triangle: the pair's own.
     n_tris = np.bincount(strict, minlength=k)
+    own = np.where(a_small, pairs[between, 0][maybe], pairs[between, 1][maybe])
+    off = np.abs(np.einsum("mcj,mj->mc", vertices[triangles[own]], face_normal[big])
+                 - offset[big, None]).max(axis=1)
     one = n_tris[small] == 1
-    own = np.where(a_small, pairs[between, 0][maybe], pairs[between, 1][maybe])[one]
-    off = np.abs(np.einsum("mcj,mj->mc", vertices[triangles[own]], face_normal[big[one]])
-                 - offset[big[one], None]).max(axis=1)
-    joined = [np.c_[small[one], big[one]][off <= flat]]
-    deviations = [off[off <= flat]]
-    if not one.all():
-        key = np.unique(small[~one] * np.int64(k) + big[~one])
+    joined = [np.c_[small, big][one & (off <= flat)]]
+    deviations = [off[one & (off <= flat)]]
+    # The rest: where the pair's own triangle is near, all the small face's corners.
+    many = ~one & (off <= flat)
+    if many.any():
+        key = np.unique(small[many] * np.int64(k) + big[many])
         many_small, many_big = key // k, key % k
         by_face = np.argsort(strict, kind="stable")
         first = np.cumsum(n_tris) - n_tris
