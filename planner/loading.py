@@ -457,8 +457,8 @@ def _debris_note(v, t, dropped, n_pieces: int) -> str:
     size = float(np.linalg.norm(np.ptp(corners, axis=0)))
     area = float(_areas(v, t[dropped]).sum())
     return (f"{_plural(n_pieces, 'speck')} of debris without volume dropped "
-            f"({_plural(int(dropped.sum()), 'triangle')}, {area:.2g} square units of "
-            f"area, within {size:.2g} units)")
+            f"({_plural(int(dropped.sum()), 'triangle')}, {area:.2g} square file units in "
+            f"all, spanning {size:.2g} file units)")
 
 
 def _merge_vertices(v, t, radius: float, soup: bool = True, known=None):
