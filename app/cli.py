@@ -83,7 +83,14 @@ def _add_criterion(p: argparse.ArgumentParser) -> None:
                         "widest-interval, largest-lambda, smallest-opening, or a plugin's id")
 
 
+def _add_units(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--units", choices=("mm", "cm", "m", "inch"), type=str.lower,
+                   help="units of the part file's numbers (a label: nothing is rescaled; "
+                        "default: what the file or its name states, else mm)")
+
+
 def _add_part_options(p: argparse.ArgumentParser) -> None:
+    _add_units(p)
     p.add_argument("--com", type=lambda s: _floats(s, 3, "--com"), metavar="X,Y,Z",
                    help="centre of gravity in the file's coordinates (default: uniform density)")
     p.add_argument("--max-opening", type=_length, metavar="L",
@@ -107,6 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     gui.add_argument("part", nargs="?", type=Path, help="part or project to open (default: the bundled sample)")
     gui.add_argument("--screenshot", type=Path, metavar="OUT.png",
                      help="wait until the grid is complete, save a picture of the window and exit")
+    _add_units(gui)
 
     plan = sub.add_parser("plan", help="stable poses and the transition matrix of a part")
     _add_part(plan)
@@ -194,7 +202,7 @@ def _load(args, what: str):
 
     path = args.part
     try:
-        part, project = load_input(path, com=args.com)
+        part, project = load_input(path, com=args.com, units=args.units)
     except UserError as err:
         return _say_error(f"cannot {what} {path}", err), None
     except OSError as err:

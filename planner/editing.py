@@ -262,7 +262,8 @@ def apply_edit(part: Part, edit, meshes: Mapping[str, bytes] | None = None, *,
     try:
         # One body (decompose above) straight from the kernel: the quick check.
         return make_part(vertices, triangles, part.com if part.com_given else None,
-                         source=part.source, tol=part.tol, manifold_output=True)
+                         source=part.source, tol=part.tol, manifold_output=True,
+                         units=part.units)
     except PartError as err:
         raise EditError(f"The result of the {op} is not a valid part: {err.message}",
                         err.hint) from err

@@ -18,8 +18,9 @@ import numpy as np
 from .part import Part, argsort_stable
 from .types import UserError
 from .tolerances import TOL, Tolerances
+from .units import DEFAULT_UNITS
 
-__all__ = ["PartError", "load_part", "make_part", "MESH_FORMATS"]
+__all__ = ["PartError", "load_part", "make_part", "with_com", "MESH_FORMATS"]
 
 MESH_FORMATS = (".stl", ".obj", ".ply", ".off", ".3mf", ".glb", ".gltf")
 """File suffixes :func:`load_part` reads (through trimesh)."""
@@ -106,7 +107,8 @@ def load_part(path, com=None, *, tol: Tolerances = TOL) -> Part:
 
 
 def make_part(vertices, triangles, com=None, *, source: str = "",
-              tol: Tolerances = TOL, manifold_output: bool = False) -> Part:
+              tol: Tolerances = TOL, manifold_output: bool = False,
+              units: str = DEFAULT_UNITS) -> Part:
     """Validate and repair an in-memory triangle mesh and build a :class:`Part`.
 
     Used by :func:`load_part` and after boolean edits: manifold3d's float32
@@ -127,6 +129,8 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
         oriented, vertices shared. Only degenerate triangles are dropped; the
         merge and shell analysis (~60% of the time at 20k triangles, on every
         edit) are skipped.
+    units : str
+        The label of the numbers (:mod:`planner.units`); nothing is rescaled.
 
     Raises
     ------
@@ -156,11 +160,35 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
     if manifold_output and not volume > 0:
         raise _flat()
     part = Part(v, t, given if given is not None else centroid, source=source,
-                com_given=given is not None, notes=tuple(notes), tol=tol)
+                com_given=given is not None, notes=tuple(notes), tol=tol, units=units)
     part.prime_cache(volume=volume)
     if given is not None:
         _com_inside_hull(part)  # a uniform-density COG is inside the solid, so the hull
     return part
+
+
+def with_com(part: Part, com=None) -> Part:
+    """``part`` with another centre of gravity, checked as :func:`make_part` checks one.
+
+    ``com=None``: uniform density (the solid's centroid). The mesh is not
+    checked again (it passed when ``part`` was made); what was computed of it
+    (faces, volume) is kept.
+
+    Raises
+    ------
+    PartError
+        If ``com`` is not three finite numbers, or lies on or outside the convex hull.
+    """
+    from dataclasses import replace
+
+    given = _check_com(com)
+    if given is None:
+        com = _mass(np.asarray(part.vertices), np.asarray(part.triangles))[1]
+    new = replace(part, com=given if given is not None else com, com_given=given is not None)
+    new.prime_cache(**{k: part.cached(k) for k in Part._PRIMABLE if part.cached(k) is not None})
+    if given is not None:
+        _com_inside_hull(new)
+    return new
 
 
 def _com_inside_hull(part: Part) -> None:
@@ -178,7 +206,7 @@ def _com_inside_hull(part: Part) -> None:
         return
     where = ", ".join(f"{x:.6g}" for x in part.com)
     if height.min() < -limit:
-        what = f"lies outside the part's convex hull, by {-height.min():.3g} file units"
+        what = f"lies outside the part's convex hull, by {-height.min():.3g} {part.units}"
     else:
         what = "lies on the surface of the part's convex hull"
     raise PartError(f"The centre of gravity ({where}) {what}: the part has no stable pose "

@@ -6,7 +6,7 @@ Validation and repair of user files live in :mod:`planner.loading`; a
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
 from typing import TYPE_CHECKING
 
@@ -14,6 +14,7 @@ import numpy as np
 
 from .tolerances import TOL, Tolerances
 from .types import readonly
+from .units import DEFAULT_UNITS, UNITS
 
 if TYPE_CHECKING:  # trimesh loads where it is used: ``import planner`` stays light
     import trimesh
@@ -213,6 +214,11 @@ class Part:
 
     Arrays are read-only, so a part can be shared between threads and used as
     a cache key (:attr:`key`). Coordinates are in the file's own frame.
+
+    ``units`` (``"mm"``, ``"cm"``, ``"m"`` or ``"inch"``; :mod:`planner.units`)
+    is a label of the file's numbers: nothing the planner computes depends on
+    it, so it is not part of :attr:`key`, and :meth:`with_units` relabels
+    without rescaling.
     """
 
     vertices: np.ndarray
@@ -222,15 +228,32 @@ class Part:
     com_given: bool = False
     notes: tuple[str, ...] = ()
     tol: Tolerances = field(default=TOL)
+    units: str = DEFAULT_UNITS
 
     def __post_init__(self):
+        if self.units not in UNITS:
+            raise ValueError(f"units must be one of {', '.join(UNITS)}, not {self.units!r}")
         object.__setattr__(self, "vertices", readonly(self.vertices, float))
         object.__setattr__(self, "triangles", readonly(self.triangles, np.int64))
         object.__setattr__(self, "com", readonly(self.com, float))
 
+    def with_units(self, units: str, note: str = "") -> "Part":
+        """The same part labelled with other ``units``: its numbers are not rescaled.
+
+        Shares the arrays and everything computed so far (nothing derived
+        depends on units, and :attr:`key` is the same). ``note`` is added to
+        :attr:`notes` (why these units, when the file did not say).
+        """
+        if units == self.units and not note:
+            return self
+        part = replace(self, units=units, notes=self.notes + ((note,) if note else ()))
+        names = {f.name for f in fields(self)}
+        part.__dict__.update({k: v for k, v in self.__dict__.items() if k not in names})
+        return part
+
     @cached_property
     def key(self) -> str:
-        """Content hash of geometry, COG and tolerances."""
+        """Content hash of geometry, COG and tolerances (not of the units label)."""
         h = hashlib.blake2b(digest_size=16)
         for array in (self.vertices, self.triangles, self.com):
             h.update(array.tobytes())
@@ -354,4 +377,5 @@ class Part:
 
     def summary(self) -> dict:
         return {"source": self.source, "triangles": self.n_triangles, "faces": self.n_faces,
-                "volume": self.volume, "com": [float(x) for x in self.com]}
+                "volume": self.volume, "com": [float(x) for x in self.com],
+                "units": self.units}

@@ -22,7 +22,8 @@ FORMAT = "pivotfeed.plan/1"
 def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
     """The report of ``CONTRACT-plan-json.md``, plus a few extra fields.
 
-    Extra fields: ``marginal_poses``, ``options``, ``components`` (strongly
+    Extra fields: ``units`` (of every length and coordinate, also ``part.units``:
+    a label of the part file's numbers, :mod:`planner.units`), ``marginal_poses``, ``options``, ``components`` (strongly
     connected components at ``mu``), ``plans`` (shortest plans of the pairs
     that need more than one grasp), ``feeding`` (per target pose, the share of
     dropped parts that can be brought to it and the mean number of grasps),
@@ -45,6 +46,7 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
     tables = {p.id: to_table(part, p) for p in matrix.poses}
     report = {
         "format": FORMAT,
+        "units": part.units,
         "part": part.summary(),
         "mu": mu,
         "stable_poses": [{**p.as_dict(), "to_table": tables[p.id].tolist()}
@@ -171,15 +173,18 @@ def format_table(matrix: TransitionMatrix, mu: float | None) -> str:
     part = matrix.part
     lines = []
     summary = part.summary()
+    u = part.units
     lines.append(f"part      {summary['source'] or '(in memory)'}: {summary['triangles']} triangles, "
-                 f"{summary['faces']} faces, volume {summary['volume']:.6g}")
+                 f"{summary['faces']} faces, volume {summary['volume']:.6g} {u}³")
+    lines.append(f"units     {u} (every length and coordinate)")
     com = ", ".join(f"{x:.6g}" for x in part.com)
-    lines.append(f"COG       ({com}){' (given)' if part.com_given else ''}")
+    lines.append(f"COG       ({com}) {u}{' (given)' if part.com_given else ''}")
     for note in part.notes:
         lines.append(f"note      {note}")
     lines.append(f"friction  mu = {format_mu(mu)}")
     lines.append("")
-    lines.append(f"{len(matrix.poses)} stable poses (normal = direction of gravity in the part frame)")
+    lines.append(f"{len(matrix.poses)} stable poses (normal = direction of gravity in the part "
+                 f"frame; COG height in {u})")
     lines.append("  pose  normal                          COG height   tip angle   probability")
     for p in matrix.poses:
         n = " ".join(f"{x:+.4f}" for x in p.normal)

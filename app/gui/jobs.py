@@ -291,11 +291,12 @@ class PlannerClient(QObject):
         return self._request(matrix.part, lambda rid: p.CellPicturesRequest(
             rid, matrix.part.key, data, tuple(int(s) for s in size)))
 
-    def report(self, matrix, mu, path, *, paper: str = "a4", part_name=None) -> int:
+    def report(self, matrix, mu, path, *, paper: str = "a4", part_name=None,
+               units=None) -> int:
         """Write the PDF report of ``matrix`` (render lane); progress replies, then done or failed."""
         data = p.MatrixData.of(matrix)
         return self._request(matrix.part, lambda rid: p.ReportRequest(
-            rid, matrix.part.key, data, mu, str(path), paper, part_name))
+            rid, matrix.part.key, data, mu, str(path), paper, part_name, units))
 
     def cancel(self, job: int) -> None:
         """Stop job ``job`` (the worker checks between chunks or pictures)."""

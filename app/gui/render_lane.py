@@ -85,6 +85,8 @@ def _report(service, request: p.ReportRequest) -> None:
     part = service.part(request)
     if part is None:
         return
+    if request.units:
+        part = part.with_units(request.units)
     token = service.token(request.job)
 
     def progress(done, total, text):

@@ -7,7 +7,12 @@ A ``.pivotfeed`` file is a zip holding ``project.json`` and the meshes:
     {"format": "pivotfeed.project/1", "app_version": "0.1.0",
      "base_mesh": "meshes/base.ply", "source": "bracket.stl", "com": null,
      "options": {"max_opening": null, "min_height": null, "edge_margin": null},
-     "mu": 0.5, "edits": [...], "undo_index": 2}
+     "mu": 0.5, "edits": [...], "undo_index": 2, "units": "mm"}
+
+``units`` (``"mm"``, ``"cm"``, ``"m"``, ``"inch"``) labels the part file's numbers
+as the user chose or confirmed them; absent in older projects (then the units are
+not stated). ``edits`` may hold ``{"op": "set_com", "com": [x, y, z] | null}``
+entries (:data:`app.editing.COM_OP`) beside the booleans.
 
 Project files come from other people: nothing is pickled or evaluated, the zip
 is checked against bombs and path tricks before anything is read, and every
@@ -32,6 +37,7 @@ import numpy as np
 from planner import GripperOptions, Part, PartError, make_part
 from planner.fileio import atomic_write
 from planner.types import UserError
+from planner.units import detect_units, parse_units
 
 from app import plugins
 from app.editing import EditError, apply_edit, validate_edit
@@ -50,7 +56,7 @@ MAX_JSON_BYTES = 16 * 1024 ** 2
 MAX_EDITS = 10_000
 
 _TOP_KEYS = {"format", "app_version", "base_mesh", "source", "com", "options", "mu",
-             "edits", "undo_index"}
+             "edits", "undo_index", "units"}
 _DAMAGED = "The file may be damaged or not a PivotFeed project; open the part file itself instead."
 
 
@@ -89,6 +95,10 @@ class Project:
         Tool mesh bytes by sha256, for the ``mesh`` edits.
     app_version : str
         The version that wrote the file (on load) or writes it.
+    units : str or None
+        The units of the part file's numbers (:mod:`planner.units`), as the user
+        chose or confirmed them; None: not stated (a project of an older version).
+        On load, ``base`` carries them (``"mm"`` when None).
     """
 
     base: Part
@@ -99,6 +109,7 @@ class Project:
     source: str = ""
     meshes: dict = field(default_factory=dict)
     app_version: str = field(default_factory=app_version)
+    units: str | None = None
 
     def __post_init__(self):
         self.edits = [validate_edit(e) for e in self.edits]  # raises EditError
@@ -156,7 +167,7 @@ def _project_json(project: Project) -> dict:
             "base_mesh": BASE_MESH, "source": project.source or base.source,
             "com": [float(x) for x in base.com] if base.com_given else None,
             "options": project.options.as_dict(), "mu": project.mu,
-            "edits": edits, "undo_index": project.undo_index}
+            "edits": edits, "undo_index": project.undo_index, "units": project.units}
 
 
 def save_project(path, project: Project) -> None:
@@ -174,7 +185,7 @@ def save_project(path, project: Project) -> None:
         raise ProjectError(f"An edit of the project is invalid: {err.message}", err.hint) from err
     tools = {}
     for edit in doc["edits"]:
-        if edit["tool"]["kind"] == "mesh":
+        if edit.get("tool", {}).get("kind") == "mesh":
             sha = edit["tool"]["sha256"]
             data = project.meshes.get(sha)
             if data is None or hashlib.sha256(data).hexdigest() != sha:
@@ -344,6 +355,14 @@ def _read(zf, members, name: str) -> Project:
         raise ProjectError(f"The project's friction coefficient {mu!r:.60} is not a "
                            "non-negative number.", _DAMAGED)
 
+    units = doc.get("units")
+    if units is not None:
+        try:
+            units = parse_units(units) if isinstance(units, str) else parse_units(repr(units))
+        except UserError as err:
+            raise ProjectError(f"The project's units {units!r:.40} are unknown.",
+                               _DAMAGED) from err
+
     edits_raw = _field(doc, "edits", list, name)
     if len(edits_raw) > MAX_EDITS:
         raise ProjectError(f"The project holds {len(edits_raw)} edits, more than "
@@ -361,11 +380,11 @@ def _read(zf, members, name: str) -> Project:
                            f"{len(edits)} edits.", _DAMAGED)
 
     base = _mesh_part(_read_member(zf, members, base_mesh, name), "ply", com,
-                      source or "part", f"The part in {name}")
+                      source or "part", f"The part in {name}").with_units(units or "mm")
     meshes = {}
     for edit in edits:
-        tool = edit["tool"]
-        if tool["kind"] != "mesh" or tool["sha256"] in meshes:
+        tool = edit.get("tool", {})
+        if tool.get("kind") != "mesh" or tool["sha256"] in meshes:
             continue
         sha = tool["sha256"]
         data = _read_member(zf, members, f"meshes/{sha}", name)
@@ -377,7 +396,7 @@ def _read(zf, members, name: str) -> Project:
         meshes[sha] = data
     return Project(base=base, edits=edits, undo_index=undo_index, options=options, mu=mu,
                    source=source or base.source, meshes=meshes,
-                   app_version=str(doc.get("app_version", "unknown"))[:100])
+                   app_version=str(doc.get("app_version", "unknown"))[:100], units=units)
 
 
 def _is_number(x) -> bool:
@@ -432,8 +451,12 @@ def _mesh_part(data: bytes, file_type: str, com, source: str, what: str) -> Part
         raise ProjectError(f"{what} is not a valid part: {err.message}", err.hint) from err
 
 
-def load_input(path, com=None):
+def load_input(path, com=None, units=None):
     """A mesh file (any importer's suffix) or a project file, as the command line takes them.
+
+    ``units`` (``--units``) labels the part's numbers; else a project's units, or
+    what the file or its name states (:func:`planner.units.detect_units`), else mm,
+    with a note on the part that says so (and what its size suggests).
 
     Returns
     -------
@@ -453,8 +476,16 @@ def load_input(path, com=None):
                                "A project keeps its own centre of gravity; set it in the app.")
         project = load_project(path)
         try:
-            return project.part(), project
+            part = project.part()
         except EditError as err:
             raise ProjectError(f"{path.name}: an edit of the project fails: {err.message}",
                                err.hint or "Open the project in the app and undo that edit.") from err
-    return plugins.load_part(path, com=com), None  # the importer of the suffix
+        if units is not None or project.units is None:
+            # An older project: its source file's name may say (the file itself is not here).
+            guess = detect_units(project.source or path.name, np.ptp(part.vertices, axis=0),
+                                 chosen=units, read_file=False)
+            part = part.with_units(guess.units, guess.note())
+        return part, project
+    part = plugins.load_part(path, com=com)  # the importer of the suffix
+    guess = detect_units(path, np.ptp(part.vertices, axis=0), chosen=units)
+    return part.with_units(guess.units, guess.note()), None

@@ -59,17 +59,18 @@ class PartData:
     com_given: bool
     notes: tuple
     tol: Any
+    units: str = "mm"
 
     @classmethod
     def of(cls, part) -> "PartData":
         return cls(part.vertices, part.triangles, part.com, part.source, part.com_given,
-                   part.notes, part.tol)
+                   part.notes, part.tol, part.units)
 
     def part(self):
         from planner import Part
         return Part(vertices=self.vertices, triangles=self.triangles, com=self.com,
                     source=self.source, com_given=self.com_given, notes=self.notes,
-                    tol=self.tol)
+                    tol=self.tol, units=self.units)
 
 
 @dataclass(frozen=True)
@@ -167,6 +168,7 @@ class ReportRequest:
     path: str
     paper: str = "a4"
     part_name: str | None = None
+    units: str | None = None  # the window's label of the part's numbers (not in the key)
 
 
 Request = PlanRequest | EditRequest | PosePicturesRequest | CellPicturesRequest | ReportRequest

@@ -11,7 +11,8 @@ from planner.frames import REFERENCE, grasps_in_table, to_table
 from planner.summary import FRAGILE_TIP_DEG, MARGIN, chosen_interval, summarize
 
 from .. import scene
-from .formatting import decimals, esc, fmt_mu, hex_color, ranges, tint, unit_vector, vec
+from .formatting import (decimals, esc, fmt_mu, hex_color, length, ranges, tint, unit_vector,
+                         vec, volume)
 from .pictures import PictureFactory
 
 __all__ = ["Builder", "numbered_canvas", "MM"]
@@ -79,6 +80,7 @@ class Builder:
         self.picture_poses = 0
         self.date = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z").strip()
         self.dec = decimals(self.part.scale)
+        self.u = getattr(self.part, "units", "mm")  # every length is printed with it
         self.summary = summarize(matrix, mu)
         self._renderer = renderer
         self._own_renderer = False
@@ -178,7 +180,7 @@ class Builder:
         if info is None or info.id == "least-friction":
             return "least friction (the paper's criterion)"
         at = f" at {self.f.mu} = {fmt_mu(info.mu)}" if info.uses_mu and info.mu is not None else ""
-        unit = " (a length, file units)" if info.unit == "length" else ""
+        unit = f" (a length, in {self.u})" if info.unit == "length" else ""
         better = "highest" if info.higher_is_better else "lowest"
         return f"{info.name}{at}: the {better} {info.value_label}{unit}"
 
@@ -189,7 +191,7 @@ class Builder:
         summary = part.summary()
 
         def opt(v):
-            return "off" if v is None else f"{v:g}"
+            return "off" if v is None else f"{v:g} {self.u}"
 
         com = vec(part.com, self.dec)
         com_src = "given" if part.com_given else "uniform density"
@@ -205,9 +207,11 @@ class Builder:
             ("Gripper limits", f"max opening {opt(opts.max_opening)}, min contact height "
                                f"{opt(opts.min_height)}, edge margin {opt(opts.edge_margin)}"),
             ("Mesh", f"{summary['triangles']} triangles, {summary['faces']} planar faces, "
-                     f"size (bounding-box diagonal) {part.scale:.4g}"),
-            ("Volume", f"{part.volume:.6g} (file units cubed)"),
-            ("COG", f"({com})  {com_src}"),
+                     f"size (bounding-box diagonal) {part.scale:.4g} {self.u}"),
+            ("Units", f"{self.u}: every length and coordinate in this report (the part "
+                      f"file's numbers, labelled; nothing is rescaled)"),
+            ("Volume", volume(part.volume, self.u)),
+            ("COG", f"({com}) {self.u}  {com_src}"),
             ("Stable poses", f"{m}" + (f"  (+{len(self.matrix.marginal)} marginal, not planned)"
                                        if self.matrix.marginal else "")),
             ("Cells", f"{self.summary.accessible} of {self.summary.pairs} ordered pairs have an "
@@ -236,7 +240,7 @@ class Builder:
                 f"force of 20{F.times} the part's weight, 18{F.dash}39% at 5{F.times}. Among "
                 f"grasps of equal friction a larger {F.lam} (axis further from the COG) is more "
                 f"robust. Poses with a tip angle under {FRAGILE_TIP_DEG:g}{F.deg} may roll off at "
-                f"set-down. Lengths are in the units of the part file.")
+                f"set-down. Lengths are in {self.u}, the part file's units.")
         return [self.P(f"PivotFeed grasp report: {esc(self.name)}", "title"),
                 self.P("Exact pivot grasps for a 4-axis robot with a passively pivoting "
                        "parallel-jaw gripper (Rao, Kriegman and Goldberg).", "small"),
@@ -360,7 +364,7 @@ class Builder:
             tip = math.degrees(pose.tip_angle)
             lines = [f"<b>Pose {pose.id}</b> {F.dash} tip angle {tip:.2f}{F.deg}"
                      + ("  <font color='#c00000'>(fragile)</font>" if tip < FRAGILE_TIP_DEG else ""),
-                     f"COG height {pose.distance:.{self.dec}f}",
+                     f"COG height {length(pose.distance, self.dec, self.u)}",
                      f"normal ({unit_vector(pose.normal, 4 if per_row == 3 else 3)})"]
             if pose.probability is not None:
                 lines.append(f"probability {100 * pose.probability:.1f}%")
@@ -604,7 +608,8 @@ class Builder:
         out = [PageBreak(), self.P("Grasps in numbers", "h1"),
                self.P(f"For every cell possible at {F.mu} = {self.mu_text()}: the recommended "
                       f"grasp (least friction; among equals the most robust). Coordinates are in "
-                      f"the part file's frame and units; COG = ({vec(self.part.com, d)}). "
+                      f"the part file's frame, lengths in {self.u}; COG = "
+                      f"({vec(self.part.com, d)}) {self.u}. "
                       f"p1 is touched by the finger coming from +axis, p2 by the one from "
                       f"{F.minus}axis; the axis a is horizontal in the start pose. Height: the "
                       f"height of the grasp axis (both contacts) above the table in the start "
@@ -617,8 +622,10 @@ class Builder:
                       f"placement error of 0.2% of the part size left the part hanging 11"
                       f"{F.dash}45{F.deg} off).", "small")]
         feasible = self.matrix.feasible(self.mu)
-        header = ["To", f"{F.mu} min", "Contacts p1 / p2 (x, y, z)", "Face", "Axis a (unit)",
-                  "Height", F.lam, f"{F.lam} interval", "Opening"]
+        u = self.u
+        header = ["To", f"{F.mu} min", f"Contacts p1 / p2 (x, y, z; {u})", "Face",
+                  "Axis a (unit)", f"Height ({u})", f"{F.lam} ({u})", f"{F.lam} interval ({u})",
+                  f"Opening ({u})"]
         widths = np.array([8, 11, 46, 9, 31, 15, 12, 27, 13], float)
         widths = widths * (self.width / MM) / widths.sum() * MM
         any_rows = False
@@ -654,7 +661,8 @@ class Builder:
             out.append(CondPageBreak(30 * MM))
             tip = math.degrees(src.tip_angle)
             out.append(self.P(f"From pose {src.id}", "h2"))
-            out.append(self.P(f"Tip angle {tip:.2f}{F.deg}, COG height {src.distance:.{d}f}."
+            out.append(self.P(f"Tip angle {tip:.2f}{F.deg}, COG height "
+                              f"{length(src.distance, d, self.u)}."
                               + (f" {skipped} more cell{'s' if skipped > 1 else ''} from this "
                                  f"pose need{'' if skipped > 1 else 's'} more friction than "
                                  f"{F.mu} = {self.mu_text()} (not listed)." if skipped else ""),
@@ -699,8 +707,8 @@ class Builder:
                       f"direction about z from x; swing: the part turns about the axis "
                       f"direction by this signed angle (right-hand rule) and lands on the "
                       f"target pose.", "small")]
-        rows = [["To", "Contacts p1 / p2 (x, y, z), table frame", "Axis height",
-                 "Axis angle", "Opening", "Swing"]]
+        rows = [["To", f"Contacts p1 / p2 (x, y, z; {self.u}), table frame",
+                 f"Axis height ({self.u})", "Axis angle", f"Opening ({self.u})", "Swing"]]
         for g in in_table:
             rows.append([str(g["lands_on"]), f"p1  {vec(g['p1'], d)}\np2  {vec(g['p2'], d)}",
                          f"{g['axis']['height']:.{d}f}", f"{g['axis']['angle_deg']:.1f}{F.deg}",

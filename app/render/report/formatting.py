@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["fmt_mu", "decimals", "vec", "unit_vector", "hex_color", "tint", "ranges", "esc"]
+__all__ = ["fmt_mu", "decimals", "vec", "unit_vector", "hex_color", "tint", "ranges", "esc",
+           "length", "volume"]
 
 
 def fmt_mu(value) -> str:
@@ -18,6 +19,16 @@ def decimals(scale: float) -> int:
     if not (scale > 0 and math.isfinite(scale)):
         return 3
     return int(min(6, max(2, 5 - math.ceil(math.log10(scale)))))
+
+
+def length(value, d: int, units: str) -> str:
+    """``"12.500 mm"``: a length with ``d`` decimals and its unit (the part's label)."""
+    return f"{float(value):.{d}f} {units}"
+
+
+def volume(value, units: str) -> str:
+    """``"1234.57 mm³"``: a volume, 6 significant digits, in the part's units cubed."""
+    return f"{float(value):.6g} {units}³"
 
 
 def vec(v, d: int) -> str:
