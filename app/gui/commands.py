@@ -10,7 +10,7 @@ from PySide6.QtGui import QUndoCommand
 
 from planner import Part
 
-__all__ = ["BooleanCommand"]
+__all__ = ["BooleanCommand", "CogCommand"]
 
 
 class BooleanCommand(QUndoCommand):
@@ -28,3 +28,11 @@ class BooleanCommand(QUndoCommand):
 
     def undo(self):
         self.document.set_part(self.before)
+
+
+class CogCommand(BooleanCommand):
+    """Setting the COG: ``edit`` is ``{"op": "set_com", "com": [x, y, z] or None}``.
+
+    Kept in the history and the project like a boolean (the same before/after
+    swap), so undo restores the previous COG and its grid from the cache.
+    """

@@ -1,4 +1,4 @@
-"""The edited part: current part, planner options, revision and undo stack."""
+"""The edited part: current part, planner options, units, revision and undo stack."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,6 +8,7 @@ from PySide6.QtGui import QUndoStack
 
 from planner import GripperOptions, Part, TransitionMatrix
 from planner.caching import LRU
+from planner.units import UnitsGuess
 
 __all__ = ["PartDocument"]
 
@@ -25,6 +26,8 @@ class PartDocument(QObject):
 
     part_changed = Signal(int)
     """The part or the options changed; argument: the new revision."""
+    units_changed = Signal(str)
+    """The label of the part's numbers changed (nothing was rescaled, nothing replans)."""
 
     def __init__(self, parent=None):
         super().__init__(parent)
@@ -34,6 +37,7 @@ class PartDocument(QObject):
         self._revision = 0
         self._path: Path | None = None
         self.base_part: Part | None = None
+        self._units = UnitsGuess()
         # Per document, not planner.caching.CACHE: whole matrices are big and only
         # this document's undo/redo asks for them again.
         self._matrices = LRU(maxsize=_MAX_MATRICES)
@@ -55,6 +59,58 @@ class PartDocument(QObject):
     def path(self) -> Path | None:
         return self._path
 
+    # -- units: a label of the file's numbers, like a CAD importer's "file units" --
+    @property
+    def units(self) -> str:
+        """``"mm"``, ``"cm"``, ``"m"`` or ``"inch"``: how every length is labelled."""
+        return self._units.units
+
+    @property
+    def units_guess(self) -> UnitsGuess:
+        """The units and why (stated by the file, its name, the user, or assumed)."""
+        return self._units
+
+    def set_units(self, units: str, *, chosen: bool = True) -> None:
+        """Relabel the part's numbers; the geometry is not rescaled and nothing replans.
+
+        Not an edit on the undo stack: frictions, angles and every number the
+        planner computes are the same in any units; only their labels change.
+        """
+        guess = UnitsGuess(units, "chosen", "chosen by you") if chosen else UnitsGuess(units)
+        if guess != self._units:
+            self._units = guess
+            self.units_changed.emit(guess.units)
+
+    def relabelled(self, thing):
+        """``thing`` (a Part or a TransitionMatrix) labelled with :attr:`units`, for exports."""
+        from dataclasses import replace
+
+        if isinstance(thing, Part):
+            return thing.with_units(self.units)
+        if isinstance(thing, TransitionMatrix) and thing.part.units != self.units:
+            return replace(thing, part=thing.part.with_units(self.units))
+        return thing
+
+    def set_com(self, com) -> None:
+        """Set the COG (file coordinates and units; None: uniform density) as an undoable edit.
+
+        Checked as ``--com`` is (inside the convex hull); the part replans.
+
+        Raises
+        ------
+        EditError
+            The COG is refused (the planner's message); the part and history are unchanged.
+        """
+        from app.editing import COM_OP, apply_edit, describe_edit
+        from app.gui.commands import CogCommand
+
+        part = self._part
+        if part is None:
+            return
+        edit = {"op": COM_OP, "com": None if com is None else [float(x) for x in com]}
+        after = apply_edit(part, edit)  # raises EditError
+        self.undo_stack.push(CogCommand(self, edit, part, after, describe_edit(edit)))
+
     def set_path(self, path) -> None:
         self._path = Path(path) if path is not None else None
 
@@ -67,9 +123,17 @@ class PartDocument(QObject):
         self._options = options
         self._bump()
 
-    def load(self, part: Part, path=None, options: GripperOptions | None = None) -> None:
-        """A new base part: the history starts again."""
+    def load(self, part: Part, path=None, options: GripperOptions | None = None,
+             units: UnitsGuess | None = None) -> None:
+        """A new base part: the history starts again.
+
+        ``units``: the part's units and why (default: ``part.units``, not stated).
+        """
         self.undo_stack.clear()
+        guess = units or UnitsGuess(part.units)
+        if guess != self._units:
+            self._units = guess
+            self.units_changed.emit(guess.units)
         self.base_part = part
         self._path = Path(path) if path is not None else None
         self._part = part

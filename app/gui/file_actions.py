@@ -10,11 +10,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from PySide6.QtCore import QObject, Qt, Signal
 from PySide6.QtWidgets import QFileDialog, QProgressDialog
 
 import planner
 from planner import PartError
+from planner.units import UnitsGuess, detect_units
 
 from app import plugins  # the registry behind open, export and edit tools
 from app.editing import EditError, describe_edit
@@ -83,9 +85,10 @@ class FileActions(QObject):
             self.window.show_error(f"Cannot open {path.name}", f"The importer failed: {err}",
                                    "Help → Plugins lists the importers; report the plugin's bug.")
             return False
+        guess = detect_units(path, np.ptp(part.vertices, axis=0))
         self.opening.emit()
         self.meshes = {}
-        self.document.load(part, path)
+        self.document.load(part.with_units(guess.units), path, units=guess)
         self.settings.add_recent_file(path)
         self.settings.last_dir = str(path.parent)
         self.update_recent_menu()
@@ -105,7 +108,10 @@ class FileActions(QObject):
             return False
         self.opening.emit()
         doc = self.document
-        doc.load(project.base, path, project.options)
+        doc.load(project.base, path, project.options, units=(
+            UnitsGuess(project.units, "chosen", "remembered in the project") if project.units
+            else detect_units(project.source, np.ptp(project.base.vertices, axis=0),
+                              read_file=False)))
         self.meshes = dict(project.meshes)
         stack = doc.undo_stack
         for k, edit in enumerate(project.edits):
@@ -124,7 +130,8 @@ class FileActions(QObject):
         stack = doc.undo_stack
         edits = [stack.command(k).edit for k in range(stack.count())]
         return Project(base=doc.base_part, edits=edits, undo_index=stack.index(),
-                       options=doc.options, mu=self.window.mu, meshes=self.meshes)
+                       options=doc.options, mu=self.window.mu, meshes=self.meshes,
+                       units=doc.units if doc.units_guess.stated else None)
 
     def save_project(self, path) -> bool:
         path = Path(path)
@@ -166,7 +173,8 @@ class FileActions(QObject):
         if path.suffix.lower() not in plugins.exporters("plan"):
             path = path.with_suffix(".json")
         try:
-            plugins.exporter_for(path, "plan").export(self.window.matrix, path, mu=self.window.mu)
+            plugins.exporter_for(path, "plan").export(self.document.relabelled(self.window.matrix),
+                                                      path, mu=self.window.mu)
         except planner.UserError as err:
             self.window.show_error("Cannot export the plan data", err.message, err.hint)
             return False
@@ -192,7 +200,7 @@ class FileActions(QObject):
         name = self.document.path.name if self.document.path else None
         self._report_path = path
         self.report_job = self.render_client.report(matrix, self.window.mu, path, paper="a4",
-                                                    part_name=name)
+                                                    part_name=name, units=self.document.units)
         dialog = QProgressDialog("Writing the report…", "Cancel", 0, 100, self.window)
         dialog.setWindowTitle("Export report")
         dialog.setWindowModality(Qt.NonModal)  # the window stays usable meanwhile

@@ -46,6 +46,8 @@ def run_gui(args) -> int:
             if part is not None and window.open_part(sample_part()):
                 window.statusBar().showMessage(
                     f"Could not open {Path(part).name}: {message} Showing the sample part.", 15000)
+    if getattr(args, "units", None):
+        window.document.set_units(args.units)  # --units: the user's choice, a label
     if screenshot is None:
         return app.exec()
 

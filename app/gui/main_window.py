@@ -22,7 +22,7 @@ from PySide6.QtWidgets import (QDockWidget, QLabel, QMainWindow, QMessageBox, QP
                                QStyle, QUndoView)
 
 from planner import GripperOptions
-from app.editing import describe_edit
+from app.editing import EditError, describe_edit
 from planner.identity import PoseNumbering, cell_changes, match_poses
 
 from app.gui.commands import BooleanCommand
@@ -257,6 +257,9 @@ class MainWindow(QMainWindow):
         self.viewport.tool_meshes = self.edit_panel.meshes  # the preview of mesh tools
         self.plan_panel.step_selected.connect(self._on_plan_step_selected)
         self.part_panel.options_changed.connect(self._on_part_panel_options_changed)
+        self.part_panel.units_chosen.connect(self.document.set_units)
+        self.part_panel.com_requested.connect(self._on_part_panel_com_requested)
+        doc.units_changed.connect(self._on_document_units_changed)
         files.opening.connect(self._on_files_opening)
         files.part_opened.connect(self._on_files_part_opened)
         files.project_opened.connect(self._on_files_project_opened)
@@ -454,6 +457,18 @@ class MainWindow(QMainWindow):
     def _on_part_panel_options_changed(self, options: GripperOptions) -> None:
         if options != self.document.options:
             self.document.set_options(options)
+
+    def _on_part_panel_com_requested(self, com) -> None:
+        try:
+            self.document.set_com(com)  # an undoable edit; replans
+        except EditError as err:  # outside the hull: said beside the field, nothing changes
+            self.part_panel.show_com_error(err.message, err.hint)
+
+    def _on_document_units_changed(self, units: str) -> None:
+        self.part_panel.set_units(self.document.units_guess)
+        self.edit_panel.set_units(units)
+        self.grasp_panel.set_units(units)
+        self.autosaving.schedule()
 
     def _on_friction_mu_changed(self, mu) -> None:
         self.model.set_mu(mu)

@@ -67,9 +67,10 @@ class FakeClient(QObject):
         return self._request(matrix.part, lambda rid: p.CellPicturesRequest(
             rid, matrix.part.key, p.MatrixData.of(matrix), tuple(size)))
 
-    def report(self, matrix, mu, path, *, paper="a4", part_name=None) -> int:
+    def report(self, matrix, mu, path, *, paper="a4", part_name=None, units=None) -> int:
         return self._request(matrix.part, lambda rid: p.ReportRequest(
-            rid, matrix.part.key, p.MatrixData.of(matrix), mu, str(path), paper, part_name))
+            rid, matrix.part.key, p.MatrixData.of(matrix), mu, str(path), paper, part_name,
+            units))
 
     def cancel(self, job: int) -> None:
         self._cancelled.add(job)
@@ -150,6 +151,8 @@ class FakeClient(QObject):
                 yield p.ReportFailed(job, "cancelled", cancelled=True)
                 return
             try:
+                if request.units:
+                    part = part.with_units(request.units)
                 info = build_report(request.matrix.matrix(part), request.mu, Path(request.path),
                                     paper=request.paper, part_name=request.part_name,
                                     pictures=False)

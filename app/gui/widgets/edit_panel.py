@@ -1,19 +1,33 @@
-"""Boolean edit panel: the operation, the tool kind and a form built from the tool's fields."""
+"""Boolean edit panel: the operation, the tool kind and a form built from the tool's fields.
+
+The tool's centre and rotation are in the part file's coordinates (the frame
+the file was drawn in), not the table's: the viewport shows the part resting
+in a pose, with the tool placed where it is in the file, so the preview turns
+with the part. Lengths carry the part's units (a label, :mod:`planner.units`).
+"""
 from __future__ import annotations
 
 import hashlib
+import math
 from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import Signal
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout, QHBoxLayout,
-                               QPushButton, QSpinBox, QVBoxLayout, QWidget)
+                               QLabel, QPushButton, QSpinBox, QVBoxLayout, QWidget)
 
 __all__ = ["EditPanel"]
 
 OPS = (("difference", "Difference (cut)"), ("union", "Union (add)"),
        ("intersection", "Intersection (keep common)"))
 _VECTORS = ("point", "size", "angles")
+_LENGTHS = ("point", "size", "length")  # field kinds that carry the part's units
+FRAME_NOTE = ("Centre and rotation are in the part file's coordinates ({units}), not the "
+              "table's: the tool turns with the part in the view.")
+FRAME_TIP = ("The part is shown resting in the selected pose, but the tool is placed in the "
+             "frame the part file was drawn in: X, Y, Z are the file's axes and origin, the "
+             "rotation (°) is about the file's axes. The preview draws the tool where the "
+             "boolean will cut, in the pose shown.")
 
 
 def _spin(lo=-1e6, hi=1e6, value=0.0, decimals=3, step=1.0, suffix=""):
@@ -110,6 +124,14 @@ class EditPanel(QWidget):
         self._mesh: tuple[str, str] | None = None  # (name, sha256) of the current tool file
         for kind, tool in self.tools.items():
             self._rows[kind] = [self._add_field(kind, f) for f in tool.fields]
+        self._units = "mm"
+        self._labels: dict[int, str] = {}  # id of a vector widget -> its label without units
+        self.frame_note = QLabel(self)
+        self.frame_note.setWordWrap(True)
+        self.frame_note.setToolTip(FRAME_TIP)
+        self.frame_note.setStyleSheet("color: #555;")
+        self.form.insertRow(2, self.frame_note)
+        self.set_units(self._units)
         self.preview = QCheckBox("Show the tool in the viewport", self)
         self.preview.setChecked(True)
         self.form.addRow("", self.preview)
@@ -162,6 +184,21 @@ class EditPanel(QWidget):
         if field.name == "center":
             self.fields.setdefault("place", toggle)  # the mesh tool's name for it
 
+    def set_units(self, units: str) -> None:
+        """Label the centre, size and length fields with ``units`` (nothing is rescaled)."""
+        self._units = units
+        for (_, kind, _), w in self._widgets.items():
+            if kind in _VECTORS:
+                # Three narrow boxes: the unit goes on the row's label.
+                label = self.form.labelForField(w)
+                if label is not None:
+                    base = self._labels.setdefault(id(w), label.text())
+                    label.setText(f"{base} ({units})" if kind in _LENGTHS else base)
+            elif kind in _LENGTHS:
+                for spin in _spins(w):
+                    spin.setSuffix(f" {units}")
+        self.frame_note.setText(FRAME_NOTE.format(units=units))
+
     def _emit_changed(self, *_):
         if self._quiet:
             return
@@ -184,6 +221,9 @@ class EditPanel(QWidget):
         r = float(f"{0.1 * scale:.2g}")
         extent = np.ptp(np.asarray(part.vertices, float), axis=0)
         step = float(f"{0.02 * scale:.1g}")
+        # Enough decimals for a step of 2% of the part, whatever its units (a part 0.2 m
+        # across in metres needs more than the three of a part in millimetres).
+        digits = int(min(6, max(3, 3 - math.floor(math.log10(scale)))))
         for (name, kind, _), w in self._widgets.items():
             if kind == "point" and name == "center":
                 w.set_value(np.round(np.asarray(part.com, float), 3))
@@ -194,6 +234,7 @@ class EditPanel(QWidget):
                 w.set_value([2 * r] * 3)
             if kind in ("point", "size", "length"):
                 for spin in _spins(w):
+                    spin.setDecimals(digits)
                     spin.setSingleStep(step)
 
     def set_edit(self, edit: dict) -> None:

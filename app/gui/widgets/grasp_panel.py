@@ -40,9 +40,19 @@ class GraspPanel(QWidget):
         layout.addStretch(1)
         self.copy_button.clicked.connect(self.copy)
         self._data: dict | None = None
+        self._units = "mm"
+        self._shown = None  # the arguments of the cell shown, to relabel it
+
+    def set_units(self, units: str) -> None:
+        """Label the lengths with ``units`` (the part's numbers are not rescaled)."""
+        self._units = units
+        if self._shown is not None:
+            self.set_cell(*self._shown)
 
     def set_cell(self, part, poses, cell, labels: dict) -> None:
         """The grasp of ``cell`` (planner pose ids; ``labels`` give the display numbers)."""
+        self._shown = (part, poses, cell, labels)
+        u = self._units
         by_id = {p.id: p for p in poses}
         a, b = labels.get(cell.source, cell.source), labels.get(cell.target, cell.target)
         if cell.grasp is None:
@@ -55,22 +65,23 @@ class GraspPanel(QWidget):
             return
         g = cell.grasp
         table = grasp_in_table(part, by_id[cell.source], by_id[cell.target], g)
-        self._data = {"from": a, "to": b, "table_frame": REFERENCE, **g.as_dict(),
+        self._data = {"from": a, "to": b, "units": u, "table_frame": REFERENCE, **g.as_dict(),
                       "table": {**table, "lands_on": b}}
         axis = table["axis"]
         self.text.setText(
             f"<b>Pose {a} → pose {b}</b>, needs μ ≥ {g.mu:.3f}<br>"
-            f"<b>Table frame of pose {a}</b> (origin under the COG, z up):<br>"
-            f"p1 {_vec(table['p1'])}<br>p2 {_vec(table['p2'])}<br>"
-            f"axis at height {axis['height']:.4f}, angle {axis['angle_deg']:.1f}° about z<br>"
-            f"jaw opening {table['opening']:.4f}; swing {table['swing_deg']:+.1f}° about the "
+            f"<b>Table frame of pose {a}</b> (origin under the COG, z up; {u}):<br>"
+            f"p1 {_vec(table['p1'])} {u}<br>p2 {_vec(table['p2'])} {u}<br>"
+            f"axis at height {axis['height']:.4f} {u}, angle {axis['angle_deg']:.1f}° about z<br>"
+            f"jaw opening {table['opening']:.4f} {u}; swing {table['swing_deg']:+.1f}° about the "
             f"axis, lands on pose {b}<br>"
-            f"<b>Part file frame</b>:<br>p1 {_vec(g.p1)}<br>p2 {_vec(g.p2)}<br>"
-            f"axis {_vec(g.axis, 3)}, λ = {g.lam:.4f}")
+            f"<b>Part file frame</b> ({u}):<br>p1 {_vec(g.p1)} {u}<br>p2 {_vec(g.p2)} {u}<br>"
+            f"axis {_vec(g.axis, 3)} (unit), λ = {g.lam:.4f} {u}")
         self.copy_button.setEnabled(True)
 
     def clear(self) -> None:
         self._data = None
+        self._shown = None
         self.copy_button.setEnabled(False)
         self.text.setText("Select a cell of the grid to see its grasp in numbers.")
 
