@@ -108,7 +108,8 @@ class PartDocument(QObject):
         if part is None:
             return
         edit = {"op": COM_OP, "com": None if com is None else [float(x) for x in com]}
-        after = apply_edit(part, edit)  # raises EditError
+        # Checked under the window's units label, so a refusal says "by 0.7 m", not "mm".
+        after = apply_edit(part.with_units(self.units), edit).with_units(part.units)  # EditError
         self.undo_stack.push(CogCommand(self, edit, part, after, describe_edit(edit)))
 
     def set_path(self, path) -> None:

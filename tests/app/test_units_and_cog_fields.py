@@ -115,6 +115,9 @@ def test_a_cog_outside_the_hull_is_refused_beside_the_field(qtbot, fake_window):
     assert "convex hull" in panel.com_error.text()
     assert w.document.part is part and w.document.undo_stack.count() == count
     assert w.document.revision == revision
+    w.document.set_units("inch")  # the refusal speaks the window's units
+    panel.com_set.click()
+    assert " inch:" in panel.com_error.text() and w.document.part is part
     panel.com_edit.setText("1, two, 3")
     panel.com_set.click()
     assert "three numbers" in panel.com_error.text()

@@ -44,6 +44,7 @@ class PartPanel(QWidget):
         super().__init__(parent)
         self._units = UnitsGuess()
         self._part, self._path = None, None
+        self._com_shown = None  # the COG the field was last filled with
         info = QGroupBox("Part", self)
         self.info = {}
         form = QFormLayout(info)
@@ -204,9 +205,12 @@ class PartPanel(QWidget):
         self.info["size"].setText(" × ".join(f"{x:.4g}" for x in extent) + f" {u}")
         self.info["com"].setText("(" + ", ".join(f"{x:.4g}" for x in part.com) + f") {u}"
                                  + ("  given" if part.com_given else "  uniform density"))
-        if not self.com_edit.hasFocus():
-            self.com_edit.setText(", ".join(f"{x:.6g}" for x in part.com))
+        com = tuple(float(x) for x in part.com)
+        if com != self._com_shown:  # a new COG; else keep what the user is typing
+            self._com_shown = com
+            self.com_edit.setText(", ".join(f"{x:.6g}" for x in com))
             self.com_edit.setCursorPosition(0)
+            self.com_error.hide()
         self.com_uniform.setEnabled(bool(part.com_given))
 
     # -- the COG field -------------------------------------------------------
