@@ -468,6 +468,9 @@ class MainWindow(QMainWindow):
         self.part_panel.set_units(self.document.units_guess)
         self.edit_panel.set_units(units)
         self.grasp_panel.set_units(units)
+        self.model.units = self.poses.units = units  # tooltips
+        if self.matrix is not None:
+            self._refresh_poses_strip(self.matrix.poses)
         self.autosaving.schedule()
 
     def _on_friction_mu_changed(self, mu) -> None:

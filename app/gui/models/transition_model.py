@@ -76,6 +76,7 @@ class TransitionModel(QAbstractTableModel):
     def __init__(self, parent=None):
         super().__init__(parent)
         self._poses = ()             # planner poses, in row order
+        self.units = "mm"            # the label of lengths in tooltips (the document's units)
         self._labels: list[int] = []  # display number of each row
         self._cells: dict = {}       # (row, col) -> Cell
         self._min_mu = np.zeros((0, 0))
@@ -194,7 +195,7 @@ class TransitionModel(QAbstractTableModel):
             n = pose.normal
             what = "from" if orientation == Qt.Vertical else "to"
             return (f"{what} pose {self._labels[section]}: resting on normal "
-                    f"({n[0]:+.2f}, {n[1]:+.2f}, {n[2]:+.2f}), COG height {pose.distance:.3g}")
+                    f"({n[0]:+.2f}, {n[1]:+.2f}, {n[2]:+.2f}), COG height {pose.distance:.3g} {self.units}")
         return None
 
     # -- contents -----------------------------------------------------------
@@ -438,11 +439,11 @@ class TransitionModel(QAbstractTableModel):
         cell = self._cells[(r, c)]
         text = f"{a} → {b}: needs μ ≥ {self._min_mu[r, c]:.3f}, {len(cell.intervals)} interval(s)"
         if cell.grasp is not None:
-            text += f", jaw opening {cell.grasp.opening:.3g}"
+            text += f", jaw opening {cell.grasp.opening:.3g} {self.units}"
         if self.by_value():
             info = self._criterion
             value = self._values[r, c]
-            unit = " (a length, part units)" if info.unit == "length" else ""
+            unit = f" {self.units}" if info.unit == "length" else ""
             text += (f"\n{info.name}: no grasp meets it" if math.isnan(value)
                      else f"\n{info.name}: {info.value_label} {value:.4g}{unit}")
         if state == "infeasible":

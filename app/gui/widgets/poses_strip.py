@@ -17,6 +17,7 @@ class PosesStrip(QListWidget):
 
     def __init__(self, parent=None):
         super().__init__(parent)
+        self.units = "mm"  # the label of lengths in tooltips (the document's units)
         self.setViewMode(QListView.IconMode)
         self.setFlow(QListView.LeftToRight)
         self.setWrapping(False)
@@ -43,7 +44,7 @@ class PosesStrip(QListWidget):
             item.setData(Qt.UserRole, pose.id)
             item.setToolTip(f"pose {labels.get(pose.id, pose.id)}: resting on the face with outward "
                             f"normal ({n[0]:+.3f}, {n[1]:+.3f}, {n[2]:+.3f}); COG height "
-                            f"{pose.distance:.4g}; tips over at {pose.tip_angle * 57.2958:.1f}°")
+                            f"{pose.distance:.4g} {self.units}; tips over at {pose.tip_angle * 57.2958:.1f}°")
             item.setTextAlignment(Qt.AlignHCenter | Qt.AlignTop)
             self.addItem(item)
         self.blockSignals(False)
