@@ -152,7 +152,7 @@ class FileActions(QObject):
     def export_mesh(self, path) -> bool:
         """Write the edited part (STL, 3MF, PLY or OBJ by suffix)."""
         try:
-            export_mesh(self.document.part, path)
+            export_mesh(self.document.relabelled(self.document.part), path)
         except planner.UserError as err:
             self.window.show_error("Cannot export the mesh", err.message, err.hint)
             return False

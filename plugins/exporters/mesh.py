@@ -52,12 +52,37 @@ class MeshExporter:
                             "Try another format, such as STL.") from err
         if isinstance(data, str):
             data = data.encode()
+        if kind == "3mf":
+            data = _with_3mf_unit(data, getattr(part, "units", "mm"))
         try:
             atomic_write(path, data)
         except OSError as err:
             raise UserError(f"{path.name} could not be written ({err.strerror or err}).",
                             "Check that the folder exists, that you may write to it and that "
                             "the disk is not full.") from err
+
+
+_3MF_UNITS = {"mm": "millimeter", "cm": "centimeter", "m": "meter", "inch": "inch"}
+
+
+def _with_3mf_unit(data: bytes, units: str) -> bytes:
+    """trimesh's 3MF with the model's ``unit`` set to the part's units (it writes mm always)."""
+    import io
+    import re
+    import zipfile
+
+    unit = _3MF_UNITS.get(units, "millimeter")
+    out = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(data)) as src, \
+            zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            member = src.read(info)
+            if info.filename.lower().endswith(".model"):
+                member = re.sub(rb'(<model\b[^>]*?)\s+unit="[^"]*"', rb"\1", member, count=1)
+                member = re.sub(rb"<model\b", b'<model unit="' + unit.encode() + b'"', member,
+                                count=1)
+            dst.writestr(info, member)
+    return out.getvalue()
 
 
 STL = MeshExporter("stl", "STL", ".stl")

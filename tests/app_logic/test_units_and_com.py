@@ -183,3 +183,26 @@ def test_pdf_prints_units_on_lengths(inch_matrix, tmp_path):
     assert "Opening (inch)" in text and "Height (inch)" in text
     assert "COG height" in text and " inch" in text.split("COG height", 1)[1][:30]
     assert "file units" not in text
+
+
+@pytest.mark.parametrize("units", ["inch", "m", "mm"])
+def test_3mf_export_states_the_part_units_and_reads_back(tmp_path, units):
+    from planner.units import detect_units
+
+    from app.service.project import export_mesh
+
+    part = box_part((4.0, 2.0, 1.0)).with_units(units)
+    path = tmp_path / "out.3mf"
+    export_mesh(part, path)
+    guess = detect_units(path)
+    assert (guess.units, guess.source) == (units, "file")
+    with zipfile.ZipFile(path) as zf:
+        model = next(zf.read(n) for n in zf.namelist() if n.endswith(".model"))
+    assert model.count(b"unit=") == 1
+    try:
+        import lxml  # noqa: F401  (trimesh's 3MF reader)
+    except ImportError:
+        return
+    back, _ = load_input(path)
+    assert back.units == units
+    np.testing.assert_allclose(np.ptp(back.vertices, axis=0), [4.0, 2.0, 1.0])  # not rescaled
