@@ -469,6 +469,7 @@ class MainWindow(QMainWindow):
         self.edit_panel.set_units(units)
         self.grasp_panel.set_units(units)
         self.model.units = self.poses.units = units  # tooltips
+        self.grid.legend.set_units(units)
         if self.matrix is not None:
             self._refresh_poses_strip(self.matrix.poses)
         self.autosaving.schedule()

@@ -27,6 +27,7 @@ class FrictionLegend(QWidget):
         self.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Fixed)
         self.setMinimumHeight(54)
         self._scale = None  # None: friction; else (label, unit, low, high, higher_is_better)
+        self.units = "mm"   # the label of a length scale (the document's units)
         self.setToolTip(self.caption())
 
     def set_friction_scale(self) -> None:
@@ -43,6 +44,12 @@ class FrictionLegend(QWidget):
             self._scale = scale
             self._changed()
 
+    def set_units(self, units: str) -> None:
+        """The label of a length scale (the document's units; nothing is rescaled)."""
+        if units != self.units:
+            self.units = units
+            self._changed()
+
     def _changed(self) -> None:
         self.setToolTip(self.caption())
         self.update()
@@ -52,7 +59,7 @@ class FrictionLegend(QWidget):
         if self._scale is None:
             return "minimum friction μ of the grasp (rows: from pose, columns: to pose)"
         label, unit, _, _, higher = self._scale
-        unit_text = " (length, part units)" if unit == "length" else ""
+        unit_text = f" (a length, in {self.units})" if unit == "length" else ""
         better = "higher is better" if higher else "lower is better"
         return f"{label}{unit_text} of the recommended grasp; {better}"
 
