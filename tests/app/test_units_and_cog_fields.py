@@ -75,6 +75,10 @@ def test_the_grasp_panel_prints_units(qtbot, metres_window):
     w.document.set_units("m")
     text = w.grasp_panel.text.text()
     assert "mm" not in text and "height" in text and " m<br>" in text
+    # Decimals follow the part's size (0.28 across: 1e-5 of it needs 5), not a fixed 4.
+    import re
+    assert re.search(r"axis at height -?\d+\.\d{5} m,", text), text
+    assert w.grid.legend.units == "m"
     assert json.loads(w.grasp_panel.copy())["units"] == "m"
     from PySide6.QtCore import Qt
     tip = m.index(r, c).data(Qt.ToolTipRole)

@@ -16,10 +16,12 @@ from PySide6.QtWidgets import QLabel, QPushButton, QVBoxLayout, QWidget
 
 from planner.frames import REFERENCE, grasp_in_table
 
+from app.render.report.formatting import decimals
+
 __all__ = ["GraspPanel"]
 
 
-def _vec(v, d: int = 4) -> str:
+def _vec(v, d: int = 4) -> str:  # d decimals; -0 and noise below them shown as 0
     return "(" + ", ".join(f"{0.0 if abs(x) < 0.5 * 10 ** -d else x:.{d}f}" for x in v) + ")"
 
 
@@ -68,15 +70,16 @@ class GraspPanel(QWidget):
         self._data = {"from": a, "to": b, "units": u, "table_frame": REFERENCE, **g.as_dict(),
                       "table": {**table, "lands_on": b}}
         axis = table["axis"]
+        d = decimals(part.scale)  # about 1e-5 of the part, whatever its units
         self.text.setText(
             f"<b>Pose {a} → pose {b}</b>, needs μ ≥ {g.mu:.3f}<br>"
             f"<b>Table frame of pose {a}</b> (origin under the COG, z up; {u}):<br>"
-            f"p1 {_vec(table['p1'])} {u}<br>p2 {_vec(table['p2'])} {u}<br>"
-            f"axis at height {axis['height']:.4f} {u}, angle {axis['angle_deg']:.1f}° about z<br>"
-            f"jaw opening {table['opening']:.4f} {u}; swing {table['swing_deg']:+.1f}° about the "
-            f"axis, lands on pose {b}<br>"
-            f"<b>Part file frame</b> ({u}):<br>p1 {_vec(g.p1)} {u}<br>p2 {_vec(g.p2)} {u}<br>"
-            f"axis {_vec(g.axis, 3)} (unit), λ = {g.lam:.4f} {u}")
+            f"p1 {_vec(table['p1'], d)} {u}<br>p2 {_vec(table['p2'], d)} {u}<br>"
+            f"axis at height {axis['height']:.{d}f} {u}, angle {axis['angle_deg']:.1f}° about "
+            f"z<br>jaw opening {table['opening']:.{d}f} {u}; swing {table['swing_deg']:+.1f}° "
+            f"about the axis, lands on pose {b}<br>"
+            f"<b>Part file frame</b> ({u}):<br>p1 {_vec(g.p1, d)} {u}<br>p2 {_vec(g.p2, d)} {u}"
+            f"<br>axis {_vec(g.axis, 3)} (unit), λ = {g.lam:.{d}f} {u}")
         self.copy_button.setEnabled(True)
 
     def clear(self) -> None:

@@ -21,6 +21,8 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout
 from planner import GripperOptions
 from planner.units import UNIT_NAMES, UNITS, UnitsGuess
 
+from app.render.report.formatting import decimals
+
 __all__ = ["PartPanel"]
 
 _OPTIONS = (("max_opening", "Max jaw opening", "widest jaw opening; wider grasps are dropped"),
@@ -109,7 +111,11 @@ class PartPanel(QWidget):
                                     else "…")
         self._show_lengths(part)
         scale = float(part.scale) or 1.0
+        digits = max(3, decimals(scale))  # a part in metres needs more than three
         for key, spin in self.spins.items():
+            if not self.checks[key].isChecked() or digits > spin.decimals():
+                with QSignalBlocker(spin):  # more decimals never round a value in use
+                    spin.setDecimals(digits)
             if not self.checks[key].isChecked():
                 with QSignalBlocker(spin):
                     spin.setValue(float(f"{(0.6 if key == 'max_opening' else 0.02) * scale:.2g}"))
