@@ -270,7 +270,8 @@ class EditPanel(QWidget):
         try:
             for (name, kind, _), w in self._widgets.items():
                 if name == "center" and kind == "point":
-                    w.set_value([round(float(x), 4) for x in center])
+                    # Rounded to what the boxes show (more decimals for a part in metres).
+                    w.set_value([round(float(x), w.spins[0].decimals()) for x in center])
         finally:
             self._quiet = False
         self._emit_changed()
