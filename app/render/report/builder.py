@@ -169,6 +169,7 @@ class Builder:
         out += self.grasps_section()
         self.step("plans")
         out += self.plans_section()
+        out += self.assumptions_section()
         return out
 
     # -- sections -------------------------------------------------------------
@@ -763,4 +764,16 @@ class Builder:
             more = f" and {len(missing) - 60} more" if len(missing) > 60 else ""
             out.append(self.P(f"<b>Not possible at all at this friction ({len(missing)} pairs):"
                               f"</b> {shown}{more}.", "body"))
+        return out
+
+    def assumptions_section(self):
+        """What the numbers rest on (planner.assumptions), in the words the JSON uses."""
+        from reportlab.platypus import CondPageBreak, Paragraph
+
+        from planner.assumptions import assumptions
+        out = [CondPageBreak(40 * MM), self.P("Assumptions", "h1")]
+        bullet = "•" if self.f.unicode else "-"
+        for item in assumptions(self.matrix.options):
+            text = esc(item["text"]).replace(" mu", f" {self.f.mu}").replace(" x ", f" {self.f.times} ")
+            out.append(Paragraph(text, self.st["bullet"], bulletText=bullet))
         return out
