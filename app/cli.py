@@ -208,18 +208,25 @@ def _load(args, what: str):
         print("  A plugin's importer has a bug; report it to its authors.", file=sys.stderr)
         return 2, None
     options = _options(args)
+    args.project = project  # its pose numbers number every output (_matrix)
     if project is not None and not options.active:
         options = project.options  # the project's gripper limits unless given here
     return part, options
 
 
 def _matrix(args, part, options):
-    """The transition matrix with the criterion of ``--criterion`` (None: unknown, said why)."""
+    """The transition matrix with the criterion of ``--criterion`` (None: unknown, said why).
+
+    A project's poses carry the numbers its window showed (saved with it); a
+    mesh file's, the planner's (what the window shows on opening it).
+    """
     from planner import transition_matrix
     from planner.types import UserError
 
+    project = getattr(args, "project", None)
+    number = project.relabel if project is not None else (lambda matrix: matrix)
     if args.criterion == "least-friction":
-        return transition_matrix(part, options)
+        return number(transition_matrix(part, options))
     from app import plugins
 
     try:
@@ -227,7 +234,7 @@ def _matrix(args, part, options):
     except UserError as err:
         _say_error(f"cannot plan {args.part}", err)
         return None
-    return transition_matrix(part, options, criterion=criterion, mu=args.mu)
+    return number(transition_matrix(part, options, criterion=criterion, mu=args.mu))
 
 
 # --------------------------------------------------------------------------- subcommands
@@ -311,7 +318,8 @@ def _report(args) -> int:
     note = ""
     if not args.no_pictures and info["picture_poses"] < matrix.n_poses and matrix.n_poses > 1:
         note = ("; picture matrix left out (--max-pictures)" if info["picture_poses"] < 2 else
-                f"; picture matrix limited to poses 1-{info['picture_poses']} "
+                f"; picture matrix limited to poses {matrix.poses[0].id}-"
+                f"{matrix.poses[info['picture_poses'] - 1].id} "
                 f"(--max-pictures all for every cell)")
     print(f"wrote {out}: {info['pages']} pages, {info['pictures']} pictures, "
           f"{time.perf_counter() - start:.1f} s{note}")

@@ -10,7 +10,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 __all__ = ["match_poses", "stable_order", "changed_cells", "cell_changes", "VISIBLE_MU",
-           "PoseNumbering"]
+           "PoseNumbering", "relabel"]
 
 
 def _angles(a, b) -> np.ndarray:
@@ -172,6 +172,22 @@ class PoseNumbering:
         self.labels = {}
         self._normals = {}
 
+    def numbers(self) -> dict[int, tuple[float, float, float]]:
+        """``{number: normal}`` of every number ever given (what a project saves)."""
+        return {n: tuple(float(x) for x in v) for n, v in sorted(self._normals.items())}
+
+    def restore(self, numbers: Mapping | None) -> None:
+        """Start from the numbers of :meth:`numbers` (a project's); None: from none."""
+        self.labels = {}
+        self._normals = {int(n): np.array(v, float) for n, v in (numbers or {}).items()}
+
+    def relabel(self, matrix):
+        """``matrix`` numbered as :attr:`labels` say (:func:`relabel`); numbers it first
+        when its poses are not the ones numbered last."""
+        if set(self.labels) != {p.id for p in matrix.poses}:
+            self.number(matrix.poses)
+        return relabel(matrix, self.labels)
+
     def number(self, poses: Sequence) -> dict[int, int]:
         """Number ``poses`` (see :func:`stable_order`); also kept as :attr:`labels`.
 
@@ -197,3 +213,46 @@ class PoseNumbering:
     def ids(self) -> dict[int, int]:
         """``{display number: pose id}``."""
         return {v: k for k, v in self.labels.items()}
+
+
+def relabel(matrix, labels: Mapping[int, int] | None):
+    """The same matrix with each pose's ``id`` its display number: what every output shows.
+
+    Poses are ordered by number, ``min_mu`` and ``values`` permuted to that
+    order, cells re-keyed and their ``source`` / ``target`` renumbered, so any
+    writer (JSON, CSV, the PDF, the terminal table) that prints ``pose.id``
+    prints the numbers the window shows without knowing of them. Numbers
+    may have gaps (a vanished pose's number is never reused); marginal poses
+    keep the planner's ids (they are not planned).
+
+    Parameters
+    ----------
+    matrix : TransitionMatrix
+    labels : dict or None
+        ``{planner pose id: display number}`` for every pose (one to one);
+        None: ``matrix`` itself.
+
+    Returns
+    -------
+    TransitionMatrix
+    """
+    import dataclasses
+    import types as pytypes
+
+    from .types import readonly
+
+    if labels is None or all(labels.get(p.id) == p.id for p in matrix.poses):
+        return matrix
+    ids = [p.id for p in matrix.poses]
+    missing = [i for i in ids if i not in labels]
+    numbers = [int(labels[i]) for i in ids if i in labels]
+    if missing or len(set(numbers)) != len(numbers):
+        raise ValueError(f"labels {dict(labels)} do not number poses {ids} one to one")
+    order = sorted(range(len(ids)), key=lambda k: numbers[k])
+    poses = tuple(dataclasses.replace(matrix.poses[k], id=numbers[k]) for k in order)
+    cells = {(labels[s], labels[t]): dataclasses.replace(c, source=labels[s], target=labels[t])
+             for (s, t), c in matrix.cells.items()}
+    grid = np.ix_(order, order)
+    values = None if matrix.values is None else readonly(np.asarray(matrix.values)[grid])
+    return dataclasses.replace(matrix, poses=poses, cells=pytypes.MappingProxyType(cells),
+                               min_mu=readonly(np.asarray(matrix.min_mu)[grid]), values=values)

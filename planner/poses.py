@@ -152,9 +152,12 @@ def stable_poses(part: Part) -> tuple[Pose, ...]:
     A hull face is stable when the COG's projection along its normal falls
     inside the merged face by more than ``tol.planar * scale``. Boxes, whose
     projection falls exactly on the diagonal between two hull triangles, are
-    stable because coplanar hull triangles are merged first.
+    stable because coplanar hull triangles are merged first. Each is named
+    (:func:`planner.naming.name_poses`).
     """
-    return CACHE.get_or_compute(("poses", part.key), lambda: _poses(part, False))
+    from .naming import name_poses
+
+    return CACHE.get_or_compute(("poses", part.key), lambda: name_poses(_poses(part, False)))
 
 
 def marginal_poses(part: Part) -> tuple[Pose, ...]:

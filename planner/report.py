@@ -69,11 +69,12 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
 def _cells(matrix, mu, tables) -> list[dict]:
     """The report's cells, row by row: each grasp also in its start pose's table frame."""
     out = []
+    by_id = {p.id: p for p in matrix.poses}  # ids may have gaps (planner.identity.relabel)
     for s in matrix.poses:
         row = [matrix.cells[(s.id, f.id)] for f in matrix.poses if f is not s]
         dicts = [cell.as_dict(mu) for cell in row]
         with_grasp = [k for k, cell in enumerate(row) if cell.grasp is not None]
-        in_table = grasps_in_table(matrix.part, s, [matrix.poses[row[k].target - 1]
+        in_table = grasps_in_table(matrix.part, s, [by_id[row[k].target]
                                                     for k in with_grasp],
                                    [row[k].grasp for k in with_grasp], tables[s.id])
         for k, table in zip(with_grasp, in_table):
@@ -180,13 +181,14 @@ def format_table(matrix: TransitionMatrix, mu: float | None) -> str:
     lines.append(f"friction  mu = {format_mu(mu)}")
     lines.append("")
     lines.append(f"{len(matrix.poses)} stable poses (normal = direction of gravity in the part frame)")
-    lines.append("  pose  normal                          COG height   tip angle   probability")
+    lines.append("  pose  normal                   COG height  tip angle  probability  name")
     for p in matrix.poses:
         n = " ".join(f"{x:+.4f}" for x in p.normal)
-        prob = "" if p.probability is None else f"{100 * p.probability:10.1f} %"
-        lines.append(f"  {p.id:4d}  {n:30s}  {p.distance:10.5g}   {math.degrees(p.tip_angle):6.2f} deg"
-                     f"  {prob}")
+        prob = f"{'':11s}" if p.probability is None else f"{100 * p.probability:9.1f} %"
+        lines.append(f"  {p.id:4d}  {n:23s}  {p.distance:10.5g}  {math.degrees(p.tip_angle):6.2f} deg"
+                     f"  {prob}  {p.name}".rstrip())
     lines.append("  (probability: quasi-static estimate of how often a dropped part lands in the pose)")
+    lines.append("  (name: the side of the part file it rests on; base = -Z)")
     for p in matrix.marginal:
         n = " ".join(f"{x:+.4f}" for x in p.normal)
         lines.append(f"  (marginal, not planned: normal {n}, COG projection on the face's edge)")

@@ -360,11 +360,12 @@ def assemble_matrix(part: Part, poses, options: GripperOptions, cells: dict,
     min_mu = np.full((m, m), np.inf)
     np.fill_diagonal(min_mu, np.nan)
     values = np.full((m, m), np.nan)
+    at = {p.id: k for k, p in enumerate(poses)}  # ids may be display numbers, with gaps
     for (i, j), c in cells.items():
         if c.min_mu is not None:
-            min_mu[i - 1, j - 1] = c.min_mu
+            min_mu[at[i], at[j]] = c.min_mu
         if c.value is not None:
-            values[i - 1, j - 1] = c.value
+            values[at[i], at[j]] = c.value
     marginal = marginal_poses(part) if marginal is None else tuple(marginal)
     return TransitionMatrix(part, poses, marginal, options,
                             types.MappingProxyType(dict(cells)), readonly(min_mu), seconds,

@@ -119,9 +119,11 @@ class Pose:
     area: float
     marginal: bool = False
     probability: float | None = None
+    name: str = ""
 
     def as_dict(self) -> dict:
-        out = {"id": self.id, "normal": _floats(self.normal),
+        out = {"id": self.id, **({"name": self.name} if self.name else {}),
+               "normal": _floats(self.normal),
                "distance": float(self.distance), "probability": self.probability,
                "tip_angle_deg": math.degrees(self.tip_angle), "area": float(self.area)}
         if self.marginal:

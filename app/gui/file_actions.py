@@ -2,7 +2,9 @@
 
 A failure never changes the document: it is shown in the status bar and a
 non-modal message box (through the window's ``show_error``), and the part and
-its history stay as they were. The PDF report is written by the render lane
+its history stay as they were. Every export numbers the poses as the window
+shows them (``window.numbering``, :func:`planner.identity.relabel`), and a
+project keeps those numbers. The PDF report is written by the render lane
 (:mod:`app.gui.render_lane`) from the matrix on screen; a non-blocking
 progress dialog follows it and cancelling it writes nothing.
 """
@@ -35,7 +37,7 @@ class FileActions(QObject):
     ----------
     window : MainWindow
         Parent of the dialogs; gives ``document``, ``settings``, ``mu``,
-        ``matrix``, ``show_error`` and ``status``.
+        ``matrix``, ``numbering``, ``show_error`` and ``status``.
     render_client : PlannerClient
         The render lane, which writes the report.
     recent_menu : QMenu
@@ -104,6 +106,7 @@ class FileActions(QObject):
             self.window.show_error(f"Cannot open {path.name}", err.message, err.hint)
             return False
         self.opening.emit()
+        self.window.numbering.restore(project.pose_numbers)  # before any pose is numbered
         doc = self.document
         doc.load(project.base, path, project.options)
         self.meshes = dict(project.meshes)
@@ -124,7 +127,8 @@ class FileActions(QObject):
         stack = doc.undo_stack
         edits = [stack.command(k).edit for k in range(stack.count())]
         return Project(base=doc.base_part, edits=edits, undo_index=stack.index(),
-                       options=doc.options, mu=self.window.mu, meshes=self.meshes)
+                       options=doc.options, mu=self.window.mu, meshes=self.meshes,
+                       pose_numbers=self.window.numbering.numbers())
 
     def save_project(self, path) -> bool:
         path = Path(path)
@@ -166,7 +170,8 @@ class FileActions(QObject):
         if path.suffix.lower() not in plugins.exporters("plan"):
             path = path.with_suffix(".json")
         try:
-            plugins.exporter_for(path, "plan").export(self.window.matrix, path, mu=self.window.mu)
+            plugins.exporter_for(path, "plan").export(self.numbered_matrix(), path,
+                                                      mu=self.window.mu)
         except planner.UserError as err:
             self.window.show_error("Cannot export the plan data", err.message, err.hint)
             return False
@@ -191,8 +196,8 @@ class FileActions(QObject):
         path = Path(path)
         name = self.document.path.name if self.document.path else None
         self._report_path = path
-        self.report_job = self.render_client.report(matrix, self.window.mu, path, paper="a4",
-                                                    part_name=name)
+        self.report_job = self.render_client.report(self.numbered_matrix(), self.window.mu, path,
+                                                    paper="a4", part_name=name)
         dialog = QProgressDialog("Writing the report…", "Cancel", 0, 100, self.window)
         dialog.setWindowTitle("Export report")
         dialog.setWindowModality(Qt.NonModal)  # the window stays usable meanwhile
@@ -202,6 +207,10 @@ class FileActions(QObject):
         dialog.canceled.connect(self._on_dialog_canceled)
         self._dialog = dialog
         return True
+
+    def numbered_matrix(self):
+        """The matrix on screen with the window's pose numbers as ids: what exports write."""
+        return self.window.numbering.relabel(self.window.matrix)
 
     def cancel_report(self) -> None:
         if self.report_job is not None:

@@ -77,7 +77,10 @@ class Selection(QObject):
         a, b = labels.get(cell.source), labels.get(cell.target)
         self.cell = (a, b)
         self.pose = a
-        self.viewport.show_cell(self.document.part, poses, cell, f"pose {a} to pose {b}")
+        by_id = {p.id: p for p in poses}
+        self.viewport.show_cell(self.document.part, poses, cell,
+                                f"pose {_said(a, by_id.get(cell.source))} to pose "
+                                f"{_said(b, by_id.get(cell.target))}")
         self.strip.select_pose(cell.source)
         self.cell_shown.emit(cell, tuple(poses))
 
@@ -95,8 +98,8 @@ class Selection(QObject):
         if target is None:
             return
         self.pose = b
-        self.viewport.set_caption(f"pose {b}: set down after the pivot from pose {a} "
-                                  f"(Play replays it)")
+        self.viewport.set_caption(f"pose {_said(b, target)}: set down after the pivot from "
+                                  f"pose {a} (Play replays it)")
         with QSignalBlocker(self.strip):
             self.strip.select_pose(target.id)
 
@@ -109,3 +112,9 @@ class Selection(QObject):
         self.pose = self.numbering.labels.get(pose_id)
         self.grid.view.selectionModel().clearSelection()
         self.viewport.show_part(self.document.part, pose)
+
+
+def _said(number, pose) -> str:
+    """``4 (on the +X side)``: a pose's number and, where it has one, its name."""
+    name = getattr(pose, "name", "")
+    return f"{number} ({name})" if name else f"{number}"

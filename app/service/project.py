@@ -7,7 +7,13 @@ A ``.pivotfeed`` file is a zip holding ``project.json`` and the meshes:
     {"format": "pivotfeed.project/1", "app_version": "0.1.0",
      "base_mesh": "meshes/base.ply", "source": "bracket.stl", "com": null,
      "options": {"max_opening": null, "min_height": null, "edge_margin": null},
-     "mu": 0.5, "edits": [...], "undo_index": 2}
+     "mu": 0.5, "edits": [...], "undo_index": 2,
+     "pose_numbers": [[1, [0.0, 0.0, -1.0]], [2, [0.0, 0.0, 1.0]], ...]}
+
+``pose_numbers`` are the pose numbers the window showed (every number it ever
+gave, with its resting normal: :class:`planner.identity.PoseNumbering`), so the
+window, the command line and every export of the project number its poses
+alike; a project without them (older files) numbers them in the planner's order.
 
 Project files come from other people: nothing is pickled or evaluated, the zip
 is checked against bombs and path tricks before anything is read, and every
@@ -50,7 +56,8 @@ MAX_JSON_BYTES = 16 * 1024 ** 2
 MAX_EDITS = 10_000
 
 _TOP_KEYS = {"format", "app_version", "base_mesh", "source", "com", "options", "mu",
-             "edits", "undo_index"}
+             "edits", "undo_index", "pose_numbers"}
+MAX_POSE_NUMBERS = 100_000
 _DAMAGED = "The file may be damaged or not a PivotFeed project; open the part file itself instead."
 
 
@@ -89,6 +96,9 @@ class Project:
         Tool mesh bytes by sha256, for the ``mesh`` edits.
     app_version : str
         The version that wrote the file (on load) or writes it.
+    pose_numbers : dict
+        ``{number: (3,) normal}``: every pose number the window gave
+        (:meth:`planner.identity.PoseNumbering.numbers`); empty: the planner's order.
     """
 
     base: Part
@@ -99,6 +109,7 @@ class Project:
     source: str = ""
     meshes: dict = field(default_factory=dict)
     app_version: str = field(default_factory=app_version)
+    pose_numbers: dict = field(default_factory=dict)
 
     def __post_init__(self):
         self.edits = [validate_edit(e) for e in self.edits]  # raises EditError
@@ -143,6 +154,19 @@ class Project:
         """
         return [self.part(k) for k in range(len(self.edits) + 1)]
 
+    def numbering(self):
+        """A :class:`planner.identity.PoseNumbering` that starts from :attr:`pose_numbers`."""
+        from planner.identity import PoseNumbering
+
+        numbering = PoseNumbering()
+        numbering.restore(self.pose_numbers)
+        return numbering
+
+    def relabel(self, matrix):
+        """``matrix`` (of this project's part) with the poses numbered as the window shows
+        them (:func:`planner.identity.relabel`)."""
+        return self.numbering().relabel(matrix)
+
 
 # --------------------------------------------------------------------------- writing
 
@@ -156,7 +180,9 @@ def _project_json(project: Project) -> dict:
             "base_mesh": BASE_MESH, "source": project.source or base.source,
             "com": [float(x) for x in base.com] if base.com_given else None,
             "options": project.options.as_dict(), "mu": project.mu,
-            "edits": edits, "undo_index": project.undo_index}
+            "edits": edits, "undo_index": project.undo_index,
+            "pose_numbers": [[int(n), [float(x) for x in v]]
+                             for n, v in sorted(project.pose_numbers.items())]}
 
 
 def save_project(path, project: Project) -> None:
@@ -377,7 +403,27 @@ def _read(zf, members, name: str) -> Project:
         meshes[sha] = data
     return Project(base=base, edits=edits, undo_index=undo_index, options=options, mu=mu,
                    source=source or base.source, meshes=meshes,
-                   app_version=str(doc.get("app_version", "unknown"))[:100])
+                   app_version=str(doc.get("app_version", "unknown"))[:100],
+                   pose_numbers=_pose_numbers(doc.get("pose_numbers", []), name))
+
+
+def _pose_numbers(raw, name) -> dict:
+    """``{number: normal}`` from ``[[number, [nx, ny, nz]], ...]``, checked."""
+    bad = ProjectError(f"The pose numbers in {name} are not a list of [number, normal] "
+                       "pairs.", _DAMAGED)
+    if not isinstance(raw, list) or len(raw) > MAX_POSE_NUMBERS:
+        raise bad
+    out = {}
+    for item in raw:
+        if not (isinstance(item, list) and len(item) == 2 and type(item[0]) is int
+                and item[0] >= 1 and item[0] not in out and isinstance(item[1], list)
+                and len(item[1]) == 3
+                and all(_is_number(x) and math.isfinite(x) for x in item[1])):
+            raise bad
+        if abs(np.linalg.norm(item[1]) - 1.0) > 1e-6:  # a unit normal, kept as written
+            raise bad
+        out[item[0]] = tuple(float(x) for x in item[1])
+    return out
 
 
 def _is_number(x) -> bool:

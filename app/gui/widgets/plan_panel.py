@@ -45,6 +45,7 @@ class PlanPanel(QWidget):
                 combo.clear()
                 for pose in sorted(matrix.poses, key=lambda p: labels.get(p.id, p.id)):
                     combo.addItem(f"pose {labels.get(pose.id, pose.id)}", pose.id)
+                    combo.setItemData(combo.count() - 1, pose.name, Qt.ToolTipRole)
                 combo.blockSignals(False)
             ids = [p.id for p in matrix.poses]
             self.start.setCurrentIndex(max(0, self.start.findData(old_start)))
@@ -69,7 +70,9 @@ class PlanPanel(QWidget):
         if m is None or self.start.count() == 0:
             return
         a, b = self.start.currentData(), self.goal.currentData()
+        names = {p.id: p.name for p in m.poses}
         lab = lambda i: self._labels.get(i, i)  # noqa: E731
+        said = lambda i: f"{lab(i)} ({names[i]})" if names.get(i) else f"{lab(i)}"  # noqa: E731
         mu_text = "∞" if self._mu is None else f"{self._mu:.2f}"
         if a == b:
             self.summary.setText("Start and goal are the same pose.")
@@ -79,12 +82,13 @@ class PlanPanel(QWidget):
             self.summary.setText(f"<b>No plan</b> from pose {lab(a)} to pose {lab(b)} at "
                                  f"μ = {mu_text}: raise the friction or edit the part.")
             return
-        self.summary.setText(f"<b>{len(plan.steps)} grasp(s)</b> from pose {lab(a)} to pose "
-                             f"{lab(b)}, needs μ ≥ {plan.mu:.2f} (current μ = {mu_text})")
+        self.summary.setText(f"<b>{len(plan.steps)} grasp(s)</b> from pose {said(a)} to pose "
+                             f"{said(b)}, needs μ ≥ {plan.mu:.2f} (current μ = {mu_text})")
         for k, cell in enumerate(plan.steps, 1):
             item = QListWidgetItem(f"{k}. pose {lab(cell.source)} → pose {lab(cell.target)}"
                                    f"   μ ≥ {cell.min_mu:.2f}")
             item.setData(Qt.UserRole, (cell.source, cell.target))
+            item.setToolTip(f"pose {said(cell.source)} → pose {said(cell.target)}")
             self.steps.addItem(item)
 
     def _on_steps_current_item_changed(self, current, _previous):

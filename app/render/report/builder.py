@@ -360,6 +360,7 @@ class Builder:
             tip = math.degrees(pose.tip_angle)
             lines = [f"<b>Pose {pose.id}</b> {F.dash} tip angle {tip:.2f}{F.deg}"
                      + ("  <font color='#c00000'>(fragile)</font>" if tip < FRAGILE_TIP_DEG else ""),
+                     *([f"<i>{esc(pose.name)}</i>"] if pose.name else []),
                      f"COG height {pose.distance:.{self.dec}f}",
                      f"normal ({unit_vector(pose.normal, 4 if per_row == 3 else 3)})"]
             if pose.probability is not None:
@@ -498,7 +499,7 @@ class Builder:
         if k < m:
             out.append(self.P(
                 f"<b>This part has {int(accessible.sum())} cells with a grasp; the picture "
-                f"matrix is limited to {self.max_pictures} pictures and shows poses 1"
+                f"matrix is limited to {self.max_pictures} pictures and shows poses {self.poses[0].id}"
                 f"{F.dash}{self.poses[k - 1].id} only</b> (rows and columns). Every cell's grasp "
                 f"is given in numbers in the next section; the app shows any cell in 3-D. "
                 f"Use <i>--max-pictures all</i> for the full matrix.", "note"))
@@ -653,11 +654,15 @@ class Builder:
             any_rows = True
             out.append(CondPageBreak(30 * MM))
             tip = math.degrees(src.tip_angle)
-            out.append(self.P(f"From pose {src.id}", "h2"))
+            out.append(self.P(f"From pose {src.id}"
+                              + (f" {F.dash} {esc(src.name)}" if src.name else ""), "h2"))
             out.append(self.P(f"Tip angle {tip:.2f}{F.deg}, COG height {src.distance:.{d}f}."
                               + (f" {skipped} more cell{'s' if skipped > 1 else ''} from this "
                                  f"pose need{'' if skipped > 1 else 's'} more friction than "
-                                 f"{F.mu} = {self.mu_text()} (not listed)." if skipped else ""),
+                                 f"{F.mu} = {self.mu_text()} (not listed)." if skipped else "")
+                              + ("<br/>To " + " &middot; ".join(
+                                  f"<b>{dst.id}</b> {esc(dst.name)}" for dst, _, _ in listed)
+                                 if listed and all(dst.name for dst, _, _ in listed) else ""),
                               "small"))
             if len(rows) == 1:
                 continue
