@@ -18,7 +18,6 @@ from scipy.spatial.transform import Rotation
 
 from planner import make_part, stable_poses
 from planner.naming import ALIGNED_DEG, pose_names
-
 from tests.generated import convex_polyhedron, to_arrays
 
 SIDES = {"the base": (2, -1), "the top": (2, 1)}
@@ -193,8 +192,8 @@ def test_clashing_names_get_more_digits_then_the_pose_number():
 
 
 def test_bundled_parts_have_unique_names():
-    from tests.conftest import sample_part_path
     from planner import load_part
+    from tests.conftest import sample_part_path
 
     for name in ("angle_block.STL", "cylinder.stl", "featuretype.STL", "idler_riser.STL",
                  "plate_holes.STL", "20mm-xyz-cube.stl"):
