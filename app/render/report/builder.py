@@ -660,8 +660,8 @@ class Builder:
                               + (f" {skipped} more cell{'s' if skipped > 1 else ''} from this "
                                  f"pose need{'' if skipped > 1 else 's'} more friction than "
                                  f"{F.mu} = {self.mu_text()} (not listed)." if skipped else "")
-                              + ("<br/>To " + " &middot; ".join(
-                                  f"<b>{dst.id}</b> {esc(dst.name)}" for dst, _, _ in listed)
+                              + ("<br/>To pose " + " &middot; ".join(
+                                  f"<b>{dst.id}</b>: {esc(dst.name)}" for dst, _, _ in listed)
                                  if listed and all(dst.name for dst, _, _ in listed) else ""),
                               "small"))
             if len(rows) == 1:
