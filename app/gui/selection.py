@@ -115,6 +115,6 @@ class Selection(QObject):
 
 
 def _said(number, pose) -> str:
-    """``4 (on the +X side)``: a pose's number and, where it has one, its name."""
+    """``4 on the +X side``: a pose's number and, where it has one, its name."""
     name = getattr(pose, "name", "")
-    return f"{number} ({name})" if name else f"{number}"
+    return f"{number} {name}" if name else f"{number}"

@@ -121,14 +121,44 @@ def test_tooltips_and_plan_panel_name_the_poses(qtbot, cut_window):
         pose = model.pose_at(row)
         assert pose.name
         tip = model.headerData(row, Qt.Horizontal, Qt.ToolTipRole)
-        assert f"pose {model.headerData(row, Qt.Horizontal, Qt.DisplayRole)} ({pose.name})" in tip
+        assert f"pose {model.headerData(row, Qt.Horizontal, Qt.DisplayRole)} {pose.name}:" in tip
     strip = w.poses
     for k in range(strip.count()):
         item = strip.item(k)
         pose = next(p for p in model.poses if p.id == item.data(Qt.UserRole))
-        assert f"({pose.name})" in item.toolTip()
+        assert f" {pose.name}:" in item.toolTip()
     qtbot.waitUntil(lambda: w.plan_panel.start.count() == model.rowCount(), timeout=5000)
     combo = w.plan_panel.start
     names = {p.id: p.name for p in model.poses}
     for k in range(combo.count()):
         assert combo.itemData(k, Qt.ToolTipRole) == names[combo.itemData(k)]
+
+
+def test_an_older_project_opens_with_the_planners_numbers_as_the_cli_prints(
+        qtbot, cut_window, make_window, fake_client, tmp_path):
+    """A project saved without pose numbers: the window numbers the part it shows (the
+    project's last) in the planner's order, which is what the CLI prints for it."""
+    import zipfile
+
+    w, _ = cut_window
+    path = tmp_path / "old.pivotfeed"
+    assert w.save_project(path)
+    with zipfile.ZipFile(path) as zf:
+        members = {n: zf.read(n) for n in zf.namelist()}
+    doc = json.loads(members["project.json"])
+    del doc["pose_numbers"]
+    members["project.json"] = json.dumps(doc).encode()
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    other = make_window(client=fake_client, render_client=fake_client)
+    with qtbot.waitSignal(other.grid_completed, timeout=15000):
+        assert other.open_project(path)
+    qtbot.waitUntil(other.is_idle, timeout=15000)
+    numbers = shown(other)
+    out = tmp_path / "old.json"
+    assert cli(["plan", str(path), "--json", str(out)]) == 0
+    poses = json.loads(out.read_text())["stable_poses"]
+    assert sorted(p["id"] for p in poses) == sorted(numbers)
+    for p in poses:
+        assert same_normal(p["normal"], numbers[p["id"]])

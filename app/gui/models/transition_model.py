@@ -193,7 +193,7 @@ class TransitionModel(QAbstractTableModel):
         if role == Qt.ToolTipRole:
             n = pose.normal
             what = "from" if orientation == Qt.Vertical else "to"
-            name = f" ({pose.name})" if getattr(pose, "name", "") else ""
+            name = f" {pose.name}" if getattr(pose, "name", "") else ""
             return (f"{what} pose {self._labels[section]}{name}: resting on normal "
                     f"({n[0]:+.2f}, {n[1]:+.2f}, {n[2]:+.2f}), COG height {pose.distance:.3g}")
         return None

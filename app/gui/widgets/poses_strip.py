@@ -42,7 +42,7 @@ class PosesStrip(QListWidget):
                 item.setIcon(placeholder)
             item.setData(Qt.UserRole, pose.id)
             item.setToolTip(f"pose {labels.get(pose.id, pose.id)}"
-                            + (f" ({pose.name})" if getattr(pose, "name", "") else "")
+                            + (f" {pose.name}" if getattr(pose, "name", "") else "")
                             + ": resting on the face with outward "
                             f"normal ({n[0]:+.3f}, {n[1]:+.3f}, {n[2]:+.3f}); COG height "
                             f"{pose.distance:.4g}; tips over at {pose.tip_angle * 57.2958:.1f}°")
