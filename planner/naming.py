@@ -118,9 +118,9 @@ def _rim_axis(normals: np.ndarray) -> tuple[int, np.ndarray] | None:
     for axis in range(3):
         mask = np.abs(normals[:, axis]) <= square
         off_sides = int((mask & ~aligned).sum())
-        if mask.sum() >= RIM_POSES and 2 * off_sides >= mask.sum():
-            if best is None or mask.sum() > best[1].sum():
-                best = (axis, mask)
+        if (mask.sum() >= RIM_POSES and 2 * off_sides >= mask.sum()
+                and (best is None or mask.sum() > best[1].sum())):
+            best = (axis, mask)
     return best
 
 

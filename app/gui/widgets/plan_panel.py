@@ -72,7 +72,7 @@ class PlanPanel(QWidget):
         a, b = self.start.currentData(), self.goal.currentData()
         names = {p.id: p.name for p in m.poses}
         lab = lambda i: self._labels.get(i, i)  # noqa: E731
-        said = lambda i: f"{lab(i)} {names[i]}" if names.get(i) else f"{lab(i)}"  # noqa: E731
+        said = lambda i: f"{lab(i)} {names[i]}" if names.get(i) else f"{lab(i)}"
         mu_text = "∞" if self._mu is None else f"{self._mu:.2f}"
         if a == b:
             self.summary.setText("Start and goal are the same pose.")
