@@ -46,7 +46,7 @@ far above float32 noise (1e-5°), far below what a designer would call a tilt.""
 RIM_POSES = 8
 """Poses square to one axis that make a rim (an octagon or finer: a round edge)."""
 
-_AXES = np.eye(3)
+_TIE = 1e-6
 _LETTERS = "XYZ"
 _MINUS = "-"  # ASCII: a name is typed and searched for as well as read
 
@@ -79,10 +79,12 @@ def _aligned_name(axis: int, sign: int) -> str:
 def _name(n: np.ndarray, digits: int) -> str:
     """The name of a pose with unit normal ``n`` (see the module's rules)."""
     a = np.abs(n)
-    # The nearest side; at a tie (a 45° chamfer) the lower axis index of the
-    # two is Z-first: the base/top, then X, then Y, so both orders name it alike.
+    # The nearest side. Two sides as near (a chamfer at 45° between them) tie
+    # within _TIE, well above float32 noise, so noise cannot flip the name;
+    # a tie goes to Z (the base or the top), then X, then Y.
     rank = np.array([1, 2, 0])  # tie order: Z, X, Y
-    axis = int(max(range(3), key=lambda k: (round(a[k], 12), -rank[k])))
+    near = np.flatnonzero(a >= a.max() - _TIE)
+    axis = int(near[np.argmin(rank[near])])
     sign = 1 if n[axis] > 0 else -1
     theta = math.degrees(math.atan2(math.hypot(*np.delete(n, axis)), a[axis]))
     if theta <= ALIGNED_DEG:

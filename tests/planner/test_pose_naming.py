@@ -199,3 +199,14 @@ def test_bundled_parts_have_unique_names():
                  "plate_holes.STL", "20mm-xyz-cube.stl"):
         poses = stable_poses(load_part(sample_part_path(name)))
         check_names([p.normal for p in poses], [p.name for p in poses])
+
+
+def test_a_tie_between_two_sides_is_not_flipped_by_noise():
+    """Equally near the base and +X (and leaning to +Y): float32 noise must not choose."""
+    rng = np.random.default_rng(5)
+    n = np.array([1.0, 0.3, -1.0]) / np.linalg.norm([1.0, 0.3, -1.0])
+    names = {pose_names([n + rng.normal(0, 1e-7, 3)])[0] for _ in range(200)}
+    assert len(names) == 1, names
+    (name,) = names
+    assert name.startswith("tilted 46.") and "from the base" in name
+    check_names([n], [name])
