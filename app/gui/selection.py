@@ -98,8 +98,9 @@ class Selection(QObject):
         if target is None:
             return
         self.pose = b
-        self.viewport.set_caption(f"pose {_said(b, target)}: set down after the pivot from "
-                                  f"pose {a} (Play replays it)")
+        name = f", {target.name}" if getattr(target, "name", "") else ""
+        self.viewport.set_caption(f"pose {b}: set down after the pivot from pose {a}{name} "
+                                  f"(Play replays it)")
         with QSignalBlocker(self.strip):
             self.strip.select_pose(target.id)
 
