@@ -182,11 +182,13 @@ class PoseNumbering:
         self._normals = {int(n): np.array(v, float) for n, v in (numbers or {}).items()}
 
     def relabel(self, matrix):
-        """``matrix`` numbered as :attr:`labels` say (:func:`relabel`); numbers it first
-        when its poses are not the ones numbered last."""
-        if set(self.labels) != {p.id for p in matrix.poses}:
-            self.number(matrix.poses)
-        return relabel(matrix, self.labels)
+        """``matrix`` with its poses' display numbers as ids (:func:`relabel`).
+
+        Its poses are numbered here (by normal, not trusting that the poses
+        numbered last were these: ids 1..m are every part's): the poses on
+        screen get the numbers they show, since every number given is kept.
+        """
+        return relabel(matrix, self.number(matrix.poses))
 
     def number(self, poses: Sequence) -> dict[int, int]:
         """Number ``poses`` (see :func:`stable_order`); also kept as :attr:`labels`.

@@ -226,3 +226,28 @@ def test_damaged_pose_numbers_are_refused(block, tmp_path, bad):
             zf.writestr(name, data)
     with pytest.raises(ProjectError, match="pose numbers"):
         load_project(path)
+
+
+def test_a_vanished_number_is_not_reused_after_the_project_is_reopened(block, tmp_path):
+    """The window numbered the opened part, then a cut that removes a face: the face's
+    number is saved with the project, so a pose that is new after reopening gets a new
+    number, and the face's number comes back with the face (an undo)."""
+    base, _, _, _, _ = block
+    slab = {"op": "difference", "tool": {"kind": "box", "size": [3, 1.2, 4],
+                                         "center": [0, -0.45, -0.676], "rotation": [10, 0, 0]}}
+    shaved = apply_edit(base, slab)  # the -Y side tilted by 10°: a new face, the old one gone
+    numbering = PoseNumbering()
+    first = numbering.number(planner.stable_poses(base))
+    second = numbering.number(planner.stable_poses(shaved))
+    gone = set(first.values()) - set(second.values())
+    new = set(second.values()) - set(first.values())
+    assert gone and new and min(new) > max(first.values())
+    path = tmp_path / "shaved.pivotfeed"
+    save_project(path, Project(base=base, edits=[slab], pose_numbers=numbering.numbers()))
+    restored = load_project(path).numbering()
+    assert restored.number(planner.stable_poses(shaved)) == second
+    again = restored.number(planner.stable_poses(base))  # undo: the old face is back
+    assert again == first
+    report = plan_report(restored.relabel(planner.transition_matrix(shaved)), None)
+    assert sorted(p["id"] for p in report["stable_poses"]) == sorted(second.values())
+    assert not gone & {p["id"] for p in report["stable_poses"]}  # a gap where it was
