@@ -86,16 +86,20 @@ class MatrixData:
     cells: dict  # (source id, target id) -> Cell
     seconds: float
     marginal: Any
+    criterion: Any = None  # planner.criteria.CriterionInfo of the cells' grasps
 
     @classmethod
     def of(cls, matrix) -> "MatrixData":
         return cls(matrix.part.key, tuple(matrix.poses), matrix.options, dict(matrix.cells),
-                   float(matrix.seconds), getattr(matrix, "marginal", None))
+                   float(matrix.seconds), getattr(matrix, "marginal", None),
+                   getattr(matrix, "criterion_info", None))
 
     def matrix(self, part):
         import planner
+        info = self.criterion
         return planner.assemble_matrix(part, self.poses, self.options, self.cells,
-                                       self.seconds, self.marginal)
+                                       self.seconds, self.marginal, criterion=info,
+                                       mu=getattr(info, "mu", None))
 
 
 # -- requests --------------------------------------------------------------
