@@ -59,17 +59,18 @@ class PartData:
     com_given: bool
     notes: tuple
     tol: Any
+    units: str = "mm"
 
     @classmethod
     def of(cls, part) -> "PartData":
         return cls(part.vertices, part.triangles, part.com, part.source, part.com_given,
-                   part.notes, part.tol)
+                   part.notes, part.tol, part.units)
 
     def part(self):
         from planner import Part
         return Part(vertices=self.vertices, triangles=self.triangles, com=self.com,
                     source=self.source, com_given=self.com_given, notes=self.notes,
-                    tol=self.tol)
+                    tol=self.tol, units=self.units)
 
 
 @dataclass(frozen=True)
@@ -86,16 +87,20 @@ class MatrixData:
     cells: dict  # (source id, target id) -> Cell
     seconds: float
     marginal: Any
+    criterion: Any = None  # planner.criteria.CriterionInfo of the cells' grasps
 
     @classmethod
     def of(cls, matrix) -> "MatrixData":
         return cls(matrix.part.key, tuple(matrix.poses), matrix.options, dict(matrix.cells),
-                   float(matrix.seconds), getattr(matrix, "marginal", None))
+                   float(matrix.seconds), getattr(matrix, "marginal", None),
+                   getattr(matrix, "criterion_info", None))
 
     def matrix(self, part):
         import planner
+        info = self.criterion
         return planner.assemble_matrix(part, self.poses, self.options, self.cells,
-                                       self.seconds, self.marginal)
+                                       self.seconds, self.marginal, criterion=info,
+                                       mu=getattr(info, "mu", None))
 
 
 # -- requests --------------------------------------------------------------
@@ -167,6 +172,7 @@ class ReportRequest:
     path: str
     paper: str = "a4"
     part_name: str | None = None
+    units: str | None = None  # the window's label of the part's numbers (not in the key)
 
 
 Request = PlanRequest | EditRequest | PosePicturesRequest | CellPicturesRequest | ReportRequest
