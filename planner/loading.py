@@ -146,7 +146,7 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
             v, t = _compact(v, t)
             notes, tets = [], None
         else:
-            v, t, notes, tets = _repair(v, t, tol, unite=True)
+            v, t, notes, tets = _repair(v, t, tol, unite=True, units=units)
     except PartError:
         raise
     except MemoryError as err:
@@ -344,7 +344,8 @@ def _compact(v, t):
     return v[used], (np.cumsum(used) - 1)[t]
 
 
-def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None, debris=True):
+def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None, debris=True,
+            units: str = DEFAULT_UNITS):
     """Merge, clean, check and orient a mesh, and unite overlapping shells.
 
     Returns the repaired ``(vertices, triangles, notes, tets)``: ``tets``,
@@ -353,7 +354,7 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None, debris=
     pass's merge (see :func:`_merge_vertices`), for the union's output;
     ``pieces``: its number of connected components, as manifold3d counts them.
     ``debris``: where the mesh is refused, look for debris (:func:`_debris`),
-    drop it and try again.
+    drop it and try again; ``units`` label its note.
     """
     notes = []
     scale = float(np.linalg.norm(_span(v)))
@@ -384,10 +385,11 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None, debris=
         except PartError:
             # CAD exports glue zero-volume specks onto good solids (a flattened
             # tetrahedron on an edge): without them the solid may be fine.
-            dropped = _debris(v, t, tol, scale) if debris and unite else None
+            dropped = _debris(v, t, tol, scale, units) if debris and unite else None
             if dropped is None:
                 raise
-            v, t, more, tets = _repair(v, t[~dropped[0]], tol, unite, debris=False)
+            v, t, more, tets = _repair(v, t[~dropped[0]], tol, unite, debris=False,
+                                       units=units)
             return v, t, [dropped[1]] + more, tets
 
     lo, hi = _bounds(v)
@@ -412,7 +414,7 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None, debris=
         specks = _debris_shells(volume, area, tol, scale) & ~flat
         if specks.any():
             flat |= specks
-            notes.append(_debris_note(v, t, specks[labels], int(specks.sum())))
+            notes.append(_debris_note(v, t, specks[labels], int(specks.sum()), units))
 
     cavities = {i: [] for i in np.flatnonzero((volume > 0) & ~flat)}
     positive, turned = list(cavities), 0
@@ -435,13 +437,13 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None, debris=
             raise PartError("Uniting the shells of the mesh did not give one solid.", _REPAIR)
         *united, pieces = _unite(v, t, labels, cavities)
         v, t, more, tets = _repair(*united, tol, unite=False, known=known_here,
-                                   pieces=pieces)
+                                   pieces=pieces, units=units)
         notes += [f"{len(cavities)} overlapping shells were united into one solid"] + more
         return v, t, notes, tets
     return (*_compact(v, t), notes, tets)
 
 
-def _debris(v, t, tol: Tolerances, scale: float):
+def _debris(v, t, tol: Tolerances, scale: float, units: str = DEFAULT_UNITS):
     """Triangles of debris in a mesh that was refused, and a note; None if none.
 
     Debris: pieces of surface (triangles joined across edges of exactly two
@@ -469,7 +471,7 @@ def _debris(v, t, tol: Tolerances, scale: float):
     if not specks.any() or specks.all():
         return None
     dropped = specks[labels]
-    return dropped, _debris_note(v, t, dropped, int(specks.sum()))
+    return dropped, _debris_note(v, t, dropped, int(specks.sum()), units)
 
 
 def _debris_shells(volume, area, tol: Tolerances, scale: float):
@@ -479,14 +481,14 @@ def _debris_shells(volume, area, tol: Tolerances, scale: float):
     return specks if not specks.all() else np.zeros(len(area), bool)
 
 
-def _debris_note(v, t, dropped, n_pieces: int) -> str:
+def _debris_note(v, t, dropped, n_pieces: int, units: str = DEFAULT_UNITS) -> str:
     """What was dropped as debris, for the part's notes."""
     corners = v[t[dropped]].reshape(-1, 3)
     size = float(np.linalg.norm(np.ptp(corners, axis=0)))
     area = float(_areas(v, t[dropped]).sum())
     return (f"{_plural(n_pieces, 'speck')} of debris without volume dropped "
-            f"({_plural(int(dropped.sum()), 'triangle')}, {area:.2g} square file units in "
-            f"all, spanning {size:.2g} file units)")
+            f"({_plural(int(dropped.sum()), 'triangle')}, {area:.2g} {units}² in all, "
+            f"spanning {size:.2g} {units})")
 
 
 def _merge_vertices(v, t, radius: float, soup: bool = True, known=None):
