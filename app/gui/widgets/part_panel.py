@@ -52,7 +52,7 @@ class PartPanel(QWidget):
         form = QFormLayout(info)
         for key, text in (("file", "File"), ("triangles", "Triangles"), ("faces", "Planar faces"),
                           ("size", "Size"), ("volume", "Volume"), ("com", "COG"),
-                          ("poses", "Stable poses")):
+                          ("poses", "Stable poses"), ("notes", "Notes")):
             label = QLabel("–")
             label.setWordWrap(True)
             label.setTextInteractionFlags(Qt.TextSelectableByMouse)
@@ -110,6 +110,7 @@ class PartPanel(QWidget):
         self.info["volume"].setText(f"{part.volume:.6g} {self._units.units}³" if volume_known
                                     else "…")
         self._show_lengths(part)
+        self.info["notes"].setText("\n".join(part.notes) or "none")  # what loading repaired
         scale = float(part.scale) or 1.0
         digits = max(3, decimals(scale))  # a part in metres needs more than three
         for key, spin in self.spins.items():
