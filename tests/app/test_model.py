@@ -14,9 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from PySide6.QtCore import Qt
 
 import planner
 from app.gui.models import TransitionModel
+from app.gui.models.transition_model import CellRole, ChangedRole, MuRole, StateRole
 
 PART = Path(__file__).resolve().parents[2] / "resources" / "parts" / "angle_block.STL"
 
@@ -117,3 +119,89 @@ def test_size_change(model, qtmodeltester, angle_block, tetrahedron):
     model.set_poses(())
     assert model.rowCount() == 0
     qtmodeltester.check(model, force_py=True)
+
+
+# -- groups of alike poses, sorting -------------------------------------------------
+def _groups_of(matrix):
+    from planner.groups import pose_groups
+    return pose_groups(matrix.part, matrix.poses)
+
+
+def test_cube_collapses_to_one_section(model, qtmodeltester, cube):
+    from app.gui.models.transition_model import GroupRole
+    model.set_poses(cube.poses)
+    groups = _groups_of(cube)
+    assert [len(g) for g in groups] == [6]
+    model.set_groups(groups)
+    assert model.rowCount() == model.columnCount() == 1
+    assert model.index(0, 0).data(Qt.DisplayRole) == "…"  # nothing planned yet
+    cells = list(cube.cells.values())
+    model.set_cells(cells[:7])  # the fixture's testers check every signal
+    model.set_cells(cells[7:])
+    # The collapsed cell is the best (least friction) of its 30 cells; its CellRole is
+    # that cell, its tooltip says so.
+    index = model.index(0, 0)
+    best = min((c for c in cells if c.min_mu is not None), key=lambda c: c.min_mu)
+    assert index.data(MuRole) == pytest.approx(best.min_mu)
+    assert index.data(CellRole).min_mu == pytest.approx(best.min_mu)
+    assert index.flags() & Qt.ItemIsSelectable
+    assert "least friction of their 30 cells" in index.data(Qt.ToolTipRole)
+    assert index.data(GroupRole) == (model.members(0), model.members(0))
+    assert model.headerData(0, Qt.Horizontal) == "▸6×"
+    # Expand and collapse: a reset each, the pose numbers unchanged.
+    assert model.set_expanded(cube.poses[3].id, True)
+    assert model.rowCount() == 6 and model.labels == [1, 2, 3, 4, 5, 6]
+    assert model.row_of(cube.poses[3].id) == 3
+    assert model.set_expanded(cube.poses[0].id, False)
+    assert model.rowCount() == 1 and model.row_of(cube.poses[5].id) == 0
+    assert not model.set_expanded(cube.poses[0].id, False)
+    qtmodeltester.check(model, force_py=True)
+
+
+def test_collapsed_cell_matches_an_independent_minimum(model, angle_block):
+    # angle_block has no alike poses; pretend two pairs are a group to check the
+    # aggregate against a brute-force minimum over the pose cells.
+    ids = [p.id for p in angle_block.poses]
+    model.set_matrix(angle_block)
+    model.set_groups([(ids[0], ids[2]), (ids[1], ids[4], ids[5])])
+    assert model.rowCount() == 3
+    mu = {k: (c.min_mu if c.min_mu is not None else np.inf)
+          for k, c in angle_block.cells.items()}
+    for r in range(3):
+        for c in range(3):
+            a, b = model.members(r), model.members(c)
+            want = min((mu[(s, t)] for s in a for t in b if s != t), default=None)
+            got = model.index(r, c).data(MuRole)
+            if want is None:
+                assert model.index(r, c).data(StateRole) == "diagonal"
+            else:
+                assert got == pytest.approx(want), (a, b)
+
+
+def test_sort_by_probability_keeps_numbers(model, qtmodeltester, angle_block):
+    model.set_matrix(angle_block)
+    numbers = list(model.labels)
+    pairs = {(model.labels[r], model.labels[c]): model.index(r, c).data(MuRole)
+             for r in range(6) for c in range(6)}
+    model.set_sort(True)
+    chances = [model.pose_at(r).probability for r in range(6)]
+    assert chances == sorted(chances, reverse=True)
+    assert sorted(model.labels) == numbers
+    for r in range(6):
+        for c in range(6):
+            assert model.index(r, c).data(MuRole) == pairs[(model.labels[r], model.labels[c])]
+    model.set_sort(False)
+    assert model.labels == numbers
+    qtmodeltester.check(model, force_py=True)
+
+
+def test_changes_by_id_under_a_group(model, cube):
+    model.set_matrix(cube)
+    model.set_groups(_groups_of(cube))
+    s, t = cube.poses[1].id, cube.poses[4].id
+    model.mark_changed_ids({(s, t): (0.5, 0.25)})
+    assert model.index(0, 0).data(ChangedRole)
+    assert "1 of them changed" in model.index(0, 0).data(Qt.ToolTipRole)
+    model.set_expanded(s, True)
+    assert model.index(model.row_of(s), model.row_of(t)).data(ChangedRole)
+    assert not model.index(model.row_of(t), model.row_of(s)).data(ChangedRole)

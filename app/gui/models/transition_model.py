@@ -9,6 +9,16 @@ The grasp criterion (``set_criterion``) says what the cells are coloured by:
 least friction (the default) keeps the friction scale; any other criterion
 colours each cell by its value (``Cell.value``) on a sequential scale over the
 values known, and shows the value as the cell's number.
+
+Rows and columns are *sections*: a pose, or a group of alike poses
+(:func:`planner.groups.pose_groups`, given with ``set_groups``) shown collapsed as
+one row and one column. A collapsed cell stands for every cell between its
+members and shows the best of them (the least friction, or the criterion's best
+value); its ``CellRole`` is that best cell, so selecting it shows that grasp.
+``set_expanded`` opens and closes a group (a model reset: the row count changes);
+``set_sort`` orders the sections by drop probability (a layout change: the pose
+numbers stay, only the order changes). Internally every array is indexed by pose
+(in display-number order); ``_pair`` maps a section cell to the pose cell it shows.
 """
 from __future__ import annotations
 
@@ -23,7 +33,8 @@ from planner.criteria import DEFAULT_INFO, LEAST_FRICTION, info_of
 from app.render.scene import NO_GRASP_COLOR, VIRIDIS, friction_color, text_color
 
 __all__ = ["TransitionModel", "CellRole", "MuRole", "InfeasibleRole", "ChangedRole",
-           "StateRole", "PoseIdRole", "PictureRole", "PaintRole", "ValueRole", "CellPaint",
+           "StateRole", "PoseIdRole", "PictureRole", "PaintRole", "ValueRole", "GroupRole",
+           "CellPaint",
            "value_color"]
 
 CellRole = Qt.UserRole + 1        # planner.Cell or None (the "OverlayRole" of STYLE.md)
@@ -35,6 +46,7 @@ PoseIdRole = Qt.UserRole + 6      # header: planner pose id of the section
 PictureRole = Qt.UserRole + 7     # QIcon of the cell (Fig. 6 look) when pictures are on
 PaintRole = Qt.UserRole + 8       # CellPaint: all the delegate needs, cached per cell
 ValueRole = Qt.UserRole + 9       # the criterion's value of the cell's grasp: float or None
+GroupRole = Qt.UserRole + 10      # cell: (row's pose ids, column's pose ids); header: pose ids
 
 PENDING_COLOR = QColor(245, 245, 245)
 DIAGONAL_COLOR = QColor(255, 255, 255)
@@ -90,33 +102,50 @@ class TransitionModel(QAbstractTableModel):
         self._pictures_mode = False
         self._row_of_id: dict[int, int] = {}
         self._paint: dict = {}  # (row, col) -> CellPaint, dropped on every change
+        self._groups: list[tuple[int, ...]] = []  # pose ids of each group (2+ members)
+        self._expanded: set[int] = set()          # representative ids of open groups
+        self._sort = False                        # by probability (else by number)
+        self._sections: list[tuple[int, ...]] = []  # pose indices of each row
+        self._section_of: list[int] = []          # pose index -> row
+        self._pairs: dict = {}  # (row, col) -> (i, j) of a collapsed cell, dropped on changes
+        self._compact = False   # no header pictures (fit to window)
         self.dataChanged.connect(self._drop_paint)
         self.modelReset.connect(self._paint.clear)
         self.layoutChanged.connect(self._paint.clear)
+        self.dataChanged.connect(self._drop_pairs)
+        self.modelReset.connect(self._pairs.clear)
+        self.layoutChanged.connect(self._pairs.clear)
 
     # -- Qt interface -------------------------------------------------------
     def rowCount(self, parent=QModelIndex()):
-        return 0 if parent.isValid() else len(self._poses)
+        return 0 if parent.isValid() else len(self._sections)
 
     def columnCount(self, parent=QModelIndex()):
-        return 0 if parent.isValid() else len(self._poses)
+        return 0 if parent.isValid() else len(self._sections)
 
     def flags(self, index):
         if not index.isValid():
             return Qt.NoItemFlags
-        if index.row() == index.column():
+        if index.row() == index.column() and len(self._sections[index.row()]) == 1:
             return Qt.ItemIsEnabled
         return Qt.ItemIsEnabled | Qt.ItemIsSelectable
 
     def data(self, index, role=Qt.DisplayRole):
         if not index.isValid():
             return None
-        r, c = index.row(), index.column()
         if role == PaintRole:
-            paint = self._paint.get((r, c))
+            key = (index.row(), index.column())
+            paint = self._paint.get(key)
             if paint is None:
-                paint = self._paint[(r, c)] = self._cell_paint(index)
+                paint = self._paint[key] = self._cell_paint(index)
             return paint
+        if role == GroupRole:
+            return self.members(index.row()), self.members(index.column())
+        if role == Qt.ToolTipRole:
+            return self._section_tooltip(index.row(), index.column())
+        r, c = self._pair(index.row(), index.column())
+        if role == ChangedRole:
+            return self._section_changed(index.row(), index.column())
         state = self._state(r, c)
         if role == StateRole:
             return state
@@ -137,8 +166,6 @@ class TransitionModel(QAbstractTableModel):
             return self._cells.get((r, c))
         if role == InfeasibleRole:
             return state == "infeasible"
-        if role == ChangedRole:
-            return (r, c) in self._changed
         if role == Qt.BackgroundRole:
             return QBrush(self._background(r, c, state))
         if role == Qt.ForegroundRole:
@@ -151,13 +178,11 @@ class TransitionModel(QAbstractTableModel):
             return font
         if role == Qt.TextAlignmentRole:
             return int(Qt.AlignCenter)
-        if role == Qt.ToolTipRole:
-            return self._tooltip(r, c, state)
         return None
 
     def _cell_paint(self, index) -> CellPaint:
         # Straight from the arrays: eight data() round trips cost ~0.3 ms a cell.
-        r, c = index.row(), index.column()
+        r, c = self._pair(index.row(), index.column())
         state = self._state(r, c)
         background = self._background(r, c, state)
         text = self._text(r, c, state)
@@ -165,8 +190,9 @@ class TransitionModel(QAbstractTableModel):
         foreground = (QColor(200, 0, 0) if infeasible
                       else qcolor(text_color(background.getRgbF()[:3])))
         picture = self._pictures.get((r, c)) if self._pictures_mode else None
-        return CellPaint(background, text, foreground, infeasible, (r, c) in self._changed,
-                         picture, infeasible)
+        return CellPaint(background, text, foreground, infeasible,
+                         self._section_changed(index.row(), index.column()), picture,
+                         infeasible)
 
     def _drop_paint(self, top_left, bottom_right, roles=()) -> None:
         if not self._paint:
@@ -181,20 +207,42 @@ class TransitionModel(QAbstractTableModel):
                 self._paint.pop((r, c), None)
 
     def headerData(self, section, orientation, role=Qt.DisplayRole):
-        if not (0 <= section < len(self._poses)):
+        if not (0 <= section < len(self._sections)):
             return None
-        pose = self._poses[section]
+        members = self._sections[section]
+        i = members[0]
+        pose = self._poses[i]
+        group = self._group_of(pose.id)
         if role == Qt.DisplayRole:
-            return str(self._labels[section])
+            if len(members) > 1:
+                return f"▸{len(members)}×"
+            mark = "▾" if group is not None and group[0] == pose.id else ""
+            return f"{mark}{self._labels[i]}"
         if role == Qt.DecorationRole:
-            return self._thumbs.get(pose.id)
+            return None if self._compact else self._thumbs.get(pose.id)
         if role == PoseIdRole:
             return pose.id
+        if role == GroupRole:
+            return tuple(self._poses[k].id for k in members)
         if role == Qt.ToolTipRole:
             n = pose.normal
             what = "from" if orientation == Qt.Vertical else "to"
-            return (f"{what} pose {self._labels[section]}: resting on normal "
-                    f"({n[0]:+.2f}, {n[1]:+.2f}, {n[2]:+.2f}), COG height {pose.distance:.3g}")
+            chance = ("" if pose.probability is None
+                      else f", drop probability {100 * pose.probability:.2g} %")
+            if len(members) > 1:
+                numbers = ", ".join(str(self._labels[k]) for k in members)
+                total = sum(self._poses[k].probability or 0.0 for k in members)
+                return (f"{what} {len(members)} alike poses ({numbers}): COG height "
+                        f"{pose.distance:.3g}, tip angle {math.degrees(pose.tip_angle):.2f}°, "
+                        f"together {100 * total:.2g} % of drops\n"
+                        f"each cell shows the best of the cells between the poses it "
+                        f"stands for\ndouble-click to expand")
+            text = (f"{what} pose {self._labels[i]}: resting on normal "
+                    f"({n[0]:+.2f}, {n[1]:+.2f}, {n[2]:+.2f}), COG height {pose.distance:.3g}, "
+                    f"tip angle {math.degrees(pose.tip_angle):.2f}°{chance}")
+            if group is not None:
+                text += f"\none of {len(group)} alike poses: double-click to collapse"
+            return text
         return None
 
     # -- contents -----------------------------------------------------------
@@ -204,7 +252,8 @@ class TransitionModel(QAbstractTableModel):
 
     @property
     def labels(self) -> list[int]:
-        return list(self._labels)
+        """Display number of each row (a group's row: its first member's)."""
+        return [self._labels[m[0]] for m in self._sections]
 
     @property
     def mu(self) -> float | None:
@@ -238,10 +287,206 @@ class TransitionModel(QAbstractTableModel):
         self._emit_all()
 
     def row_of(self, pose_id: int) -> int:
-        return self._row_of_id[pose_id]
+        """The row showing the pose: its own, or its collapsed group's."""
+        return self._section_of[self._row_of_id[pose_id]]
 
     def pose_at(self, row: int):
-        return self._poses[row]
+        """The pose of a row (a collapsed group's: its first member)."""
+        return self._poses[self._sections[row][0]]
+
+    def members(self, row: int) -> tuple[int, ...]:
+        """Pose ids a row stands for (one, or a collapsed group's)."""
+        return tuple(self._poses[k].id for k in self._sections[row])
+
+    # -- groups, order ------------------------------------------------------
+    @property
+    def groups(self) -> list[tuple[int, ...]]:
+        return list(self._groups)
+
+    def set_groups(self, groups) -> None:
+        """Groups of alike poses: sequences of pose ids (or ``PoseGroup``), first the
+        representative; groups of one pose and unknown ids are dropped. All collapsed."""
+        known = set(self._row_of_id)
+        out = []
+        for g in groups:
+            ids = tuple(int(k) for k in getattr(g, "ids", g) if int(k) in known)
+            if len(ids) > 1:
+                out.append(ids)
+        if out == self._groups:
+            return
+        self._groups = out
+        self._expanded = set()
+        self._rebuild(reset=True)
+
+    def group_of(self, pose_id: int) -> tuple[int, ...] | None:
+        """The group (pose ids) of ``pose_id``, None for a pose of its own."""
+        return self._group_of(pose_id)
+
+    def _group_of(self, pose_id):
+        for g in self._groups:
+            if pose_id in g:
+                return g
+        return None
+
+    def is_expanded(self, pose_id: int) -> bool:
+        g = self._group_of(pose_id)
+        return g is not None and g[0] in self._expanded
+
+    def set_expanded(self, pose_id: int, expanded: bool) -> bool:
+        """Open (or close) the group of ``pose_id``; True when something changed."""
+        g = self._group_of(pose_id)
+        if g is None or (g[0] in self._expanded) == bool(expanded):
+            return False
+        (self._expanded.add if expanded else self._expanded.discard)(g[0])
+        self._rebuild(reset=True)
+        return True
+
+    def set_all_expanded(self, expanded: bool) -> None:
+        new = {g[0] for g in self._groups} if expanded else set()
+        if new != self._expanded:
+            self._expanded = new
+            self._rebuild(reset=True)
+
+    @property
+    def sorted_by_probability(self) -> bool:
+        return self._sort
+
+    def set_sort(self, by_probability: bool) -> None:
+        """Rows by drop probability (most likely first) or by pose number."""
+        if bool(by_probability) == self._sort:
+            return
+        self._sort = bool(by_probability)
+        self._rebuild(reset=False)
+
+    def set_compact(self, on: bool) -> None:
+        """Headers without pictures (the fit-to-window overview)."""
+        if bool(on) != self._compact:
+            self._compact = bool(on)
+            if self._sections:
+                n = len(self._sections) - 1
+                self.headerDataChanged.emit(Qt.Horizontal, 0, n)
+                self.headerDataChanged.emit(Qt.Vertical, 0, n)
+
+    def _make_sections(self) -> list[tuple[int, ...]]:
+        index = self._row_of_id
+        grouped = {}
+        for g in self._groups:
+            if g[0] not in self._expanded:
+                for k in g:
+                    grouped[k] = g
+        sections, seen = [], set()
+        for i, pose in enumerate(self._poses):
+            g = grouped.get(pose.id)
+            if g is None:
+                sections.append((i,))
+            elif g[0] not in seen:
+                seen.add(g[0])
+                sections.append(tuple(sorted(index[k] for k in g)))
+        if self._sort:
+            def chance(members):
+                return -sum(self._poses[k].probability or 0.0 for k in members)
+            sections.sort(key=lambda m: (chance(m), m[0]))
+        return sections
+
+    def _rebuild(self, *, reset: bool) -> None:
+        sections = self._make_sections()
+        if sections == self._sections:
+            return
+        if reset:
+            self.beginResetModel()
+        else:
+            self.layoutAboutToBeChanged.emit()
+            old = {m: r for r, m in enumerate(self._sections)}
+            persistent = self.persistentIndexList()
+        previous = self._sections
+        self._set_sections(sections)
+        if reset:
+            self.endResetModel()
+            return
+        new = {m: r for r, m in enumerate(sections)}
+        for index in persistent:
+            rm, cm = previous[index.row()], previous[index.column()]
+            if rm in new and cm in new:
+                self.changePersistentIndex(index, self.index(new[rm], new[cm]))
+            else:
+                self.changePersistentIndex(index, QModelIndex())
+        del old
+        self.layoutChanged.emit()
+
+    def _set_sections(self, sections) -> None:
+        self._sections = sections
+        self._section_of = [0] * len(self._poses)
+        for r, members in enumerate(sections):
+            for k in members:
+                self._section_of[k] = r
+        self._pairs.clear()
+        self._paint.clear()
+
+    def _pair(self, r: int, c: int) -> tuple[int, int]:
+        """The pose cell (i, j) that section cell (r, c) shows."""
+        a, b = self._sections[r], self._sections[c]
+        if len(a) == 1 and len(b) == 1:
+            return a[0], b[0]
+        pair = self._pairs.get((r, c))
+        if pair is None:
+            pair = self._pairs[(r, c)] = self._best_pair(a, b)
+        return pair
+
+    def _best_pair(self, a, b) -> tuple[int, int]:
+        """The best pose cell between members ``a`` and ``b``: the least friction
+        (or the criterion's best value) among those known; ties by number."""
+        ia, ib = np.asarray(a), np.asarray(b)
+        known = self._known[np.ix_(ia, ib)] & (ia[:, None] != ib[None, :])
+        if not known.any():
+            off = np.argwhere(ia[:, None] != ib[None, :])
+            k, m = off[0] if len(off) else (0, 0)
+            return int(ia[k]), int(ib[m])
+        if self.by_value():
+            values = self._values[np.ix_(ia, ib)]
+            good = known & np.isfinite(values)
+            if good.any():
+                score = -values if self._criterion.higher_is_better else values
+                score = np.where(good, score, np.inf)
+                k, m = np.unravel_index(int(np.argmin(score)), score.shape)
+                return int(ia[k]), int(ib[m])
+        mu = np.where(known, self._min_mu[np.ix_(ia, ib)], np.inf)
+        if not np.isfinite(mu).any():
+            k, m = np.argwhere(known)[0]
+        else:
+            k, m = np.unravel_index(int(np.argmin(mu)), mu.shape)
+        return int(ia[k]), int(ib[m])
+
+    def _drop_pairs(self, *_args) -> None:
+        self._pairs.clear()
+
+    def _section_changed(self, r: int, c: int) -> bool:
+        if not self._changed:
+            return False
+        a, b = self._sections[r], self._sections[c]
+        if len(a) == 1 and len(b) == 1:
+            return (a[0], b[0]) in self._changed
+        sa, sb = set(a), set(b)
+        return any(i in sa and j in sb for i, j in self._changed)
+
+    def _section_tooltip(self, r: int, c: int) -> str:
+        a, b = self._sections[r], self._sections[c]
+        i, j = self._pair(r, c)
+        text = self._tooltip(i, j, self._state(i, j))
+        if len(a) == 1 and len(b) == 1:
+            return text
+        n = sum(1 for x in a for y in b if x != y)
+        known = int((self._known[np.ix_(a, b)] & (np.asarray(a)[:, None]
+                                                 != np.asarray(b)[None, :])).sum())
+        what = ("least friction" if not self.by_value() else
+                f"best {self._criterion.value_label}")
+        head = (f"{len(a)} × {len(b)} alike poses: the {what} of their {n} cells "
+                f"(pose {self._labels[i]} → pose {self._labels[j]})")
+        if known < n:
+            head += f", {known} of {n} planned so far"
+        changed = sum(1 for x, y in self._changed if x in set(a) and y in set(b))
+        if changed:
+            head += f"\n{changed} of them changed by the last change"
+        return head + "\n" + text + "\ndouble-click to expand"
 
     def is_complete(self) -> bool:
         m = len(self._poses)
@@ -271,9 +516,17 @@ class TransitionModel(QAbstractTableModel):
         labels = labels or {p.id: p.id for p in poses}
         order = sorted(poses, key=lambda p: (labels.get(p.id, 10**6), p.id))
         m = len(order)
-        same = m == len(self._poses)
+        # Groups survive only where every member is still the same pose.
+        old = {p.id: p.normal.tobytes() for p in self._poses}
+        new = {p.id: p.normal.tobytes() for p in order}
+        groups = [g for g in self._groups
+                  if all(k in old and old[k] == new.get(k) for k in g)]
+        expanded = self._expanded & {g[0] for g in groups}
+        n_sections = m - sum(len(g) - 1 for g in groups if g[0] not in expanded)
+        same = m == len(self._poses) and n_sections == len(self._sections)
         if not same:
             self.beginResetModel()
+        self._groups, self._expanded = groups, expanded
         self._poses = tuple(order)
         self._labels = [labels.get(p.id, p.id) for p in order]
         self._row_of_id = {p.id: r for r, p in enumerate(order)}
@@ -284,11 +537,13 @@ class TransitionModel(QAbstractTableModel):
         self._known = np.zeros((m, m), bool)
         self._thumbs = {}
         self._pictures = {}
+        self._changed = {}
+        self._set_sections(self._make_sections())
         if same:
             self._emit_all()
             if m:
-                self.headerDataChanged.emit(Qt.Horizontal, 0, m - 1)
-                self.headerDataChanged.emit(Qt.Vertical, 0, m - 1)
+                self.headerDataChanged.emit(Qt.Horizontal, 0, n_sections - 1)
+                self.headerDataChanged.emit(Qt.Vertical, 0, n_sections - 1)
         else:
             self.endResetModel()
 
@@ -300,13 +555,13 @@ class TransitionModel(QAbstractTableModel):
             if r is None or c is None:
                 continue
             self._put(r, c, cell)
-            rows.add(r)
-        m = len(self._poses)
+            rows.add(self._section_of[r])
+        n = len(self._sections)
         if self._update_range() and self.by_value():
             self._emit_all()  # the scale moved: every colour may change
             return
         for r in sorted(rows):
-            self.dataChanged.emit(self.index(r, 0), self.index(r, m - 1))
+            self.dataChanged.emit(self.index(r, 0), self.index(r, n - 1))
 
     def set_matrix(self, matrix, labels: dict | None = None) -> None:
         """All cells at once (a finished job or a matrix from the cache)."""
@@ -351,6 +606,7 @@ class TransitionModel(QAbstractTableModel):
         self._thumbs[pose_id] = icon
         r = self._row_of_id.get(pose_id)
         if r is not None:
+            r = self._section_of[r]
             self.headerDataChanged.emit(Qt.Horizontal, r, r)
             self.headerDataChanged.emit(Qt.Vertical, r, r)
 
@@ -364,7 +620,7 @@ class TransitionModel(QAbstractTableModel):
             return
         self._pictures[(r, c)] = icon
         if self._pictures_mode:
-            index = self.index(r, c)
+            index = self.index(self._section_of[r], self._section_of[c])
             self.dataChanged.emit(index, index, [PictureRole])
 
     def mark_changed(self, cells) -> None:
@@ -372,10 +628,25 @@ class TransitionModel(QAbstractTableModel):
 
         ``cells``: ``{(row, col): (before, after)}`` (minimum friction; before is
         None for a new pose, inf is no grasp), or just the ``(row, col)`` pairs.
+        A collapsed group's row marks every pose cell it stands for; prefer
+        :meth:`mark_changed_ids`, which says which.
         """
         if not isinstance(cells, dict):
             cells = {rc: None for rc in cells}
-        self._changed = dict(cells)
+        out = {}
+        for (r, c), change in cells.items():
+            for i in self._sections[r]:
+                for j in self._sections[c]:
+                    if i != j:
+                        out[(i, j)] = change
+        self._changed = out
+        self._emit_all()
+
+    def mark_changed_ids(self, cells) -> None:
+        """:meth:`mark_changed` by pose ids: ``{(source id, target id): change}``."""
+        index = self._row_of_id
+        self._changed = {(index[s], index[t]): change for (s, t), change in cells.items()
+                         if s in index and t in index}
         self._emit_all()
 
     def clear_changed(self) -> None:
@@ -384,7 +655,7 @@ class TransitionModel(QAbstractTableModel):
             self._emit_all()
 
     def _emit_all(self) -> None:
-        m = len(self._poses)
+        m = len(self._sections)
         if m:
             self.dataChanged.emit(self.index(0, 0), self.index(m - 1, m - 1))
 
