@@ -40,6 +40,7 @@ from app.gui.widgets.edit_panel import EditPanel
 from app.gui.widgets.part_panel import PartPanel
 from app.gui.widgets.grasp_panel import GraspPanel
 from app.gui.widgets.plan_panel import PlanPanel
+from app.gui.widgets.pose_filter import PoseFilter
 from app.gui.widgets.poses_strip import ICON as POSE_ICON, PosesStrip
 from app.gui.widgets.transition_grid import TransitionGrid
 from app.gui.widgets.viewport import Viewport, part_meshes
@@ -117,6 +118,8 @@ class MainWindow(QMainWindow):
         self.plan_panel = PlanPanel(self)
         self.grasp_panel = GraspPanel(self)
         self.part_panel = PartPanel(self)
+        self.pose_filter = PoseFilter(self)  # the min tip angle, under the gripper limits
+        self.part_panel.layout().insertWidget(2, self.pose_filter)
         self.history = QUndoView(self.document.undo_stack, self)
         self.history.setEmptyLabel("<opened part>")
         self._placeholder = self._placeholder_icon()
@@ -248,6 +251,13 @@ class MainWindow(QMainWindow):
         self.grid.pictures.toggled.connect(self._on_grid_pictures_toggled)
         self.grid.criterion_changed.connect(self._on_grid_criterion_changed)
         self.poses.pose_selected.connect(self.selection.on_poses_pose_selected)
+        self.poses.group_toggled.connect(self.grid.set_expanded)
+        self.grid.group_toggled.connect(self.poses.set_expanded)
+        self.pose_filter.changed.connect(self._on_pose_filter_changed)
+        self.grid.banner.filter_requested.connect(
+            lambda degrees: self.pose_filter.set_value(degrees, emit=True))
+        self.grid.banner.show_all_requested.connect(
+            lambda: self.pose_filter.set_value(None, emit=True))
         self.viewport.animation_finished.connect(self.selection.on_viewport_animation_finished)
         self.selection.cell_shown.connect(self._on_selection_cell_shown)
         self.selection.cell_hidden.connect(self.grasp_panel.clear)
@@ -413,6 +423,7 @@ class MainWindow(QMainWindow):
 
     def _on_files_project_opened(self, project) -> None:
         self.part_panel.set_options(project.options)
+        self.pose_filter.set_options(project.options)
         self.grid.friction.set_mu(project.mu)
         self._on_friction_mu_changed(project.mu)
 
@@ -451,7 +462,11 @@ class MainWindow(QMainWindow):
         self.show_error("The edit failed", reply.message, reply.hint)
         self._resume_pictures()
 
+    def _on_pose_filter_changed(self, _degrees) -> None:
+        self._on_part_panel_options_changed(self.part_panel.options())
+
     def _on_part_panel_options_changed(self, options: GripperOptions) -> None:
+        options = self.pose_filter.apply(options)
         if options != self.document.options:
             self.document.set_options(options)
 
@@ -487,6 +502,7 @@ class MainWindow(QMainWindow):
         self.matrix = None
         labels = self.numbering.number(poses)
         self.model.set_poses(poses, labels)
+        self.grid.set_part_poses(self.document.part, poses)
         self.progress.setRange(0, len(poses))
         self._rows_done = 0
         self.plan_panel.clear()
@@ -532,6 +548,9 @@ class MainWindow(QMainWindow):
         labels = self.numbering.number(matrix.poses)
         self.model.set_criterion(matrix.criterion_info)
         self.model.set_matrix(matrix, labels)
+        self.grid.set_part_poses(matrix.part, matrix.poses)
+        self.grid.set_removed(matrix.poses, getattr(matrix, "removed_poses", ()),
+                              getattr(matrix.options, "min_tip_angle", None))
         self.matrix = matrix
         self._matrix_revision = revision
         self.progress.hide()
@@ -589,8 +608,7 @@ class MainWindow(QMainWindow):
         """Outline what the change did (until the next change), at the precision shown."""
         mapping = match_poses(old.poses, new.poses)
         changes = cell_changes(old, new, mapping)
-        self.model.mark_changed({(self.model.row_of(s), self.model.row_of(t)): change
-                                 for (s, t), change in changes.items()})
+        self.model.mark_changed_ids(changes)
         what = "Undone" if undone else "The edit"
         if changes:
             self.status(f"{what}: {len(changes)} cell(s) changed (outlined in orange; "
@@ -610,6 +628,7 @@ class MainWindow(QMainWindow):
     def _refresh_poses_strip(self, poses) -> None:
         part = self.document.part
         self.poses.set_poses(poses, self.labels, self._placeholder)
+        self.poses.set_groups(self.grid.set_part_poses(part, poses) if part is not None else ())
         for pose_id, icon in (self.pictures.pose_icons(part.key) if part is not None
                               else {}).items():
             self.poses.set_thumbnail(pose_id, icon)

@@ -66,6 +66,7 @@ class CellPaint(NamedTuple):
     changed: bool
     picture: object  # QIcon or None
     bold: bool
+    group: int = 1  # cells a collapsed cell stands for (1: a pose cell)
 
 
 def qcolor(rgb) -> QColor:
@@ -190,9 +191,10 @@ class TransitionModel(QAbstractTableModel):
         foreground = (QColor(200, 0, 0) if infeasible
                       else qcolor(text_color(background.getRgbF()[:3])))
         picture = self._pictures.get((r, c)) if self._pictures_mode else None
+        a, b = self._sections[index.row()], self._sections[index.column()]
         return CellPaint(background, text, foreground, infeasible,
                          self._section_changed(index.row(), index.column()), picture,
-                         infeasible)
+                         infeasible, len(a) * len(b))
 
     def _drop_paint(self, top_left, bottom_right, roles=()) -> None:
         if not self._paint:

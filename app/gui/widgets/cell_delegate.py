@@ -1,7 +1,12 @@
-"""Paints a transition cell: colour, number, "needs more friction" hatch, change highlight."""
+"""Paints a transition cell: colour, number, "needs more friction" hatch, change highlight.
+
+Small cells (the grid's fit-to-window overview) keep their colour and outlines,
+thinner, and drop the number where it would not fit. A collapsed group's cell
+(it stands for several pose cells) has a dark corner mark.
+"""
 from __future__ import annotations
 
-from PySide6.QtCore import QSize, Qt
+from PySide6.QtCore import QPoint, QSize, Qt
 from PySide6.QtGui import QBrush, QColor, QFont, QPen
 from PySide6.QtWidgets import QStyle, QStyledItemDelegate
 
@@ -17,8 +22,19 @@ class CellDelegate(QStyledItemDelegate):
     def paint(self, painter, option, index):
         cell = index.data(PaintRole)
         painter.save()
-        rect = option.rect.adjusted(1, 1, -1, -1)
+        small = min(option.rect.width(), option.rect.height())
+        gap = 1 if small >= 10 else 0
+        rect = option.rect.adjusted(gap, gap, -gap, -gap)
         painter.fillRect(rect, cell.background)
+        pen = max(1, min(3, small // 8))
+        if cell.group > 1 and small >= 8:
+            # A group's cell: a corner mark, the number stays readable.
+            k = max(4, small // 5)
+            corner = rect.topRight()
+            painter.setPen(Qt.NoPen)
+            painter.setBrush(QColor(40, 40, 40, 170))
+            painter.drawPolygon([corner, corner - QPoint(k, 0), corner + QPoint(0, k)])
+            painter.setBrush(Qt.NoBrush)
         picture = cell.picture
         if picture is not None:
             # Fig. 6 look: the grasp picture on a colour frame, the number in a corner.
@@ -27,19 +43,23 @@ class CellDelegate(QStyledItemDelegate):
         if cell.infeasible:
             painter.fillRect(rect, QBrush(QColor(200, 0, 0, 90 if picture is not None else 150),
                                           Qt.BDiagPattern))
-            painter.setPen(QPen(_RED, 2))
+            painter.setPen(QPen(_RED, min(2, pen)))
             painter.drawRect(rect.adjusted(1, 1, -1, -1))
         if cell.changed:
-            painter.setPen(QPen(_CHANGED, 3))
+            painter.setPen(QPen(_CHANGED, pen))
             painter.drawRect(rect.adjusted(1, 1, -1, -1))
         if option.state & QStyle.State_Selected:
-            painter.setPen(QPen(QColor("#1c7ed6"), 3))
+            painter.setPen(QPen(QColor("#1c7ed6"), pen))
             painter.drawRect(rect.adjusted(1, 1, -1, -1))
         text = cell.text
         if text:
             font = QFont(option.font)
             font.setBold(cell.bold)
             painter.setFont(font)
+            fm = painter.fontMetrics()
+            if fm.horizontalAdvance(text) + 4 > rect.width() or fm.height() > rect.height():
+                text = ""  # too small to read: the colour says it
+        if text:
             if cell.infeasible and picture is None:
                 # red on white plate, readable on any scale colour
                 fm = painter.fontMetrics()

@@ -1,15 +1,27 @@
-"""The transition grid dock: friction control, criterion chooser, the m x m table and its legend."""
+"""The transition grid dock: friction control, criterion chooser, the m x m table and its legend.
+
+Alike poses (:func:`planner.groups.pose_groups`) show as one row and column
+("Group alike poses", on by default); double-clicking a group's header or cell
+expands it, double-clicking a member's header collapses it again. "Sort by
+probability" orders the rows by drop probability (the numbers stay). "Fit" shrinks
+the cells to show the whole matrix in the dock: the colours stay, the numbers go
+below a readable size, the header pictures go.
+"""
 from __future__ import annotations
 
 from PySide6.QtCore import QItemSelectionModel, QSignalBlocker, QSize, Qt, Signal
 from PySide6.QtWidgets import (QAbstractItemView, QCheckBox, QComboBox, QHBoxLayout,
                                QHeaderView, QTableView, QVBoxLayout, QWidget)
 
+from planner.groups import pose_groups
+
 from planner.criteria import DEFAULT_INFO, LEAST_FRICTION
 
 from app.gui.models.transition_model import CellRole, TransitionModel
 from app.gui.widgets.cell_delegate import CellDelegate
+from app.gui.widgets.fragile_banner import FragileBanner
 from app.gui.widgets.friction_control import FrictionControl
+from app.gui.widgets.pose_filter import supported as filter_supported
 from app.gui.widgets.legend import FrictionLegend
 
 __all__ = ["TransitionGrid"]
@@ -30,7 +42,9 @@ class TransitionGrid(QWidget):
 
     cell_selected = Signal(int, int)
     criterion_changed = Signal(str)
+    group_toggled = Signal(int, bool)  # a member's pose id, expanded
     PICTURE_SIZE = QSize(132, 104)
+    FIT_MIN = 6  # smallest cell in the fit-to-window overview, pixels
 
     def __init__(self, model: TransitionModel, mu: float | None = 0.5, parent=None, *,
                  criteria=()):
@@ -44,6 +58,20 @@ class TransitionGrid(QWidget):
         self.pictures = QCheckBox("Pictures", self)
         self.pictures.setToolTip("show each cell as a picture of the grasp (the paper's Fig. 6); "
                                  "rendered in the background")
+        self.grouping = QCheckBox("Group alike poses", self)
+        self.grouping.setChecked(True)
+        self.grouping.setToolTip("show poses that rest alike (same COG height and tip angle, "
+                                 "the contact face turned about the COG) as one row and "
+                                 "column; double-click a group to expand it")
+        self.sort = QCheckBox("Sort by probability", self)
+        self.sort.setToolTip("order the poses by drop probability, most likely first "
+                             "(the pose numbers stay)")
+        self.fit = QCheckBox("Fit", self)
+        self.fit.setToolTip("an overview of the whole matrix: the cells shrink to fit, the "
+                            "numbers hide when they no longer fit")
+        self._part, self._poses = None, ()
+        self._pictures_on = False
+        self.banner = FragileBanner(self)
         self.view = QTableView(self)
         self.view.setModel(model)
         self.view.setItemDelegate(CellDelegate(self.view))
@@ -67,10 +95,22 @@ class TransitionGrid(QWidget):
         top.addWidget(self.criterion)
         top.addWidget(self.pictures)
         layout.addLayout(top)
+        second = QHBoxLayout()
+        for box in (self.grouping, self.sort, self.fit):
+            second.addWidget(box)
+        second.addStretch(1)
+        layout.addLayout(second)
+        layout.addWidget(self.banner)
         layout.addWidget(self.view, 1)
         layout.addWidget(self.legend)
         self.view.selectionModel().currentChanged.connect(self._on_selection_current_changed)
         self.view.clicked.connect(self._on_view_clicked)
+        self.view.doubleClicked.connect(self._on_view_double_clicked)
+        self.view.horizontalHeader().sectionDoubleClicked.connect(self._on_header_double_clicked)
+        self.view.verticalHeader().sectionDoubleClicked.connect(self._on_header_double_clicked)
+        self.grouping.toggled.connect(self._on_grouping_toggled)
+        self.sort.toggled.connect(self._on_sort_toggled)
+        self.fit.toggled.connect(self._on_fit_toggled)
         self.criterion.currentIndexChanged.connect(self._on_criterion_index_changed)
         model.dataChanged.connect(self._update_legend)
         model.modelReset.connect(self._update_legend)
@@ -125,14 +165,109 @@ class TransitionGrid(QWidget):
         self.legend.set_value_scale(info.value_label, info.unit, *self.model.value_range,
                                     info.higher_is_better)
 
+    # -- groups, order, overview ----------------------------------------------
+    def set_part_poses(self, part, poses) -> tuple:
+        """Group the alike poses of ``part`` in the model (when grouping is on).
+
+        Returns the groups (``planner.groups.PoseGroup``, singletons included); ()
+        without a part. Cheap when called again for the same poses (cached).
+        """
+        self._part, self._poses = part, tuple(poses)
+        groups = pose_groups(part, self._poses) if part is not None and self._poses else ()
+        self.banner.update_for(self._poses, can_filter=filter_supported())
+        if self.grouping.isChecked():
+            self._keep_current(lambda: self.model.set_groups(groups))
+        return groups
+
+    def set_removed(self, poses, removed, min_tip_angle, *, can_filter: bool = True) -> None:
+        """The fragile-poses bar for a finished matrix: its ``poses`` and the
+        ``removed_poses`` the tip-angle filter left out."""
+        self.banner.update_for(poses, removed, min_tip_angle, can_filter=can_filter)
+
+    def set_expanded(self, pose_id: int, expanded: bool) -> None:
+        """Open or close the group of ``pose_id`` (from the poses strip): no signal."""
+        self._keep_current(lambda: self.model.set_expanded(pose_id, expanded))
+
+    def _toggle(self, pose_id: int, expanded: bool) -> None:
+        if self.model.group_of(pose_id) is None:
+            return
+        self.set_expanded(pose_id, expanded)
+        self.group_toggled.emit(pose_id, expanded)
+
+    def _on_header_double_clicked(self, section: int) -> None:
+        members = self.model.members(section)
+        if len(members) > 1:
+            self._toggle(members[0], True)
+        elif self.model.is_expanded(members[0]):
+            self._toggle(members[0], False)
+
+    def _on_view_double_clicked(self, index) -> None:
+        for section in (index.row(), index.column()):
+            members = self.model.members(section)
+            if len(members) > 1:
+                self._toggle(members[0], True)
+
+    def _on_grouping_toggled(self, on: bool) -> None:
+        groups = (pose_groups(self._part, self._poses)
+                  if on and self._part is not None and self._poses else ())
+        self._keep_current(lambda: self.model.set_groups(groups))
+
+    def _on_sort_toggled(self, on: bool) -> None:
+        self._keep_current(lambda: self.model.set_sort(on))
+
+    def _keep_current(self, change) -> None:
+        """Run ``change`` (a reset or a relayout) and select again the pose cell that
+        was selected, without telling anyone: the same cell stays on screen."""
+        index = self.view.currentIndex()
+        ids = None
+        if index.isValid():
+            cell = index.data(CellRole)
+            ids = (cell.source, cell.target) if cell is not None else None
+        change()
+        if ids is None:
+            return
+        try:
+            row, col = self.model.row_of(ids[0]), self.model.row_of(ids[1])
+        except (KeyError, IndexError):
+            return
+        view = self.view
+        with QSignalBlocker(view), QSignalBlocker(view.selectionModel()):
+            self.select(row, col)
+        view.viewport().update()
+
+    def _on_fit_toggled(self, on: bool) -> None:
+        self.model.set_compact(on)
+        self._apply_sizes()
+
+    def _apply_sizes(self) -> None:
+        """Section sizes for the current mode: pictures, fit to window, or numbers."""
+        pictures = self._pictures_on
+        fit = self.fit.isChecked() and not pictures
+        hh, vh = self.view.horizontalHeader(), self.view.verticalHeader()
+        if fit:
+            size = QSize(self.FIT_MIN, self.FIT_MIN)
+            self.view.setIconSize(QSize(0, 0))
+            hh.setMinimumHeight(0)
+            vh.setMinimumWidth(0)
+        else:
+            size = self.PICTURE_SIZE if pictures else QSize(CELL_SIZE, CELL_SIZE)
+            self.view.setIconSize(THUMB)
+            hh.setMinimumHeight(THUMB.height() + 22)
+            vh.setMinimumWidth(THUMB.width() + 30)
+        hh.setMinimumSectionSize(size.width())
+        vh.setMinimumSectionSize(size.height())
+        for header in (hh, vh):
+            header.setSectionResizeMode(QHeaderView.Fixed if pictures else QHeaderView.Stretch)
+        hh.setDefaultSectionSize(size.width())
+        vh.setDefaultSectionSize(size.height())
+        self.view.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff if fit
+                                               else Qt.ScrollBarAsNeeded)
+        self.view.setVerticalScrollBarPolicy(Qt.ScrollBarAlwaysOff if fit
+                                             else Qt.ScrollBarAsNeeded)
+
     def set_pictures_mode(self, on: bool) -> None:
-        size = self.PICTURE_SIZE if on else QSize(CELL_SIZE, CELL_SIZE)
-        self.view.horizontalHeader().setMinimumSectionSize(size.width())
-        self.view.verticalHeader().setMinimumSectionSize(size.height())
-        for header in (self.view.horizontalHeader(), self.view.verticalHeader()):
-            header.setSectionResizeMode(QHeaderView.Fixed if on else QHeaderView.Stretch)
-        self.view.horizontalHeader().setDefaultSectionSize(size.width())
-        self.view.verticalHeader().setDefaultSectionSize(size.height())
+        self._pictures_on = bool(on)
+        self._apply_sizes()
 
     def select(self, row: int, col: int) -> None:
         index = self.model.index(row, col)
