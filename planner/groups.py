@@ -38,8 +38,8 @@ into its mirror image.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -47,7 +47,7 @@ from .caching import CACHE
 from .part import Part
 from .types import Pose
 
-__all__ = ["PoseGroup", "pose_groups", "GROUP_TOL"]
+__all__ = ["GROUP_TOL", "PoseGroup", "pose_groups"]
 
 GROUP_TOL = 1e-4
 """Lengths that agree within ``GROUP_TOL * part.scale`` (the bounding-box diagonal) are
@@ -154,7 +154,7 @@ def _pose_groups(part, poses, match, tol) -> tuple[PoseGroup, ...]:
             found = hull.relate(poses[r], pose, eps, whole=match == "part")
             if found is None:
                 continue
-            groups[g].append(k)
+            members.append(k)
             symmetric[g] = symmetric[g] and found
             break
         else:

@@ -17,7 +17,7 @@ import math
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import QFrame, QHBoxLayout, QLabel, QPushButton, QToolButton
 
-__all__ = ["FragileBanner", "fragile_summary", "THRESHOLD_DEG", "FRAGILE_DEG"]
+__all__ = ["FRAGILE_DEG", "THRESHOLD_DEG", "FragileBanner", "fragile_summary"]
 
 THRESHOLD_DEG = 2.0
 FRAGILE_DEG = 0.2

@@ -12,7 +12,7 @@ from PySide6.QtCore import QRect, QSize, Qt, Signal
 from PySide6.QtGui import QColor, QFont, QIcon, QPainter, QPixmap
 from PySide6.QtWidgets import QListView, QListWidget, QListWidgetItem
 
-__all__ = ["PosesStrip", "MembersRole", "badge_icon"]
+__all__ = ["MembersRole", "PosesStrip", "badge_icon"]
 
 ICON = QSize(120, 90)
 MembersRole = Qt.UserRole + 1  # pose ids an entry stands for
