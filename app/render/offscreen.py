@@ -191,7 +191,14 @@ class Renderer:
 
     # -- pictures -----------------------------------------------------------
     def render_pose(self, part, pose, size=(400, 300)) -> np.ndarray:
-        """The part resting on the table in ``pose``, iso view.
+        """The part resting on the table in ``pose``, where it touches outlined.
+
+        The camera is chosen per pose (:func:`_pose_view`): a part that stands up
+        (a disc on its rim, a gear on a tooth) is seen from low down across its
+        thinnest horizontal extent, so its features show how it is turned and 62
+        rim poses give 62 different pictures; a part lying flat is seen from the
+        usual iso angle. The contact face is outlined in orange on the table,
+        grown a little so it shows beside the part.
 
         Returns
         -------
@@ -200,7 +207,12 @@ class Renderer:
         pl = self._begin(size)
         T = scene.pose_transform(part, pose)
         self._add_part(pl, part, T, line_width=_line_width(size, 1.0))
-        return self._shoot(pl, self._points(part, T), _ISO)
+        world = np.asarray(part.vertices, float) @ T[:3, :3].T + T[:3, 3]
+        outline = _contact_outline(world, float(part.scale))
+        if outline is not None:
+            self._add(pl, scene._lines(outline), _C["contacts"],
+                      line_width=_line_width(size, 3.0), lighting=False)
+        return self._shoot(pl, world, _pose_view(world, T))
 
     def render_cell(self, part, poses, cell, size=(300, 240)) -> np.ndarray:
         """Cell (i, j) like the paper's Fig. 6: the part in pose ``cell.source``.
@@ -255,6 +267,59 @@ class Renderer:
             self._add_part(pl, part, T, line_width=_line_width(size, 1.0), table=False)
             out.append(self._shoot(pl, self._points(part, T), direction, view_up=up))
         return out
+
+
+# A fixed direction in the part's file frame: the side a standing part is seen
+# from is the one facing it, so the poses of one part are all seen the same way
+# round and a disc's features turn from picture to picture as the part does.
+_PART_SIDE = np.array([0.31, 0.52, 0.80])
+
+
+def _pose_view(world, T) -> np.ndarray:
+    """Camera direction (towards the camera) for a part resting as ``world`` points.
+
+    Standing parts (taller than their footprint is thin) are seen across the
+    footprint's thinnest direction at 20 degrees up and 20 degrees round; flat
+    ones from 35 degrees up, 45 degrees round from it.
+    """
+    xy = world[:, :2] - world[:, :2].mean(axis=0)
+    _, s, vt = np.linalg.svd(xy[:: max(1, len(xy) // 4000)], full_matrices=False)
+    thin = vt[-1]  # horizontal direction of least extent
+    extent = np.ptp(xy @ thin)
+    height = np.ptp(world[:, 2])
+    # Seen from the side of the part facing _PART_SIDE (in the part's frame).
+    side = T[:3, :3] @ _PART_SIDE
+    if side[:2] @ thin < 0:
+        thin = -thin
+    along = np.array([-thin[1], thin[0]])
+    standing = height > 1.2 * extent
+    turn, up = (np.radians(20.0), np.radians(20.0)) if standing else (np.radians(45.0),
+                                                                    np.radians(35.0))
+    horizontal = np.cos(turn) * thin + np.sin(turn) * along
+    return np.array([np.cos(up) * horizontal[0], np.cos(up) * horizontal[1], np.sin(up)])
+
+
+def _contact_outline(world, scale, *, grow=0.04):
+    """Segments (k, 2, 3) around where the part touches the table (z = 0), grown by
+    ``grow * scale`` so the outline shows beside the part; None if nothing touches."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    touching = world[world[:, 2] <= 1e-4 * scale][:, :2]
+    if not len(touching):
+        return None
+    center = touching.mean(axis=0)
+    try:
+        ring = touching[ConvexHull(touching).vertices]
+    except (QhullError, ValueError):  # a point or a line: draw a small square round it
+        half = np.ptp(touching, axis=0) / 2
+        ring = center + np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * half
+    # Grown outwards from the centre (a convex ring stays convex), at least a little.
+    offset = ring - center
+    norm = np.linalg.norm(offset, axis=1, keepdims=True).clip(1e-12)
+    ring = ring + offset / norm * grow * scale
+    z = np.full((len(ring), 1), 2e-3 * scale)
+    points = np.hstack([ring, z])
+    return np.stack([points, np.roll(points, -1, axis=0)], axis=1)
 
 
 def _line_width(size, base: float) -> float:
