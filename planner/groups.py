@@ -32,8 +32,8 @@ Every candidate rotation is checked on points, never on equal numbers: the
 image of each vertex must lie within ``tol * part.scale`` of the other set
 (first by a nearest-vertex query, :class:`scipy.spatial.cKDTree`; the vertices
 a different tessellation leaves unmatched, against the other set's facet
-planes), both ways, so the two convex sets are within that Hausdorff distance
-of each other. Reflections are not symmetries here: a part cannot be turned
+planes). Contact polygons are checked both ways; for the whole hull one way is
+enough (a rotation keeps the volume: a turned hull inside the hull is the hull). Reflections are not symmetries here: a part cannot be turned
 into its mirror image.
 """
 from __future__ import annotations
@@ -47,7 +47,7 @@ from .caching import CACHE
 from .part import Part
 from .types import Pose
 
-__all__ = ["GROUP_TOL", "PoseGroup", "pose_groups"]
+__all__ = ["GROUP_TOL", "PoseGroup", "known_pose_groups", "pose_groups"]
 
 GROUP_TOL = 1e-4
 """Lengths that agree within ``GROUP_TOL * part.scale`` (the bounding-box diagonal) are
@@ -133,9 +133,20 @@ def pose_groups(part: Part, poses: Sequence[Pose], *, match: str = "contact",
     if match not in ("contact", "part"):
         raise ValueError(f"match must be 'contact' or 'part', got {match!r}")
     poses = tuple(poses)
-    key = ("pose_groups", part.key, match, float(tol),
-           tuple((p.id, p.normal.tobytes()) for p in poses))
-    return CACHE.get_or_compute(key, lambda: _pose_groups(part, poses, match, tol))
+    return CACHE.get_or_compute(_key(part, poses, match, tol),
+                                lambda: _pose_groups(part, poses, match, tol))
+
+
+def known_pose_groups(part: Part, poses: Sequence[Pose], *, match: str = "contact",
+                      tol: float = GROUP_TOL) -> tuple[PoseGroup, ...] | None:
+    """:func:`pose_groups` if it was computed already (cached), else None: a caller on
+    a thread that must not wait (the window's) computes them elsewhere."""
+    return CACHE.get(_key(part, tuple(poses), match, tol))
+
+
+def _key(part, poses, match, tol):
+    return ("pose_groups", part.key, match, float(tol),
+            tuple((p.id, p.normal.tobytes()) for p in poses))
 
 
 def _pose_groups(part, poses, match, tol) -> tuple[PoseGroup, ...]:
@@ -200,11 +211,35 @@ class _HullGeometry:
         _, first = np.unique(q, axis=0, return_index=True)
         self.normals = np.asarray(normals, float)[np.sort(first)]
         self.offsets = offsets[np.sort(first)]
+        self._faces: dict = {}
 
     def face_points(self, pose: Pose, eps: float) -> np.ndarray:
         """Hull vertices in the plane the part rests on in ``pose`` (about the COG)."""
-        height = self.vertices @ pose.normal
-        return self.vertices[np.abs(height - pose.distance) <= eps]
+        key = (pose.id, eps)
+        points = self._faces.get(key)
+        if points is None:
+            height = self.vertices @ pose.normal
+            points = self._faces[key] = self.vertices[np.abs(height - pose.distance) <= eps]
+        return points
+
+    def _polygon(self, pose: Pose, eps: float):
+        """The contact face as a 2-D convex polygon: ``(e1, e2, height, equations)``
+        (``equations`` None for a face of fewer than three points in general position)."""
+        from scipy.spatial import ConvexHull, QhullError
+
+        key = ("polygon", pose.id, eps)
+        polygon = self._faces.get(key)
+        if polygon is None:
+            points = self.face_points(pose, eps)
+            e1, e2 = _plane_basis(pose.normal)
+            q2 = np.column_stack([points @ e1, points @ e2])
+            try:
+                equations = ConvexHull(q2).equations
+            except (QhullError, ValueError):  # fewer than 3 points or all in a line
+                equations = None
+            polygon = self._faces[key] = (e1, e2, pose.normal, float((points @ pose.normal).mean()),
+                                          equations, q2)
+        return polygon
 
     def relate(self, a: Pose, b: Pose, eps: float, *, whole: bool):
         """None when no rotation about the COG maps pose ``a`` onto ``b``; else whether
@@ -216,9 +251,9 @@ class _HullGeometry:
         if not len(fa) or not len(fb):
             return None
         partial = False
+        pa, pb = self._polygon(a, eps), self._polygon(b, eps)
         for R in _candidates(a.normal, b.normal, fa, fb, eps):
-            if not (_within_polygon(fa @ R.T, fb, b.normal, eps)
-                    and _within_polygon(fb @ R, fa, a.normal, eps)):
+            if not (_within_polygon(fa @ R.T, pb, eps) and _within_polygon(fb @ R, pa, eps)):
                 continue
             if self._symmetry(R, eps):
                 return True
@@ -226,8 +261,12 @@ class _HullGeometry:
         return None if (whole or not partial) else False
 
     def _symmetry(self, R, eps) -> bool:
-        """Does ``R`` map the hull onto itself (Hausdorff distance within ``eps``)?"""
-        return self._inside(self.vertices @ R.T, eps) and self._inside(self.vertices @ R, eps)
+        """Does ``R`` map the hull onto itself (Hausdorff distance within ``eps``)?
+
+        One way is enough: a rotation keeps the volume, so a turned hull inside the
+        hull (grown by ``eps``) is the hull (within about ``eps``).
+        """
+        return self._inside(self.vertices @ R.T, eps)
 
     def _inside(self, points, eps) -> bool:
         # A symmetry maps vertices onto vertices: the KD-tree settles nearly all of
@@ -249,25 +288,31 @@ def _rotation(axis, angle) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
 
 
+def _cross(a, b) -> np.ndarray:
+    # np.cross costs ~40 us on two 3-vectors (argument handling); this ~2 us.
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def _align(a, b) -> np.ndarray:
     """A rotation taking unit vector ``a`` to unit vector ``b``."""
-    axis = np.cross(a, b)
+    axis = _cross(a, b)
     s, c = np.linalg.norm(axis), float(a @ b)
     if s < 1e-12:
         if c > 0:
             return np.eye(3)
         # Opposite: half a turn about any axis perpendicular to a.
         helper = np.eye(3)[np.argmin(np.abs(a))]
-        axis = np.cross(a, helper)
+        axis = _cross(a, helper)
         return _rotation(axis / np.linalg.norm(axis), np.pi)
     return _rotation(axis / s, np.arctan2(s, c))
 
 
 def _plane_basis(n):
     helper = np.eye(3)[np.argmin(np.abs(n))]
-    e1 = np.cross(n, helper)
+    e1 = _cross(n, helper)
     e1 /= np.linalg.norm(e1)
-    return e1, np.cross(n, e1)
+    return e1, _cross(n, e1)
 
 
 def _candidates(na, nb, fa, fb, eps):
@@ -293,19 +338,14 @@ def _candidates(na, nb, fa, fb, eps):
         yield _rotation(nb, np.arctan2(yb[j], xb[j]) - start) @ R0
 
 
-def _within_polygon(points, polygon, n, eps) -> bool:
-    """All ``points`` within ``eps`` of the convex polygon of ``polygon`` points
-    (both in the plane of normal ``n``), by the polygon's edge lines in 2-D."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    e1, e2 = _plane_basis(n)
-    p2 = np.column_stack([points @ e1, points @ e2])
-    q2 = np.column_stack([polygon @ e1, polygon @ e2])
-    if np.abs(points @ n - (polygon @ n).mean()).max() > eps:
+def _within_polygon(points, polygon, eps) -> bool:
+    """All ``points`` within ``eps`` of the convex ``polygon`` (``_HullGeometry._polygon``),
+    by its edge lines in 2-D."""
+    e1, e2, n, height, equations, q2 = polygon
+    if np.abs(points @ n - height).max() > eps:
         return False
-    try:
-        equations = ConvexHull(q2).equations
-    except (QhullError, ValueError):  # fewer than 3 points or all in a line
+    p2 = np.column_stack([points @ e1, points @ e2])
+    if equations is None:
         span = np.ptp(q2, axis=0).max() if len(q2) else 0.0
-        return span <= eps and np.abs(p2 - q2.mean(0)).max() <= eps + span
+        return bool(span <= eps and np.abs(p2 - q2.mean(0)).max() <= eps + span)
     return bool((p2 @ equations[:, :2].T + equations[:, 2]).max() <= eps)

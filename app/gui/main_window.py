@@ -253,6 +253,7 @@ class MainWindow(QMainWindow):
         self.poses.pose_selected.connect(self.selection.on_poses_pose_selected)
         self.poses.group_toggled.connect(self.grid.set_expanded)
         self.grid.group_toggled.connect(self.poses.set_expanded)
+        self.grid.groups_ready.connect(self.poses.set_groups)
         self.pose_filter.changed.connect(self._on_pose_filter_changed)
         self.grid.banner.filter_requested.connect(
             lambda degrees: self.pose_filter.set_value(degrees, emit=True))
@@ -311,7 +312,7 @@ class MainWindow(QMainWindow):
         """Nothing planning or editing, and the grid shows the current revision."""
         return (not self.scheduler.busy and not self._edits and self.matrix is not None
                 and self._matrix_revision == self.document.revision
-                and not self.pacer.finishing)
+                and not self.pacer.finishing and not self.grid.groups_pending())
 
     def thumbnails_pending(self) -> bool:
         return self.pictures.pending()
@@ -628,7 +629,7 @@ class MainWindow(QMainWindow):
     def _refresh_poses_strip(self, poses) -> None:
         part = self.document.part
         self.poses.set_poses(poses, self.labels, self._placeholder)
-        self.poses.set_groups(self.grid.set_part_poses(part, poses) if part is not None else ())
+        self.poses.set_groups(self.grid.groups)
         for pose_id, icon in (self.pictures.pose_icons(part.key) if part is not None
                               else {}).items():
             self.poses.set_thumbnail(pose_id, icon)
@@ -693,6 +694,7 @@ class MainWindow(QMainWindow):
             self.scheduler.cancel()
             self.pictures.cancel()
             self.files.cancel_report()
+            self.grid.wait_for_groups(10000)
             self.autosaving.wait(10000)
             for box in list(self.message_boxes):
                 box.close()

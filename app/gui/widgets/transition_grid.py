@@ -9,11 +9,12 @@ below a readable size, the header pictures go.
 """
 from __future__ import annotations
 
-from PySide6.QtCore import QItemSelectionModel, QSignalBlocker, QSize, Qt, Signal
+from PySide6.QtCore import (QItemSelectionModel, QObject, QRunnable, QSignalBlocker, QSize, Qt,
+                            QThreadPool, Signal)
 from PySide6.QtWidgets import (QAbstractItemView, QCheckBox, QComboBox, QHBoxLayout,
                                QHeaderView, QTableView, QVBoxLayout, QWidget)
 
-from planner.groups import pose_groups
+from planner.groups import known_pose_groups, pose_groups
 
 from planner.criteria import DEFAULT_INFO, LEAST_FRICTION
 
@@ -30,6 +31,31 @@ CELL_SIZE = 46
 THUMB = QSize(40, 30)
 
 
+class _GroupsRelay(QObject):
+    """Carries a worker thread's groups to the GUI thread (a queued signal)."""
+
+    done = Signal(object, object)  # token, groups (or the exception)
+
+
+class _GroupsTask(QRunnable):
+    """``planner.groups.pose_groups`` off the GUI thread: 0.1-0.4 s on parts with
+    hundreds of poses (an 80-tooth gear), which would stall the window once per edit."""
+
+    def __init__(self, relay, token, part, poses):
+        super().__init__()
+        self.relay, self.token, self.part, self.poses = relay, token, part, poses
+
+    def run(self):
+        try:
+            groups = pose_groups(self.part, self.poses)
+        except Exception as exc:  # noqa: BLE001 - reported to the GUI thread, not lost
+            groups = exc
+        try:
+            self.relay.done.emit(self.token, groups)
+        except RuntimeError:  # the window closed meanwhile
+            pass
+
+
 class TransitionGrid(QWidget):
     """Emits ``cell_selected(row, col)`` (model rows) when the user picks a cell, and
     ``criterion_changed(id)`` when the user picks another grasp criterion.
@@ -43,6 +69,7 @@ class TransitionGrid(QWidget):
     cell_selected = Signal(int, int)
     criterion_changed = Signal(str)
     group_toggled = Signal(int, bool)  # a member's pose id, expanded
+    groups_ready = Signal(object)  # the groups (planner.groups.PoseGroup) of the poses shown
     PICTURE_SIZE = QSize(132, 104)
     FIT_MIN = 6  # smallest cell in the fit-to-window overview, pixels
 
@@ -70,6 +97,12 @@ class TransitionGrid(QWidget):
         self.fit.setToolTip("an overview of the whole matrix: the cells shrink to fit, the "
                             "numbers hide when they no longer fit")
         self._part, self._poses = None, ()
+        self._token = None          # (part key, pose ids) the groups are wanted for
+        self._groups = (None, ())   # (token, groups) last known
+        self._pool = QThreadPool(self)
+        self._pool.setMaxThreadCount(1)
+        self._relay = _GroupsRelay(self)
+        self._relay.done.connect(self._on_relay_done)
         self._pictures_on = False
         self.banner = FragileBanner(self)
         self.view = QTableView(self)
@@ -166,18 +199,56 @@ class TransitionGrid(QWidget):
                                     info.higher_is_better)
 
     # -- groups, order, overview ----------------------------------------------
-    def set_part_poses(self, part, poses) -> tuple:
+    def set_part_poses(self, part, poses) -> None:
         """Group the alike poses of ``part`` in the model (when grouping is on).
 
-        Returns the groups (``planner.groups.PoseGroup``, singletons included); ()
-        without a part. Cheap when called again for the same poses (cached).
+        Known groups apply at once; others are computed on a worker thread and
+        apply when they come (``groups_ready`` then says so), unless the poses
+        changed meanwhile.
         """
-        self._part, self._poses = part, tuple(poses)
-        groups = pose_groups(part, self._poses) if part is not None and self._poses else ()
-        self.banner.update_for(self._poses, can_filter=filter_supported())
+        poses = tuple(poses)
+        self._part, self._poses = part, poses
+        self.banner.update_for(poses, can_filter=filter_supported())
+        if part is None or not poses:
+            self._token = None
+            self._apply_groups(None, ())
+            return
+        token = (part.key, tuple((p.id, p.normal.tobytes()) for p in poses))
+        if token == self._token:
+            return
+        self._token = token
+        known = known_pose_groups(part, poses)
+        if known is not None:
+            self._apply_groups(token, known)
+        else:
+            self._pool.start(_GroupsTask(self._relay, token, part, poses))
+
+    @property
+    def groups(self) -> tuple:
+        """The groups of the poses shown, () while they are being computed."""
+        token, groups = self._groups
+        return groups if token == self._token else ()
+
+    def groups_pending(self) -> bool:
+        """Groups asked for and not there yet."""
+        return self._token is not None and self._groups[0] != self._token
+
+    def wait_for_groups(self, msecs: int = 10000) -> bool:
+        """Block until the worker is done (tests, shutdown)."""
+        return self._pool.waitForDone(msecs)
+
+    def _on_relay_done(self, token, groups) -> None:
+        if token != self._token:
+            return  # poses of a part no longer shown
+        if isinstance(groups, Exception):
+            groups = ()  # grouping is a convenience: the grid shows every pose
+        self._apply_groups(token, groups)
+
+    def _apply_groups(self, token, groups) -> None:
+        self._groups = (token, tuple(groups))
         if self.grouping.isChecked():
             self._keep_current(lambda: self.model.set_groups(groups))
-        return groups
+        self.groups_ready.emit(tuple(groups))
 
     def set_removed(self, poses, removed, min_tip_angle, *, can_filter: bool = True) -> None:
         """The fragile-poses bar for a finished matrix: its ``poses`` and the
@@ -208,8 +279,7 @@ class TransitionGrid(QWidget):
                 self._toggle(members[0], True)
 
     def _on_grouping_toggled(self, on: bool) -> None:
-        groups = (pose_groups(self._part, self._poses)
-                  if on and self._part is not None and self._poses else ())
+        groups = self.groups if on else ()
         self._keep_current(lambda: self.model.set_groups(groups))
 
     def _on_sort_toggled(self, on: bool) -> None:
