@@ -250,10 +250,10 @@ class TransitionGrid(QWidget):
             self._keep_current(lambda: self.model.set_groups(groups))
         self.groups_ready.emit(tuple(groups))
 
-    def set_removed(self, poses, removed, min_tip_angle, *, can_filter: bool = True) -> None:
+    def set_removed(self, poses, removed, min_tip_angle) -> None:
         """The fragile-poses bar for a finished matrix: its ``poses`` and the
         ``removed_poses`` the tip-angle filter left out."""
-        self.banner.update_for(poses, removed, min_tip_angle, can_filter=can_filter)
+        self.banner.update_for(poses, removed, min_tip_angle, can_filter=filter_supported())
 
     def set_expanded(self, pose_id: int, expanded: bool) -> None:
         """Open or close the group of ``pose_id`` (from the poses strip): no signal."""
@@ -352,9 +352,11 @@ class TransitionGrid(QWidget):
         return index.data(CellRole) if index.isValid() else None
 
     def _on_selection_current_changed(self, current, _previous):
-        if current.isValid() and current.row() != current.column():
+        # Not the diagonal of a pose; a collapsed group's diagonal is its moves between
+        # its own poses, selectable.
+        if current.isValid() and current.flags() & Qt.ItemIsSelectable:
             self.cell_selected.emit(current.row(), current.column())
 
     def _on_view_clicked(self, index):
-        if index.isValid() and index.row() != index.column():
+        if index.isValid() and index.flags() & Qt.ItemIsSelectable:
             self.cell_selected.emit(index.row(), index.column())
