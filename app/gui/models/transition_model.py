@@ -216,6 +216,8 @@ class TransitionModel(QAbstractTableModel):
         pose = self._poses[i]
         group = self._group_of(pose.id)
         if role == Qt.DisplayRole:
+            if self._compact == "bare":
+                return ""  # sections too small for a number: the tooltip says it
             if len(members) > 1:
                 return f"▸{len(members)}×"
             mark = "▾" if group is not None and group[0] == pose.id else ""
@@ -360,10 +362,12 @@ class TransitionModel(QAbstractTableModel):
         self._sort = bool(by_probability)
         self._rebuild(reset=False)
 
-    def set_compact(self, on: bool) -> None:
-        """Headers without pictures (the fit-to-window overview)."""
-        if bool(on) != self._compact:
-            self._compact = bool(on)
+    def set_compact(self, on) -> None:
+        """Headers without pictures (True: the fit-to-window overview), or without
+        numbers either (``"bare"``: sections too small to read one)."""
+        on = on if on == "bare" else bool(on)
+        if on != self._compact:
+            self._compact = on
             if self._sections:
                 n = len(self._sections) - 1
                 self.headerDataChanged.emit(Qt.Horizontal, 0, n)

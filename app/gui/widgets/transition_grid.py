@@ -145,6 +145,7 @@ class TransitionGrid(QWidget):
         self.sort.toggled.connect(self._on_sort_toggled)
         self.fit.toggled.connect(self._on_fit_toggled)
         self.criterion.currentIndexChanged.connect(self._on_criterion_index_changed)
+        model.modelReset.connect(self._update_compact)
         model.dataChanged.connect(self._update_legend)
         model.modelReset.connect(self._update_legend)
 
@@ -306,8 +307,26 @@ class TransitionGrid(QWidget):
         view.viewport().update()
 
     def _on_fit_toggled(self, on: bool) -> None:
-        self.model.set_compact(on)
         self._apply_sizes()
+        self._update_compact()
+
+    def _update_compact(self, *_args) -> None:
+        """Header pictures off in the overview, header numbers too where a section
+        is narrower than a number."""
+        if not self.fit.isChecked() or self._pictures_on:
+            self.model.set_compact(False)
+            return
+        n = max(1, self.model.columnCount())
+        width = self.view.viewport().width() / n
+        height = self.view.viewport().height() / n
+        fm = self.view.fontMetrics()
+        readable = width >= fm.horizontalAdvance("▸888") + 6 and height >= fm.height() + 2
+        self.model.set_compact(True if readable else "bare")
+
+    def resizeEvent(self, event):
+        super().resizeEvent(event)
+        if self.fit.isChecked():
+            self._update_compact()
 
     def _apply_sizes(self) -> None:
         """Section sizes for the current mode: pictures, fit to window, or numbers."""
