@@ -358,8 +358,7 @@ class MainWindow(QMainWindow):
     def select_cell(self, source_number: int, target_number: int) -> None:
         """Select cell (i, j) by display numbers (as shown in the headers)."""
         ids = self.numbering.ids()
-        self.grid.select(self.model.row_of(ids[source_number]),
-                         self.model.row_of(ids[target_number]))
+        self.grid.select_pose_cell(ids[source_number], ids[target_number])
 
     def show_error(self, title: str, message: str, hint: str = "") -> None:
         """Status bar + a non-modal message box; nothing changes."""
@@ -623,7 +622,7 @@ class MainWindow(QMainWindow):
 
     def _on_plan_step_selected(self, source: int, target: int) -> None:
         if self.matrix is not None:
-            self.grid.select(self.model.row_of(source), self.model.row_of(target))
+            self.grid.select_pose_cell(source, target)
 
     # ------------------------------------------------------------------ pictures
     def _refresh_poses_strip(self, poses) -> None:

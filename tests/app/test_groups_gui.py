@@ -126,3 +126,16 @@ def test_fragile_disc_says_so_and_offers_the_filter(qtbot, make_window, fake_cli
         assert not w.pose_filter.check.isEnabled()
     banner.close_button.click()
     assert banner.isHidden()
+
+
+def test_a_pose_cell_inside_a_group_is_shown_itself(qtbot, cube_window):
+    # A plan step (or select_cell) names one pose cell: the group opens to show it,
+    # not the group's best cell.
+    w = cube_window
+    best = w.model.index(0, 0).data(CellRole)
+    other = next(c for c in w.matrix.cells.values()
+                 if (c.source, c.target) != (best.source, best.target) and c.grasp is not None)
+    w.select_cell(w.labels[other.source], w.labels[other.target])
+    assert w.model.rowCount() == 6 and len(_strip_entries(w)) == 6
+    assert w.grid.view.currentIndex().data(CellRole) is other
+    assert w.selection.cell == (w.labels[other.source], w.labels[other.target])

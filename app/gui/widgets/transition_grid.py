@@ -366,6 +366,20 @@ class TransitionGrid(QWidget):
         else:
             self.view.setCurrentIndex(index)
 
+    def select_pose_cell(self, source_id: int, target_id: int) -> None:
+        """Select the cell from pose ``source_id`` to ``target_id`` itself: where a
+        collapsed group's cell shows another of its cells, the groups open first
+        (a plan's step must show its own grasp, not the group's best)."""
+        model = self.model
+        row, col = model.row_of(source_id), model.row_of(target_id)
+        cell = model.index(row, col).data(CellRole)
+        if cell is not None and (cell.source, cell.target) != (source_id, target_id):
+            for pose_id in (source_id, target_id):
+                if model.group_of(pose_id) is not None and not model.is_expanded(pose_id):
+                    self._toggle(pose_id, True)
+            row, col = model.row_of(source_id), model.row_of(target_id)
+        self.select(row, col)
+
     def current_cell(self):
         index = self.view.currentIndex()
         return index.data(CellRole) if index.isValid() else None
