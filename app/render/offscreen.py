@@ -206,13 +206,20 @@ class Renderer:
         """
         pl = self._begin(size)
         T = scene.pose_transform(part, pose)
-        self._add_part(pl, part, T, line_width=_line_width(size, 1.0))
         world = np.asarray(part.vertices, float) @ T[:3, :3].T + T[:3, 3]
+        direction = _pose_view(world, T)
+        standing = direction[2] < np.sin(np.radians(30.0))
+        self._add_part(pl, part, T, line_width=_line_width(size, 1.0), table=not standing)
+        if standing:
+            # Seen from low down the usual patch's far edge would cross the picture
+            # like a wall: a table that reaches past the frame.
+            self._add(pl, scene.table_polydata(part, size_factor=8.0), _C["table"],
+                      lighting=False)
         outline = _contact_outline(world, float(part.scale))
         if outline is not None:
             self._add(pl, scene._lines(outline), _C["contacts"],
                       line_width=_line_width(size, 3.0), lighting=False)
-        return self._shoot(pl, world, _pose_view(world, T))
+        return self._shoot(pl, world, direction)
 
     def render_cell(self, part, poses, cell, size=(300, 240)) -> np.ndarray:
         """Cell (i, j) like the paper's Fig. 6: the part in pose ``cell.source``.
