@@ -139,3 +139,31 @@ def test_a_pose_cell_inside_a_group_is_shown_itself(qtbot, cube_window):
     assert w.model.rowCount() == 6 and len(_strip_entries(w)) == 6
     assert w.grid.view.currentIndex().data(CellRole) is other
     assert w.selection.cell == (w.labels[other.source], w.labels[other.target])
+
+
+def test_min_tip_angle_sets_the_option_where_the_planner_has_it(qtbot, monkeypatch):
+    # Against the interface helper "scale" adds (GripperOptions.min_tip_angle, degrees,
+    # None = off): a stand-in dataclass with that field.
+    import dataclasses
+
+    from app.gui.widgets import pose_filter
+
+    @dataclasses.dataclass(frozen=True)
+    class Options:
+        max_opening: float | None = None
+        min_tip_angle: float | None = None
+
+    monkeypatch.setattr(pose_filter, "GripperOptions", Options)
+    assert pose_filter.supported()
+    widget = pose_filter.PoseFilter()
+    qtbot.addWidget(widget)
+    assert widget.check.isEnabled() and widget.value() is None  # off by default
+    seen = []
+    widget.changed.connect(seen.append)
+    widget.check.setChecked(True)
+    assert seen == [2.0]
+    assert widget.apply(Options(max_opening=3.0)) == Options(max_opening=3.0, min_tip_angle=2.0)
+    widget.set_options(Options(min_tip_angle=0.5))  # a project: shown, not emitted
+    assert widget.value() == 0.5 and seen == [2.0]
+    widget.set_value(None, emit=True)
+    assert seen == [2.0, None] and widget.apply(Options(min_tip_angle=1.0)) == Options()

@@ -205,3 +205,29 @@ def test_changes_by_id_under_a_group(model, cube):
     model.set_expanded(s, True)
     assert model.index(model.row_of(s), model.row_of(t)).data(ChangedRole)
     assert not model.index(model.row_of(t), model.row_of(s)).data(ChangedRole)
+
+
+def test_a_collapsed_cell_streams_and_follows_the_criterion(model, angle_block):
+    from planner.criteria import CriterionInfo
+    ids = [p.id for p in angle_block.poses]
+    model.set_poses(angle_block.poses)
+    a, b = (ids[0], ids[2], ids[3]), (ids[1], ids[4], ids[5])
+    model.set_groups([a, b])  # pretend: two groups of three (a 2 x 2 grid)
+    index = model.index(0, 1)
+    members = [angle_block.cells[(s, t)] for s in a for t in b]
+    model.set_cells(members[:1])
+    assert "1 of 9 planned so far" in index.data(Qt.ToolTipRole)
+    assert index.data(CellRole) is members[0]
+    model.set_cells(list(angle_block.cells.values()))
+    assert "planned so far" not in index.data(Qt.ToolTipRole)
+    finite = [c for c in members if c.min_mu is not None]
+    assert index.data(CellRole).min_mu == pytest.approx(min(c.min_mu for c in finite))
+    # Under a criterion coloured by value, the best value wins (here higher is better:
+    # the largest of the member cells' values), not the least friction.
+    valued = [c.value for c in members if c.value is not None]
+    assert len(set(valued)) > 1
+    higher = CriterionInfo("widest", "Widest", "width", "length", True, False, None)
+    model.set_criterion(higher)
+    assert index.data(CellRole).value == pytest.approx(max(valued))
+    model.set_criterion(None)
+    assert index.data(CellRole).value == pytest.approx(min(valued))
