@@ -9,8 +9,8 @@ from manifold3d import CrossSection
 from PySide6.QtCore import Qt
 
 from app.gui.models.transition_model import CellRole
-from app.gui.widgets.poses_strip import MembersRole
 from app.gui.widgets.pose_filter import supported
+from app.gui.widgets.poses_strip import MembersRole
 
 from .conftest import open_and_wait
 

@@ -74,7 +74,8 @@ def test_standing_part_is_seen_across_its_thin_side():
 
 
 def test_contact_outline_surrounds_the_contact():
-    part = planner.make_part(*(lambda b: (b.vertices, b.faces))(trimesh.creation.box((1, 2, 3))))
+    box = trimesh.creation.box((1, 2, 3))
+    part = planner.make_part(box.vertices, box.faces)
     pose = planner.stable_poses(part)[0]
     T = scene.pose_transform(part, pose)
     world = np.asarray(part.vertices) @ T[:3, :3].T + T[:3, 3]
