@@ -22,7 +22,8 @@ FORMAT = "pivotfeed.plan/1"
 def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
     """The report of ``CONTRACT-plan-json.md``, plus a few extra fields.
 
-    Extra fields: ``marginal_poses``, ``options``, ``components`` (strongly
+    Extra fields: ``units`` (of every length and coordinate, also ``part.units``:
+    a label of the part file's numbers, :mod:`planner.units`), ``marginal_poses``, ``options``, ``components`` (strongly
     connected components at ``mu``), ``plans`` (shortest plans of the pairs
     that need more than one grasp), ``feeding`` (per target pose, the share of
     dropped parts that can be brought to it and the mean number of grasps),
@@ -45,6 +46,7 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
     tables = {p.id: to_table(part, p) for p in matrix.poses}
     report = {
         "format": FORMAT,
+        "units": part.units,
         "part": part.summary(),
         "mu": mu,
         "stable_poses": [{**p.as_dict(), "to_table": tables[p.id].tolist()}
@@ -69,11 +71,12 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
 def _cells(matrix, mu, tables) -> list[dict]:
     """The report's cells, row by row: each grasp also in its start pose's table frame."""
     out = []
+    by_id = {p.id: p for p in matrix.poses}  # ids may have gaps (planner.identity.relabel)
     for s in matrix.poses:
         row = [matrix.cells[(s.id, f.id)] for f in matrix.poses if f is not s]
         dicts = [cell.as_dict(mu) for cell in row]
         with_grasp = [k for k, cell in enumerate(row) if cell.grasp is not None]
-        in_table = grasps_in_table(matrix.part, s, [matrix.poses[row[k].target - 1]
+        in_table = grasps_in_table(matrix.part, s, [by_id[row[k].target]
                                                     for k in with_grasp],
                                    [row[k].grasp for k in with_grasp], tables[s.id])
         for k, table in zip(with_grasp, in_table):
@@ -171,22 +174,26 @@ def format_table(matrix: TransitionMatrix, mu: float | None) -> str:
     part = matrix.part
     lines = []
     summary = part.summary()
+    u = part.units
     lines.append(f"part      {summary['source'] or '(in memory)'}: {summary['triangles']} triangles, "
-                 f"{summary['faces']} faces, volume {summary['volume']:.6g}")
+                 f"{summary['faces']} faces, volume {summary['volume']:.6g} {u}³")
+    lines.append(f"units     {u} (every length and coordinate)")
     com = ", ".join(f"{x:.6g}" for x in part.com)
-    lines.append(f"COG       ({com}){' (given)' if part.com_given else ''}")
+    lines.append(f"COG       ({com}) {u}{' (given)' if part.com_given else ''}")
     for note in part.notes:
         lines.append(f"note      {note}")
     lines.append(f"friction  mu = {format_mu(mu)}")
     lines.append("")
-    lines.append(f"{len(matrix.poses)} stable poses (normal = direction of gravity in the part frame)")
-    lines.append("  pose  normal                          COG height   tip angle   probability")
+    lines.append(f"{len(matrix.poses)} stable poses (normal = direction of gravity in the part "
+                 f"frame; COG height in {u})")
+    lines.append("  pose  normal                   COG height  tip angle  probability  name")
     for p in matrix.poses:
         n = " ".join(f"{x:+.4f}" for x in p.normal)
-        prob = "" if p.probability is None else f"{100 * p.probability:10.1f} %"
-        lines.append(f"  {p.id:4d}  {n:30s}  {p.distance:10.5g}   {math.degrees(p.tip_angle):6.2f} deg"
-                     f"  {prob}")
+        prob = f"{'':11s}" if p.probability is None else f"{100 * p.probability:9.1f} %"
+        lines.append(f"  {p.id:4d}  {n:23s}  {p.distance:10.5g}  {math.degrees(p.tip_angle):6.2f} deg"
+                     f"  {prob}  {p.name}".rstrip())
     lines.append("  (probability: quasi-static estimate of how often a dropped part lands in the pose)")
+    lines.append("  (name: the side of the part file it rests on; base = -Z)")
     for p in matrix.marginal:
         n = " ".join(f"{x:+.4f}" for x in p.normal)
         lines.append(f"  (marginal, not planned: normal {n}, COG projection on the face's edge)")

@@ -89,6 +89,7 @@ class TransitionModel(QAbstractTableModel):
     def __init__(self, parent=None):
         super().__init__(parent)
         self._poses = ()             # planner poses, in row order
+        self.units = "mm"            # the label of lengths in tooltips (the document's units)
         self._labels: list[int] = []  # display number of each row
         self._cells: dict = {}       # (row, col) -> Cell
         self._min_mu = np.zeros((0, 0))
@@ -237,12 +238,14 @@ class TransitionModel(QAbstractTableModel):
                 numbers = ", ".join(str(self._labels[k]) for k in members)
                 total = sum(self._poses[k].probability or 0.0 for k in members)
                 return (f"{what} {len(members)} alike poses ({numbers}): COG height "
-                        f"{pose.distance:.3g}, tip angle {math.degrees(pose.tip_angle):.2f}°, "
+                        f"{pose.distance:.3g} {self.units}, tip angle {math.degrees(pose.tip_angle):.2f}°, "
                         f"together {100 * total:.2g} % of drops\n"
                         f"each cell shows the best of the cells between the poses it "
                         f"stands for\ndouble-click to expand")
-            text = (f"{what} pose {self._labels[i]}: resting on normal "
-                    f"({n[0]:+.2f}, {n[1]:+.2f}, {n[2]:+.2f}), COG height {pose.distance:.3g}, "
+            name = f" {pose.name}" if getattr(pose, "name", "") else ""
+            text = (f"{what} pose {self._labels[i]}{name}: resting on normal "
+                    f"({n[0]:+.2f}, {n[1]:+.2f}, {n[2]:+.2f}), COG height {pose.distance:.3g} "
+                    f"{self.units}, "
                     f"tip angle {math.degrees(pose.tip_angle):.2f}°{chance}")
             if group is not None:
                 text += f"\none of {len(group)} alike poses: double-click to collapse"
@@ -715,11 +718,11 @@ class TransitionModel(QAbstractTableModel):
         cell = self._cells[(r, c)]
         text = f"{a} → {b}: needs μ ≥ {self._min_mu[r, c]:.3f}, {len(cell.intervals)} interval(s)"
         if cell.grasp is not None:
-            text += f", jaw opening {cell.grasp.opening:.3g}"
+            text += f", jaw opening {cell.grasp.opening:.3g} {self.units}"
         if self.by_value():
             info = self._criterion
             value = self._values[r, c]
-            unit = " (a length, part units)" if info.unit == "length" else ""
+            unit = f" {self.units}" if info.unit == "length" else ""
             text += (f"\n{info.name}: no grasp meets it" if math.isnan(value)
                      else f"\n{info.name}: {info.value_label} {value:.4g}{unit}")
         if state == "infeasible":

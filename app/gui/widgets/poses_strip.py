@@ -52,6 +52,7 @@ class PosesStrip(QListWidget):
 
     def __init__(self, parent=None):
         super().__init__(parent)
+        self.units = "mm"  # the label of lengths in tooltips (the document's units)
         self.setViewMode(QListView.IconMode)
         self.setFlow(QListView.LeftToRight)
         self.setWrapping(False)
@@ -136,9 +137,11 @@ class PosesStrip(QListWidget):
                                f"({n[0]:+.2f}, {n[1]:+.2f}, {n[2]:+.2f})")
         item.setData(Qt.UserRole, pose.id)
         item.setData(MembersRole, (pose.id,))
-        tip = (f"pose {number}: resting on the face with outward "
+        name = f" {pose.name}" if getattr(pose, "name", "") else ""
+        tip = (f"pose {number}{name}: resting on the face with outward "
                f"normal ({n[0]:+.3f}, {n[1]:+.3f}, {n[2]:+.3f}); COG height "
-               f"{pose.distance:.4g}; tips over at {math.degrees(pose.tip_angle):.1f}°")
+               f"{pose.distance:.4g} {self.units}; tips over at "
+               f"{math.degrees(pose.tip_angle):.1f}°")
         if group is not None:
             tip += f"\none of {len(group.ids)} alike poses: double-click to fold them up"
         item.setToolTip(tip)
@@ -156,7 +159,7 @@ class PosesStrip(QListWidget):
         item.setData(MembersRole, tuple(group.ids))
         shown = ", ".join(map(str, numbers[:12])) + (" …" if len(numbers) > 12 else "")
         item.setToolTip(f"{group.label()}: poses {shown}\n{group.describe()}\n"
-                        f"COG height {first.distance:.4g}; tips over at "
+                        f"COG height {first.distance:.4g} {self.units}; tips over at "
                         f"{math.degrees(first.tip_angle):.2f}°; together {100 * total:.2g} % "
                         f"of drops\nthe picture is pose {self._labels.get(first.id, first.id)}; "
                         f"double-click to list them all")
