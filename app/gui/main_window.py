@@ -119,7 +119,7 @@ class MainWindow(QMainWindow):
         self.grasp_panel = GraspPanel(self)
         self.part_panel = PartPanel(self)
         self.pose_filter = PoseFilter(self)  # the min tip angle, under the gripper limits
-        self.part_panel.layout().insertWidget(2, self.pose_filter)
+        self.part_panel.add_section(self.pose_filter)
         self.history = QUndoView(self.document.undo_stack, self)
         self.history.setEmptyLabel("<opened part>")
         self._placeholder = self._placeholder_icon()

@@ -244,9 +244,9 @@ class TransitionModel(QAbstractTableModel):
                         f"stands for\ndouble-click to expand")
             name = f" {pose.name}" if getattr(pose, "name", "") else ""
             text = (f"{what} pose {self._labels[i]}{name}: resting on normal "
-                    f"({n[0]:+.2f}, {n[1]:+.2f}, {n[2]:+.2f}), COG height {pose.distance:.3g} "
-                    f"{self.units}, "
-                    f"tip angle {math.degrees(pose.tip_angle):.2f}°{chance}")
+                    f"({n[0]:+.2f}, {n[1]:+.2f}, {n[2]:+.2f}), tip angle "
+                    f"{math.degrees(pose.tip_angle):.2f}°{chance}, COG height "
+                    f"{pose.distance:.3g} {self.units}")
             if group is not None:
                 text += f"\none of {len(group)} alike poses: double-click to collapse"
             return text

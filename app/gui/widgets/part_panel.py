@@ -86,6 +86,7 @@ class PartPanel(QWidget):
         layout.addWidget(self._build_com_box())
         layout.addWidget(opts)
         layout.addStretch(1)
+        self._sections = layout  # add_section: more boxes under the gripper limits
         scroll = QScrollArea(self)
         scroll.setWidget(content)
         scroll.setWidgetResizable(True)
@@ -120,6 +121,10 @@ class PartPanel(QWidget):
                 with QSignalBlocker(spin):
                     spin.setValue(float(f"{(0.6 if key == 'max_opening' else 0.02) * scale:.2g}"))
             spin.setSingleStep(float(f"{0.01 * scale:.1g}"))
+
+    def add_section(self, widget) -> None:
+        """Another box under the gripper limits (the window's pose filter)."""
+        self._sections.insertWidget(self._sections.count() - 1, widget)
 
     def set_n_poses(self, n: int) -> None:
         self.info["poses"].setText(str(n))
