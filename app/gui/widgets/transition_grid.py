@@ -1,21 +1,59 @@
-"""The transition grid dock: friction control, criterion chooser, the m x m table and its legend."""
+"""The transition grid dock: friction control, criterion chooser, the m x m table and its legend.
+
+Alike poses (:func:`planner.groups.pose_groups`) show as one row and column
+("Group alike poses", on by default); double-clicking a group's header or cell
+expands it, double-clicking a member's header collapses it again. "Sort by
+probability" orders the rows by drop probability (the numbers stay). "Fit" shrinks
+the cells to show the whole matrix in the dock: the colours stay, the numbers go
+below a readable size, the header pictures go.
+"""
 from __future__ import annotations
 
-from PySide6.QtCore import QItemSelectionModel, QSignalBlocker, QSize, Qt, Signal
+from PySide6.QtCore import (QItemSelectionModel, QObject, QRunnable, QSignalBlocker, QSize, Qt,
+                            QThreadPool, Signal)
 from PySide6.QtWidgets import (QAbstractItemView, QCheckBox, QComboBox, QHBoxLayout,
                                QHeaderView, QTableView, QVBoxLayout, QWidget)
+
+from planner.groups import known_pose_groups, pose_groups
 
 from planner.criteria import DEFAULT_INFO, LEAST_FRICTION
 
 from app.gui.models.transition_model import CellRole, TransitionModel
 from app.gui.widgets.cell_delegate import CellDelegate
+from app.gui.widgets.fragile_banner import FragileBanner
 from app.gui.widgets.friction_control import FrictionControl
+from app.gui.widgets.pose_filter import supported as filter_supported
 from app.gui.widgets.legend import FrictionLegend
 
 __all__ = ["TransitionGrid"]
 
 CELL_SIZE = 46
 THUMB = QSize(40, 30)
+
+
+class _GroupsRelay(QObject):
+    """Carries a worker thread's groups to the GUI thread (a queued signal)."""
+
+    done = Signal(object, object)  # token, groups (or the exception)
+
+
+class _GroupsTask(QRunnable):
+    """``planner.groups.pose_groups`` off the GUI thread: 0.1-0.4 s on parts with
+    hundreds of poses (an 80-tooth gear), which would stall the window once per edit."""
+
+    def __init__(self, relay, token, part, poses):
+        super().__init__()
+        self.relay, self.token, self.part, self.poses = relay, token, part, poses
+
+    def run(self):
+        try:
+            groups = pose_groups(self.part, self.poses)
+        except Exception as exc:  # noqa: BLE001 - reported to the GUI thread, not lost
+            groups = exc
+        try:
+            self.relay.done.emit(self.token, groups)
+        except RuntimeError:  # the window closed meanwhile
+            pass
 
 
 class TransitionGrid(QWidget):
@@ -30,7 +68,10 @@ class TransitionGrid(QWidget):
 
     cell_selected = Signal(int, int)
     criterion_changed = Signal(str)
+    group_toggled = Signal(int, bool)  # a member's pose id, expanded
+    groups_ready = Signal(object)  # the groups (planner.groups.PoseGroup) of the poses shown
     PICTURE_SIZE = QSize(132, 104)
+    FIT_MIN = 6  # smallest cell in the fit-to-window overview, pixels
 
     def __init__(self, model: TransitionModel, mu: float | None = 0.5, parent=None, *,
                  criteria=()):
@@ -44,6 +85,26 @@ class TransitionGrid(QWidget):
         self.pictures = QCheckBox("Pictures", self)
         self.pictures.setToolTip("show each cell as a picture of the grasp (the paper's Fig. 6); "
                                  "rendered in the background")
+        self.grouping = QCheckBox("Group alike poses", self)
+        self.grouping.setChecked(True)
+        self.grouping.setToolTip("show poses that rest alike (same COG height and tip angle, "
+                                 "the contact face turned about the COG) as one row and "
+                                 "column; double-click a group to expand it")
+        self.sort = QCheckBox("Sort by probability", self)
+        self.sort.setToolTip("order the poses by drop probability, most likely first "
+                             "(the pose numbers stay)")
+        self.fit = QCheckBox("Fit", self)
+        self.fit.setToolTip("an overview of the whole matrix: the cells shrink to fit, the "
+                            "numbers hide when they no longer fit")
+        self._part, self._poses = None, ()
+        self._token = None          # (part key, pose ids) the groups are wanted for
+        self._groups = (None, ())   # (token, groups) last known
+        self._pool = QThreadPool(self)
+        self._pool.setMaxThreadCount(1)
+        self._relay = _GroupsRelay(self)
+        self._relay.done.connect(self._on_relay_done)
+        self._pictures_on = False
+        self.banner = FragileBanner(self)
         self.view = QTableView(self)
         self.view.setModel(model)
         self.view.setItemDelegate(CellDelegate(self.view))
@@ -67,11 +128,24 @@ class TransitionGrid(QWidget):
         top.addWidget(self.criterion)
         top.addWidget(self.pictures)
         layout.addLayout(top)
+        second = QHBoxLayout()
+        for box in (self.grouping, self.sort, self.fit):
+            second.addWidget(box)
+        second.addStretch(1)
+        layout.addLayout(second)
+        layout.addWidget(self.banner)
         layout.addWidget(self.view, 1)
         layout.addWidget(self.legend)
         self.view.selectionModel().currentChanged.connect(self._on_selection_current_changed)
         self.view.clicked.connect(self._on_view_clicked)
+        self.view.doubleClicked.connect(self._on_view_double_clicked)
+        self.view.horizontalHeader().sectionDoubleClicked.connect(self._on_header_double_clicked)
+        self.view.verticalHeader().sectionDoubleClicked.connect(self._on_header_double_clicked)
+        self.grouping.toggled.connect(self._on_grouping_toggled)
+        self.sort.toggled.connect(self._on_sort_toggled)
+        self.fit.toggled.connect(self._on_fit_toggled)
         self.criterion.currentIndexChanged.connect(self._on_criterion_index_changed)
+        model.modelReset.connect(self._update_compact)
         model.dataChanged.connect(self._update_legend)
         model.modelReset.connect(self._update_legend)
 
@@ -125,14 +199,164 @@ class TransitionGrid(QWidget):
         self.legend.set_value_scale(info.value_label, info.unit, *self.model.value_range,
                                     info.higher_is_better)
 
+    # -- groups, order, overview ----------------------------------------------
+    def set_part_poses(self, part, poses) -> None:
+        """Group the alike poses of ``part`` in the model (when grouping is on).
+
+        Known groups apply at once; others are computed on a worker thread and
+        apply when they come (``groups_ready`` then says so), unless the poses
+        changed meanwhile.
+        """
+        poses = tuple(poses)
+        self._part, self._poses = part, poses
+        self.banner.update_for(poses, can_filter=filter_supported())
+        if part is None or not poses:
+            self._token = None
+            self._apply_groups(None, ())
+            return
+        token = (part.key, tuple((p.id, p.normal.tobytes()) for p in poses))
+        if token == self._token:
+            return
+        self._token = token
+        known = known_pose_groups(part, poses)
+        if known is not None:
+            self._apply_groups(token, known)
+        else:
+            self._pool.start(_GroupsTask(self._relay, token, part, poses))
+
+    @property
+    def groups(self) -> tuple:
+        """The groups of the poses shown, () while they are being computed."""
+        token, groups = self._groups
+        return groups if token == self._token else ()
+
+    def groups_pending(self) -> bool:
+        """Groups asked for and not there yet."""
+        return self._token is not None and self._groups[0] != self._token
+
+    def wait_for_groups(self, msecs: int = 10000) -> bool:
+        """Block until the worker is done (tests, shutdown)."""
+        return self._pool.waitForDone(msecs)
+
+    def _on_relay_done(self, token, groups) -> None:
+        if token != self._token:
+            return  # poses of a part no longer shown
+        if isinstance(groups, Exception):
+            groups = ()  # grouping is a convenience: the grid shows every pose
+        self._apply_groups(token, groups)
+
+    def _apply_groups(self, token, groups) -> None:
+        self._groups = (token, tuple(groups))
+        if self.grouping.isChecked():
+            self._keep_current(lambda: self.model.set_groups(groups))
+        self.groups_ready.emit(tuple(groups))
+
+    def set_removed(self, poses, removed, min_tip_angle) -> None:
+        """The fragile-poses bar for a finished matrix: its ``poses`` and the
+        ``removed_poses`` the tip-angle filter left out."""
+        self.banner.update_for(poses, removed, min_tip_angle, can_filter=filter_supported())
+
+    def set_expanded(self, pose_id: int, expanded: bool) -> None:
+        """Open or close the group of ``pose_id`` (from the poses strip): no signal."""
+        self._keep_current(lambda: self.model.set_expanded(pose_id, expanded))
+
+    def _toggle(self, pose_id: int, expanded: bool) -> None:
+        if self.model.group_of(pose_id) is None:
+            return
+        self.set_expanded(pose_id, expanded)
+        self.group_toggled.emit(pose_id, expanded)
+
+    def _on_header_double_clicked(self, section: int) -> None:
+        members = self.model.members(section)
+        if len(members) > 1:
+            self._toggle(members[0], True)
+        elif self.model.is_expanded(members[0]):
+            self._toggle(members[0], False)
+
+    def _on_view_double_clicked(self, index) -> None:
+        for section in (index.row(), index.column()):
+            members = self.model.members(section)
+            if len(members) > 1:
+                self._toggle(members[0], True)
+
+    def _on_grouping_toggled(self, on: bool) -> None:
+        groups = self.groups if on else ()
+        self._keep_current(lambda: self.model.set_groups(groups))
+
+    def _on_sort_toggled(self, on: bool) -> None:
+        self._keep_current(lambda: self.model.set_sort(on))
+
+    def _keep_current(self, change) -> None:
+        """Run ``change`` (a reset or a relayout) and select again the pose cell that
+        was selected, without telling anyone: the same cell stays on screen."""
+        index = self.view.currentIndex()
+        ids = None
+        if index.isValid():
+            cell = index.data(CellRole)
+            ids = (cell.source, cell.target) if cell is not None else None
+        change()
+        if ids is None:
+            return
+        try:
+            row, col = self.model.row_of(ids[0]), self.model.row_of(ids[1])
+        except (KeyError, IndexError):
+            return
+        view = self.view
+        with QSignalBlocker(view), QSignalBlocker(view.selectionModel()):
+            self.select(row, col)
+        view.viewport().update()
+
+    def _on_fit_toggled(self, on: bool) -> None:
+        self._apply_sizes()
+        self._update_compact()
+
+    def _update_compact(self, *_args) -> None:
+        """Header pictures off in the overview, header numbers too where a section
+        is narrower than a number."""
+        if not self.fit.isChecked() or self._pictures_on:
+            self.model.set_compact(False)
+            return
+        n = max(1, self.model.columnCount())
+        width = self.view.viewport().width() / n
+        height = self.view.viewport().height() / n
+        fm = self.view.fontMetrics()
+        readable = width >= fm.horizontalAdvance("▸888") + 6 and height >= fm.height() + 2
+        self.model.set_compact(True if readable else "bare")
+
+    def resizeEvent(self, event):
+        super().resizeEvent(event)
+        if self.fit.isChecked():
+            self._update_compact()
+
+    def _apply_sizes(self) -> None:
+        """Section sizes for the current mode: pictures, fit to window, or numbers."""
+        pictures = self._pictures_on
+        fit = self.fit.isChecked() and not pictures
+        hh, vh = self.view.horizontalHeader(), self.view.verticalHeader()
+        if fit:
+            size = QSize(self.FIT_MIN, self.FIT_MIN)
+            self.view.setIconSize(QSize(0, 0))
+            hh.setMinimumHeight(0)
+            vh.setMinimumWidth(0)
+        else:
+            size = self.PICTURE_SIZE if pictures else QSize(CELL_SIZE, CELL_SIZE)
+            self.view.setIconSize(THUMB)
+            hh.setMinimumHeight(THUMB.height() + 22)
+            vh.setMinimumWidth(THUMB.width() + 30)
+        hh.setMinimumSectionSize(size.width())
+        vh.setMinimumSectionSize(size.height())
+        for header in (hh, vh):
+            header.setSectionResizeMode(QHeaderView.Fixed if pictures else QHeaderView.Stretch)
+        hh.setDefaultSectionSize(size.width())
+        vh.setDefaultSectionSize(size.height())
+        self.view.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff if fit
+                                               else Qt.ScrollBarAsNeeded)
+        self.view.setVerticalScrollBarPolicy(Qt.ScrollBarAlwaysOff if fit
+                                             else Qt.ScrollBarAsNeeded)
+
     def set_pictures_mode(self, on: bool) -> None:
-        size = self.PICTURE_SIZE if on else QSize(CELL_SIZE, CELL_SIZE)
-        self.view.horizontalHeader().setMinimumSectionSize(size.width())
-        self.view.verticalHeader().setMinimumSectionSize(size.height())
-        for header in (self.view.horizontalHeader(), self.view.verticalHeader()):
-            header.setSectionResizeMode(QHeaderView.Fixed if on else QHeaderView.Stretch)
-        self.view.horizontalHeader().setDefaultSectionSize(size.width())
-        self.view.verticalHeader().setDefaultSectionSize(size.height())
+        self._pictures_on = bool(on)
+        self._apply_sizes()
 
     def select(self, row: int, col: int) -> None:
         index = self.model.index(row, col)
@@ -142,14 +366,30 @@ class TransitionGrid(QWidget):
         else:
             self.view.setCurrentIndex(index)
 
+    def select_pose_cell(self, source_id: int, target_id: int) -> None:
+        """Select the cell from pose ``source_id`` to ``target_id`` itself: where a
+        collapsed group's cell shows another of its cells, the groups open first
+        (a plan's step must show its own grasp, not the group's best)."""
+        model = self.model
+        row, col = model.row_of(source_id), model.row_of(target_id)
+        cell = model.index(row, col).data(CellRole)
+        if cell is not None and (cell.source, cell.target) != (source_id, target_id):
+            for pose_id in (source_id, target_id):
+                if model.group_of(pose_id) is not None and not model.is_expanded(pose_id):
+                    self._toggle(pose_id, True)
+            row, col = model.row_of(source_id), model.row_of(target_id)
+        self.select(row, col)
+
     def current_cell(self):
         index = self.view.currentIndex()
         return index.data(CellRole) if index.isValid() else None
 
     def _on_selection_current_changed(self, current, _previous):
-        if current.isValid() and current.row() != current.column():
+        # Not the diagonal of a pose; a collapsed group's diagonal is its moves between
+        # its own poses, selectable.
+        if current.isValid() and current.flags() & Qt.ItemIsSelectable:
             self.cell_selected.emit(current.row(), current.column())
 
     def _on_view_clicked(self, index):
-        if index.isValid() and index.row() != index.column():
+        if index.isValid() and index.flags() & Qt.ItemIsSelectable:
             self.cell_selected.emit(index.row(), index.column())
