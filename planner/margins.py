@@ -111,7 +111,7 @@ def allowed_by_margin(geo, seg, alive, s1, s2, c_iv, lo, hi, mu, a, f, margin):
     fp, fl, fh = fp[order], fl[order], fh[order]
     bounds = np.searchsorted(fp, np.arange(n + 1))
     out = []
-    eps = geo.eps
+    eps = geo.zero_length  # pieces narrower than this are zero-length
     for k in range(n):
         cursor = lo[k]
         for j in range(bounds[k], bounds[k + 1]):

@@ -34,6 +34,14 @@ __all__ = ["pivot_cell", "pivot_cells", "contact_points", "envelope_segments", "
 _BATCH_CELLS = 1024  # cells queried together
 _MAX_CANDIDATES = 1_000_000  # candidate triangles processed together
 _QUERY_WORK = 40_000_000  # cells x triangles queried together
+# Lambda sets narrower than this fraction of the part's size are zero-length (a
+# contact on an edge or a vertex), and segment ends closer than it are one
+# breakpoint. It is far below the planar tolerance on purpose: a fan of sliver
+# faces crossed near its apex gives intervals of 1e-7..1e-5 of the size, each a
+# face of its own, and the contract lists every one. Ends that must coincide
+# (an edge's crossing seen from its two triangles, a corner on the plane) are
+# computed bitwise alike, so nothing relies on this to join them.
+ZERO_LENGTH = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,7 +55,9 @@ class _Geometry:
     index: PlaneIndex
     corner_columns: tuple  # [v][j] -> (n,) coordinate j of corner v, index order
     sorted_face: np.ndarray  # (n,) index order
-    eps: float  # absolute length tolerance
+    eps: float  # absolute length tolerance: points within it of a plane lie on it
+    zero_length: float  # absolute: narrower lambda sets are zero-length
+    angle: float  # directions within it (radians) are parallel (part.tol.angle)
     zero: float  # friction ties (part.tol.zero, relative)
     key: str  # the part's content key, for caches of derived data
 
@@ -70,7 +80,8 @@ def geometry(part: Part, index: PlaneIndex | None = None) -> _Geometry:
         return _Geometry(vertices, triangles, np.asarray(part.face_ids),
                          np.asarray(part.face_normals), plane_index, columns,
                          np.asarray(part.face_ids)[plane_index.order],
-                         part.tol.planar * part.scale, part.tol.zero, part.key)
+                         part.tol.planar * part.scale, ZERO_LENGTH * part.scale,
+                         part.tol.angle, part.tol.zero, part.key)
     return CACHE.get_or_compute(("geometry", part.key), build)
 
 
@@ -191,15 +202,21 @@ def _segments(geo, q, tri, a, f, b):
         x = [X[v][j][tri] for j in range(3)]
         t_c.append(x[0] * aj[0] + x[1] * aj[1] + x[2] * aj[2])
         l_c.append(-(x[0] * fj[0] + x[1] * fj[1] + x[2] * fj[2]))
-    # Candidate end points: corners on the plane, then crossing edges. (The two
-    # triangles of an edge may round its crossing differently in the last bit;
-    # breakpoints are fused within eps, so that is harmless.)
+    # Candidate end points: corners on the plane, then crossing edges. An edge's
+    # crossing is computed from its corner on the positive side of the plane to
+    # the other, so its two triangles (which list it in opposite orders) give the
+    # same bits: a fan's breakpoints may lie closer than any tolerance, and must
+    # not be fused to join the two copies of one.
     cand_t, cand_l, valid = list(t_c), list(l_c), [wv == 0 for wv in w]
     for i, j in ((0, 1), (1, 2), (2, 0)):
         crossing = w[i] * w[j] < 0
-        r = np.where(crossing, w[i] / np.where(crossing, w[i] - w[j], 1.0), 0.0)
-        cand_t.append(t_c[i] + r * (t_c[j] - t_c[i]))
-        cand_l.append(l_c[i] + r * (l_c[j] - l_c[i]))
+        up = w[i] > 0
+        wp, wn = np.where(up, w[i], w[j]), np.where(up, w[j], w[i])
+        tp, tn = np.where(up, t_c[i], t_c[j]), np.where(up, t_c[j], t_c[i])
+        lp, ln = np.where(up, l_c[i], l_c[j]), np.where(up, l_c[j], l_c[i])
+        r = np.where(crossing, wp / np.where(crossing, wp - wn, 1.0), 0.0)
+        cand_t.append(tp + r * (tn - tp))
+        cand_l.append(lp + r * (ln - lp))
         valid.append(crossing)
     cand_t, cand_l, valid = np.stack(cand_t, 1), np.stack(cand_l, 1), np.stack(valid, 1)
     rows = np.arange(len(q))
@@ -212,6 +229,9 @@ def _segments(geo, q, tri, a, f, b):
     flip = lam[:, 0] > lam[:, 1]
     t[flip] = t[flip, ::-1]
     lam[flip] = lam[flip, ::-1]
+    # Heights within the planar tolerance of 0 are the COG's own (the COG on a
+    # face's plane): segments that end there are dropped, as a shift of the COG
+    # by less than the tolerance must not add or remove an interval.
     keep = lam[:, 1] > eps
     t, lam, q, tri = t[keep], lam[keep], q[keep], tri[keep]
     below = lam[:, 0] < 0
@@ -223,8 +243,15 @@ def _segments(geo, q, tri, a, f, b):
             "face": geo.sorted_face[tri]}
 
 
-def _breakpoints(cell, lam, eps):
+def _breakpoints(cell, lam, eps, flat=None):
     """Fuse the end heights of the segments into sorted breakpoints per cell.
+
+    Ends closer than ``eps`` (the zero length) are one breakpoint; a chain of such
+    steps is one too, which is harmless at that size. So are all the ends within
+    the lambda range of a ``flat`` segment (one parallel to the axis within the
+    tolerances): a finger slides along such a piece and touches only its end, an
+    edge; fusing its range, rather than dropping the segment, keeps the polygon's
+    chain closed (dropped, the finger would reach the far side over that range).
 
     Returns
     -------
@@ -235,12 +262,21 @@ def _breakpoints(cell, lam, eps):
     end_cell = np.repeat(cell, 2)
     end_lam = lam.reshape(-1)
     # One float sort instead of a lexsort: cell + lambda / (just over its max);
-    # float64 leaves ~1e-12 relative resolution, far below eps.
+    # float64 leaves ~1e-15 relative resolution, below eps (1e-9 of the size).
     end_scale = end_lam.max() * (1 + 1e-9) + 1e-300
     order = np.argsort(end_cell + end_lam / end_scale, kind="stable")
     sc, sl = end_cell[order], end_lam[order]
     new = np.ones(len(sl), bool)
     new[1:] = (sc[1:] != sc[:-1]) | (sl[1:] - sl[:-1] > eps)
+    if flat is not None and flat.any():
+        rank = np.empty(len(order), np.int64)
+        rank[order] = np.arange(len(order))
+        p, q = rank[0::2][flat], rank[1::2][flat]
+        p, q = np.minimum(p, q), np.maximum(p, q)
+        cover = np.zeros(len(sl) + 1, np.int64)
+        np.add.at(cover, p + 1, 1)
+        np.add.at(cover, q + 1, -1)
+        new &= np.cumsum(cover[:-1]) <= 0
     end_cluster = np.empty(len(order), np.int64)
     end_cluster[order] = np.cumsum(new) - 1
     return sl[new], sc[new], end_cluster[0::2], end_cluster[1::2]
@@ -270,7 +306,7 @@ def _tops(k0, k1, beta, line, mu_p1, mu_p2, eps):
 
 def _envelopes(geo, seg, s, f, a, height, options):
     n_cells = len(s)
-    eps = geo.eps
+    eps = geo.zero_length
     cell, t, lam = seg["cell"], seg["t"], seg["lam"]
     results = [([], None) for _ in range(n_cells)]
     if not len(cell):
@@ -283,7 +319,11 @@ def _envelopes(geo, seg, s, f, a, height, options):
     cos = np.einsum("ij,ij->i", normals, axes)
     sin = np.linalg.norm(np.cross(normals, axes), axis=1)
     mu_p1, mu_p2 = required_mu(cos, sin), required_mu(-cos, sin)
-    beta, beta_cell, k0, k1 = _breakpoints(cell, lam, eps)
+    # Parallel to the axis within the tolerances: a lambda extent within the planar
+    # tolerance and a direction within the angle tolerance (float noise on a face
+    # along the axis; a fan's tiny chords are steep, and stay).
+    flat = (d_lam <= geo.eps) & (d_lam <= geo.angle * np.abs(t[:, 1] - t[:, 0]))
+    beta, beta_cell, k0, k1 = _breakpoints(cell, lam, eps, flat)
     top1, top2 = _tops(k0, k1, beta, line, mu_p1, mu_p2, eps)
     alive = np.flatnonzero(top1 >= 0)
     s1, s2 = top1[alive], top2[alive]
@@ -422,7 +462,7 @@ def _apply_options(geo, seg, alive, s1, s2, c_iv, lo, hi, mu, s, f, a, height, o
         hi = np.where(wm > 0, np.minimum(hi, cross), hi)
         const = wm == 0
         hi = np.where(const & (w0 > limit), -np.inf, hi)
-    keep = hi - lo > geo.eps
+    keep = hi - lo > geo.zero_length
     alive, s1, s2, c_iv, lo, hi, mu = (x[keep] for x in (alive, s1, s2, c_iv, lo, hi, mu))
     if options.edge_margin:
         alive, s1, s2, c_iv, lo, hi, mu = allowed_by_margin(

@@ -22,6 +22,7 @@ __all__ = [
     "generated_parts", "l_bracket", "snapped_com",
     "random_rotation", "roof_prism", "rotated", "star_polygon", "star_prism", "stepped_shaft",
     "to_arrays", "u_shape", "plate_with_holes",
+    "fan_apex_block", "knurled_knob", "sliver_cam", "sliver_fan_prism", "float32_noise", "sliver_parts",
 ]
 
 
@@ -164,6 +165,127 @@ def roof_prism(rng: np.random.Generator):
     triangles = triangles[:, [0, 2, 1]]           # the axis swap mirrors: rewind
     com = np.array([ridge_x, depth / 2, rng.uniform(0.2, 0.6) * min(h_left, h_right)])
     return vertices, triangles, com
+
+
+def knurled_knob(rng: np.random.Generator, teeth: int | None = None):
+    """A knurled knob: a hub under a rim whose side is a zigzag of ``teeth`` teeth,
+    twisted (a helical knurl), with a pointer lug so that the COG is off the axis.
+
+    The teeth's flanks are long thin facets (tens of microns wide on a ~30-unit part:
+    aspect ratios of 1e2-1e3), the twist makes each flank's quads non-planar, so
+    each triangle is a face of its own, and a grasp plane crossing the rim cuts a
+    fan of hundreds of small faces whose normals differ by small angular steps.
+    """
+    teeth = int(rng.integers(150, 260)) if teeth is None else teeth
+    radius = rng.uniform(12.0, 16.0)
+    depth = rng.uniform(0.004, 0.02) * radius
+    height = rng.uniform(6.0, 10.0)
+    k = np.arange(2 * teeth)
+    angle = np.pi * k / teeth + rng.uniform(0, 2 * np.pi)
+    r = np.where(k % 2 == 0, radius, radius - depth)
+    rim = CrossSection([np.column_stack([r * np.cos(angle), r * np.sin(angle)])])
+    solid = rim.extrude(height, n_divisions=int(rng.integers(2, 5)),
+                        twist_degrees=float(rng.uniform(5.0, 20.0)))
+    hub = Manifold.cylinder(rng.uniform(3.0, 6.0), 0.5 * radius, circular_segments=48)
+    # A pointer lug, heavy enough to move the COG off the axis: a handful of
+    # stable poses on the rim instead of one per tooth.
+    lug = Manifold.cube((1.3 * radius, 0.5 * radius, height)).translate(
+        (0.3 * radius, -0.25 * radius, 0.0))
+    return to_arrays(solid + hub.translate((0, 0, -hub.bounding_box()[5] + 0.01)) + lug)
+
+
+def sliver_cam(rng: np.random.Generator, n: int | None = None):
+    """A cam: a smooth, off-centre profile tessellated into ``n`` (thousands of) points,
+    extruded, with an eccentric bore. The side facets are slivers (aspect ratios of
+    1e3-1e4: ~0.01 wide, ~10 tall) whose normals turn by ~2e-3 rad from one to the
+    next, and the caps are triangulated into fans of slivers."""
+    n = int(rng.integers(2500, 4000)) if n is None else n
+    theta = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    base, lobe = rng.uniform(8.0, 12.0), rng.uniform(2.0, 5.0)
+    phase = rng.uniform(0, 2 * np.pi)
+    r = base + lobe * np.exp(-2.0 * (1 - np.cos(theta - phase)))
+    r += 0.3 * np.sin(3 * theta + rng.uniform(0, 2 * np.pi))
+    profile = CrossSection([np.column_stack([r * np.cos(theta), r * np.sin(theta)])])
+    height = rng.uniform(8.0, 14.0)
+    bore = Manifold.cylinder(height + 2, rng.uniform(1.5, 3.0), circular_segments=400)
+    solid = profile.extrude(height) - bore.translate((rng.uniform(-1, 1), rng.uniform(-1, 1), -1))
+    return to_arrays(solid)
+
+
+def sliver_fan_prism(rng: np.random.Generator, n: int | None = None):
+    """A prism whose section has a convex arc of ``n`` edges turning by tiny
+    angular steps (2e-3 to 2e-2 rad, random) between straight sides: a fan of sliver
+    facets beside large faces, which the grasp planes cut at every angle."""
+    n = int(rng.integers(60, 200)) if n is None else n
+    steps = rng.uniform(2e-3, 2e-2, n)
+    start = rng.uniform(0.2, 0.8)
+    angles = start + np.concatenate([[0.0], np.cumsum(steps)])
+    radius = rng.uniform(2.0, 4.0)
+    arc = radius * np.column_stack([np.cos(angles), np.sin(angles)])
+    far = radius * 1.5
+    poly = np.vstack([[[far * np.cos(start - 1.4), far * np.sin(start - 1.4)]], arc,
+                      [[far * np.cos(angles[-1] + 1.4), far * np.sin(angles[-1] + 1.4)]],
+                      [[-0.6 * far, -0.3 * far]]])
+    return to_arrays(CrossSection([poly]).extrude(rng.uniform(1.0, 3.0)))
+
+
+def fan_apex_block(rng: np.random.Generator, n: int | None = None):
+    """A block, mirror-symmetric about x = 0, with a cone on its +y end whose apex
+    is moved off the mirror plane by a small ``d`` (1e-4 to 1e-3 of the part's size).
+
+    The cone's side is a fan of ``n`` slivers from the apex (1e3-1e4 long per unit
+    of width near it). The COG stays within ~1e-6 of the size of the mirror plane,
+    so the grasp plane of the cells from the +-x poses to the +-z poses (axis along
+    y, the fingers pressing on the apex) passes at ~``d`` from the apex and crosses
+    hundreds of the slivers over lambda widths of 1e-7 to 1e-5 of the size: the
+    fans of small faces of a fillet's corner in a CAD export. Returns ``(vertices,
+    triangles)``.
+    """
+    n = int(rng.integers(800, 1600)) if n is None else n
+    width, length, thick = rng.uniform(6.0, 10.0), rng.uniform(10.0, 16.0), rng.uniform(5.0, 8.0)
+    block = Manifold.cube((width, length, thick)).translate((-width / 2, 0.0, 0.0))
+    radius = rng.uniform(0.25, 0.4) * thick
+    phi = np.linspace(0, 2 * np.pi, n, endpoint=False) + rng.uniform(0, 2 * np.pi)
+    scale = np.linalg.norm([width, length, thick])
+    d = rng.uniform(1e-4, 1e-3) * scale
+    centre_z = thick / 2 + rng.uniform(-0.1, 0.1) * thick
+    base = np.column_stack([radius * np.cos(phi), np.full(n, length - 0.5),
+                            centre_z + radius * np.sin(phi)])
+    apex = [d, length + rng.uniform(0.3, 0.6) * thick, centre_z + rng.uniform(-0.2, 0.2) * radius]
+    cone = Manifold.hull_points(np.vstack([base, [apex]]))
+    return to_arrays(block + cone)
+
+
+def float32_noise(part, rng: np.random.Generator | None = None):
+    """``part`` (vertices, triangles[, com]) with its vertices rounded to float32, the
+    way an STL stores them (relative noise ~6e-8 of the coordinates; far from the
+    origin, that is much more of the part's size). ``rng`` is unused (kept for a
+    common signature with the other moves)."""
+    vertices, triangles, *com = part
+    return (np.asarray(vertices, np.float32).astype(float), triangles, *com)
+
+
+SLIVER_GENERATORS = {
+    "knurled_knob": knurled_knob,
+    "sliver_cam": sliver_cam,
+    "sliver_fan_prism": sliver_fan_prism,
+    "fan_apex_block": fan_apex_block,
+}
+
+
+def sliver_parts(seeds_per_kind: dict[str, int], *, base_seed: int = 909):
+    """Parts with fans of sliver faces: ``(id, vertices, triangles)``, each rotated
+    far from the origin and rounded to float32 (``-rot32``), and, for the small ones,
+    also as built (``-s0``)."""
+    out = []
+    for kind, count in seeds_per_kind.items():
+        for seed in range(count):
+            rng = np.random.default_rng([base_seed, seed, sum(map(ord, kind))])
+            part = SLIVER_GENERATORS[kind](rng)
+            out.append((f"{kind}-s{seed}", *part))
+            out.append((f"{kind}-s{seed}-rot32",
+                        *float32_noise(rotated(part, rng, shift=40.0))))
+    return out
 
 
 GENERATORS = {

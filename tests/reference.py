@@ -45,7 +45,8 @@ import trimesh
 
 __all__ = [
     "RefPart", "reference_cell", "reference_lambdas", "reference_intervals",
-    "reference_stable_poses", "check_cell", "check_stable_poses", "friction",
+    "reference_stable_poses", "check_cell", "check_stable_poses", "friction", "exact_cast",
+    "exact_intervals",
 ]
 
 GOLDEN = 0.6180339887498949
@@ -769,3 +770,112 @@ def _check_grasp(ref, s, f, a, cell, intervals, bad, delta):
             bad.add("grasp", f"p{side} {p + ref.com} is not on face {face}")
     if (p1 - p2) @ a <= 0:
         bad.add("grasp", "p1 is not the contact of the finger coming from +inf along the axis")
+
+
+# --------------------------------------------------------------------------------------
+# Exact float64 casting at every breakpoint gap: narrow intervals (fans of sliver faces).
+
+
+def exact_cast(ref, s, f, lambdas, *, tol=1e-9):
+    """Both fingers' contacts by float64 ray casting (no Embree), for fans of slivers.
+
+    Every triangle the grasp plane meets is intersected with each axis line
+    ``-lambda f + t a`` whose height lies within the triangle's range of lambda; a
+    triangle holds the line's point when that point is within ``tol * scale`` of it
+    (distances to the triangle's edge lines in its own plane: robust for slivers of
+    any aspect ratio, unlike barycentric coordinates). A finger's contact is its
+    extreme point; its faces are those of the triangles there (within ``tol * scale``
+    along the axis), and the finger takes the facing one that needs least friction
+    (the contract's rule for an edge in the grasp plane).
+
+    Returns dict of (n,) arrays: ``face1/2`` (-1 without a hit), ``mu1/2``, ``mu``,
+    ``valid``, ``t1/2``, and ``faces1/2``: lists of the tuples of all faces at the
+    contact.
+    """
+    s, f = _unit(s), _unit(f)
+    a = _unit(np.cross(s, f))
+    g = _unit(np.cross(a, f))
+    lam = np.atleast_1d(np.asarray(lambdas, float))
+    n = len(lam)
+    z = tol * ref.scale
+    side = ref.vertices @ g
+    ts = side[ref.triangles]
+    near = np.flatnonzero((ts.min(axis=1) <= z) & (ts.max(axis=1) >= -z))
+    near = near[np.abs(ref.tri_normals[near] @ a) > 1e-12]   # not parallel to the axis
+    corners = ref.vertices[ref.triangles[near]]                       # (m, 3, 3)
+    normal = ref.tri_normals[near]
+    edge = np.roll(corners, -1, axis=1) - corners
+    inward = np.cross(normal[:, None, :], edge)
+    inward /= np.linalg.norm(inward, axis=2, keepdims=True).clip(1e-300)
+    # (sample, triangle) pairs: the samples within each triangle's range of lambda.
+    tri_lam = -(corners @ f)
+    order = np.argsort(lam)
+    sorted_lam = lam[order]
+    first = np.searchsorted(sorted_lam, tri_lam.min(axis=1) - z, side="left")
+    last = np.searchsorted(sorted_lam, tri_lam.max(axis=1) + z, side="right")
+    count = last - first
+    pair_tri = np.repeat(np.arange(len(near)), count)
+    pair_sample = order[np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+                        + np.repeat(first, count)]
+    base = -lam[pair_sample, None] * f
+    nrm, cor = normal[pair_tri], corners[pair_tri]
+    t = np.einsum("ij,ij->i", nrm, cor[:, 0] - base) / (nrm @ a)
+    point = base + t[:, None] * a
+    dist = np.einsum("ivj,ivj->iv", point[:, None, :] - cor, inward[pair_tri]).min(axis=1)
+    hit = dist >= -z
+    pair_tri, pair_sample, t = pair_tri[hit], pair_sample[hit], t[hit]
+    face = ref.face_ids[near[pair_tri]]
+    res = {"lam": lam}
+    for name, sign in (("1", 1.0), ("2", -1.0)):
+        key = sign * t
+        extreme = np.full(n, -np.inf)
+        np.maximum.at(extreme, pair_sample, key)
+        at = key >= extreme[pair_sample] - z
+        rows, faces = pair_sample[at], face[at]
+        need = friction(sign * ref.face_normals[faces] @ a)
+        pick = np.lexsort((faces, need, rows))
+        rows, faces, need = rows[pick], faces[pick], need[pick]
+        head = np.ones(len(rows), bool)
+        head[1:] = rows[1:] != rows[:-1]
+        best_face = np.full(n, -1)
+        best_mu = np.full(n, np.inf)
+        best_face[rows[head]] = faces[head]
+        best_mu[rows[head]] = need[head]
+        groups = np.split(faces, np.flatnonzero(head)[1:]) if len(rows) else []
+        all_faces = [()] * n
+        for row, members in zip(rows[head], groups):
+            all_faces[row] = tuple(sorted(set(members.tolist())))
+        res.update({"face" + name: best_face, "mu" + name: best_mu,
+                    "t" + name: np.where(np.isfinite(extreme), sign * extreme, np.nan),
+                    "faces" + name: all_faces})
+    res["mu"] = np.maximum(res["mu1"], res["mu2"])
+    res["valid"] = (res["face1"] >= 0) & (res["face2"] >= 0) & np.isfinite(res["mu"])
+    return res
+
+
+def exact_intervals(ref, s, f, *, tol=1e-9):
+    """Every maximal interval of constant contact faces, however narrow, exactly.
+
+    The contact faces can change only at the heights where an edge or a vertex of
+    the part meets the grasp half-plane (:meth:`RefPart.breakpoints`, from the
+    edges' exact crossings); the axis line is cast (:func:`exact_cast`) at the middle
+    of every gap between consecutive breakpoints wider than ``tol * scale``, and
+    consecutive gaps with the same valid pair of faces form one interval.
+
+    Returns a list of ``(lo, hi, mu, face1, face2)``.
+    """
+    lam_max = ref.lambda_max(f)
+    breaks = np.concatenate([[0.0], ref.breakpoints(s, f), [lam_max]])
+    breaks = breaks[np.concatenate([[True], np.diff(breaks) > tol * ref.scale])]
+    mid = 0.5 * (breaks[1:] + breaks[:-1])
+    r = exact_cast(ref, s, f, mid, tol=tol)
+    out = []
+    for k in range(len(mid)):
+        if not r["valid"][k]:
+            continue
+        pair = (int(r["face1"][k]), int(r["face2"][k]))
+        if out and out[-1][3:] == pair and abs(out[-1][1] - breaks[k]) <= tol * ref.scale:
+            out[-1] = (out[-1][0], float(breaks[k + 1])) + out[-1][2:]
+        else:
+            out.append((float(breaks[k]), float(breaks[k + 1]), float(r["mu"][k])) + pair)
+    return out
