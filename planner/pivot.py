@@ -401,8 +401,12 @@ def _pick(iv, tm, mu, seg, n_iv, eps, *, largest):
     """Per elementary interval, the segment a finger from one side meets first.
 
     Ties (an edge lying in the grasp plane shows up as the same segment from
-    both of its triangles) go to the one needing less friction, then to the
-    lower segment index so results do not depend on numpy's scatter order.
+    both of its triangles, with the same bits: its corners are on the plane) go
+    to the one needing less friction, then to the lower segment index so results
+    do not depend on numpy's scatter order. ``eps`` is the zero length, not the
+    planar tolerance: in a narrow elementary interval two distinct segments that
+    share an end differ by less than the planar tolerance at its middle, and the
+    one in front must win there.
     """
     key = tm if largest else -tm
     extreme = np.full(n_iv, -np.inf)
