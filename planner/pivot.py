@@ -203,20 +203,17 @@ def _segments(geo, q, tri, a, f, b):
         t_c.append(x[0] * aj[0] + x[1] * aj[1] + x[2] * aj[2])
         l_c.append(-(x[0] * fj[0] + x[1] * fj[1] + x[2] * fj[2]))
     # Candidate end points: corners on the plane, then crossing edges. An edge's
-    # crossing is computed from its corner on the positive side of the plane to
-    # the other, so its two triangles (which list it in opposite orders) give the
-    # same bits: a fan's breakpoints may lie closer than any tolerance, and must
-    # not be fused to join the two copies of one.
+    # crossing is (w_i x_j - w_j x_i) / (w_i - w_j), which gives the same bits
+    # with i and j swapped (rounding to nearest is odd: fl(-x) = -fl(x)), so the
+    # edge's two triangles, which list it in opposite orders, agree exactly: a
+    # fan's breakpoints may lie closer than any tolerance, and must not be fused
+    # to join the two copies of one. (Opposite signs of w: no cancellation.)
     cand_t, cand_l, valid = list(t_c), list(l_c), [wv == 0 for wv in w]
     for i, j in ((0, 1), (1, 2), (2, 0)):
         crossing = w[i] * w[j] < 0
-        up = w[i] > 0
-        wp, wn = np.where(up, w[i], w[j]), np.where(up, w[j], w[i])
-        tp, tn = np.where(up, t_c[i], t_c[j]), np.where(up, t_c[j], t_c[i])
-        lp, ln = np.where(up, l_c[i], l_c[j]), np.where(up, l_c[j], l_c[i])
-        r = np.where(crossing, wp / np.where(crossing, wp - wn, 1.0), 0.0)
-        cand_t.append(tp + r * (tn - tp))
-        cand_l.append(lp + r * (ln - lp))
+        den = np.where(crossing, w[i] - w[j], 1.0)
+        cand_t.append((w[i] * t_c[j] - w[j] * t_c[i]) / den)
+        cand_l.append((w[i] * l_c[j] - w[j] * l_c[i]) / den)
         valid.append(crossing)
     cand_t, cand_l, valid = np.stack(cand_t, 1), np.stack(cand_l, 1), np.stack(valid, 1)
     rows = np.arange(len(q))
