@@ -240,7 +240,7 @@ def _segments(geo, q, tri, a, f, b):
             "face": geo.sorted_face[tri]}
 
 
-def _breakpoints(cell, lam, eps, flat=None):
+def _breakpoints(cell, lam, eps, flat=None, face=None, t=None):
     """Fuse the end heights of the segments into sorted breakpoints per cell.
 
     Ends closer than ``eps`` (the zero length) are one breakpoint; a chain of such
@@ -250,11 +250,22 @@ def _breakpoints(cell, lam, eps, flat=None):
     edge; fusing its range, rather than dropping the segment, keeps the polygon's
     chain closed (dropped, the finger would reach the far side over that range).
 
+    With ``face`` and ``t``, a breakpoint where nothing happens but one segment
+    handing over to the next of the same face at the same point (a planar face
+    cut across its triangulation, a fan's apex among them) is dropped: the two
+    pieces lie on one line up to the face's flatness, so each is evaluated as
+    if it went on. That keeps the pieces evaluated per segment at about what
+    fusing within the planar tolerance left, with no breakpoint that separates
+    faces fused.
+
     Returns
     -------
     beta, beta_cell : (n_iv,) breakpoint heights and their cells, sorted by
         (cell, lambda); elementary interval i spans beta[i]..beta[i+1].
     k0, k1 : (n_segments,) breakpoint index of each segment's ends.
+    handover : (n_segments,) int, optional
+        Where a breakpoint was dropped at a segment's higher end, the segment of
+        the same face that goes on from there; -1 elsewhere. Only with ``face``.
     """
     end_cell = np.repeat(cell, 2)
     end_lam = lam.reshape(-1)
@@ -274,9 +285,30 @@ def _breakpoints(cell, lam, eps, flat=None):
         np.add.at(cover, p + 1, 1)
         np.add.at(cover, q + 1, -1)
         new &= np.cumsum(cover[:-1]) <= 0
+    cluster = np.cumsum(new) - 1               # per sorted end
+    keep = np.ones(int(cluster[-1]) + 1 if len(cluster) else 0, bool)
+    handover = np.full(len(cell), -1, np.int64)
+    if face is not None and len(sl) > 1:
+        size = np.bincount(cluster)
+        upper = (order % 2).astype(bool)       # the higher end of its segment
+        ef, et = face[order // 2], t.reshape(-1)[order]
+        pair = np.flatnonzero(new[:-1] & (size[cluster[:-1]] == 2))   # first of the two
+        through = ((upper[pair] != upper[pair + 1]) & (ef[pair] == ef[pair + 1])
+                   & (order[pair] // 2 != order[pair + 1] // 2)
+                   & (np.abs(et[pair] - et[pair + 1]) <= eps))
+        keep[cluster[pair[through]]] = False
+        i, j = pair[through], pair[through] + 1
+        ending = np.where(upper[i], order[i], order[j]) // 2
+        handover[ending] = np.where(upper[i], order[j], order[i]) // 2
+    kept = np.cumsum(keep) - 1                 # per cluster: itself or the last kept below
+    sorted_cluster = np.where(keep[cluster], kept[cluster],
+                              kept[cluster] + (order % 2))  # dropped: start down, end up
     end_cluster = np.empty(len(order), np.int64)
-    end_cluster[order] = np.cumsum(new) - 1
-    return sl[new], sc[new], end_cluster[0::2], end_cluster[1::2]
+    end_cluster[order] = sorted_cluster
+    heads = np.flatnonzero(new)[keep]
+    if face is None:
+        return sl[heads], sc[heads], end_cluster[0::2], end_cluster[1::2]
+    return sl[heads], sc[heads], end_cluster[0::2], end_cluster[1::2], handover
 
 
 def _tops(k0, k1, beta, line, mu_p1, mu_p2, eps):
@@ -320,7 +352,7 @@ def _envelopes(geo, seg, s, f, a, height, options):
     # tolerance and a direction within the angle tolerance (float noise on a face
     # along the axis; a fan's tiny chords are steep, and stay).
     flat = (d_lam <= geo.eps) & (d_lam <= geo.angle * np.abs(t[:, 1] - t[:, 0]))
-    beta, beta_cell, k0, k1 = _breakpoints(cell, lam, eps, flat)
+    beta, beta_cell, k0, k1, handover = _breakpoints(cell, lam, eps, flat, seg["face"], t)
     top1, top2 = _tops(k0, k1, beta, line, mu_p1, mu_p2, eps)
     alive = np.flatnonzero(top1 >= 0)
     s1, s2 = top1[alive], top2[alive]
@@ -350,8 +382,8 @@ def _envelopes(geo, seg, s, f, a, height, options):
         np.searchsorted(lo[first[r]:last[r] + 1], ls, side="right") - 1
         for r, ls in zip(best, lam_star)], dtype=np.int64)
     cb = r_cell[best]
-    p1 = _point(seg, s1[piece], lam_star, a[cb], f[cb])
-    p2 = _point(seg, s2[piece], lam_star, a[cb], f[cb])
+    p1 = _point(seg, _holding(seg, handover, s1[piece], lam_star), lam_star, a[cb], f[cb])
+    p2 = _point(seg, _holding(seg, handover, s2[piece], lam_star), lam_star, a[cb], f[cb])
     grasp_of = {int(c): (float(lam_star[k]), p1[k], p2[k], float(r_mu[best[k]]))
                 for k, c in enumerate(cb)}
     bounds = np.searchsorted(r_cell, np.arange(n_cells + 1)).tolist()
@@ -417,6 +449,24 @@ def _pick(iv, tm, mu, seg, n_iv, eps, *, largest):
     np.minimum.at(out, iv[chosen], seg[chosen])
     out[out == np.iinfo(np.int64).max] = -1
     return out
+
+
+def _holding(seg, handover, ids, lam_star):
+    """The segments, along the chains of ``handover``, whose own lambda range holds
+    ``lam_star``: a segment evaluated past a dropped breakpoint (same face, one
+    line up to the face's flatness) gives way to the triangle that is really
+    there, so that a contact lies on the part's surface."""
+    ids = ids.copy()
+    lam = seg["lam"]
+    back = np.full(len(handover), -1, np.int64)
+    back[handover[handover >= 0]] = np.flatnonzero(handover >= 0)
+    for _ in range(len(handover)):
+        up = (lam_star > lam[ids, 1]) & (handover[ids] >= 0)
+        down = (lam_star < lam[ids, 0]) & (back[ids] >= 0)
+        if not (up.any() or down.any()):
+            break
+        ids = np.where(up, handover[ids], np.where(down, back[ids], ids))
+    return ids
 
 
 def _point(seg, ids, lam_star, a, f):
