@@ -34,6 +34,14 @@ __all__ = ["pivot_cell", "pivot_cells", "contact_points", "envelope_segments", "
 _BATCH_CELLS = 1024  # cells queried together
 _MAX_CANDIDATES = 1_000_000  # candidate triangles processed together
 _QUERY_WORK = 40_000_000  # cells x triangles queried together
+# Lambda sets narrower than this fraction of the part's size are zero-length (a
+# contact on an edge or a vertex), and segment ends closer than it are one
+# breakpoint. It is far below the planar tolerance on purpose: a fan of sliver
+# faces crossed near its apex gives intervals of 1e-7..1e-5 of the size, each a
+# face of its own, and the contract lists every one. Ends that must coincide
+# (an edge's crossing seen from its two triangles, a corner on the plane) are
+# computed bitwise alike, so nothing relies on this to join them.
+ZERO_LENGTH = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,7 +55,9 @@ class _Geometry:
     index: PlaneIndex
     corner_columns: tuple  # [v][j] -> (n,) coordinate j of corner v, index order
     sorted_face: np.ndarray  # (n,) index order
-    eps: float  # absolute length tolerance
+    eps: float  # absolute length tolerance: points within it of a plane lie on it
+    zero_length: float  # absolute: narrower lambda sets are zero-length
+    angle: float  # directions within it (radians) are parallel (part.tol.angle)
     zero: float  # friction ties (part.tol.zero, relative)
     key: str  # the part's content key, for caches of derived data
 
@@ -70,7 +80,8 @@ def geometry(part: Part, index: PlaneIndex | None = None) -> _Geometry:
         return _Geometry(vertices, triangles, np.asarray(part.face_ids),
                          np.asarray(part.face_normals), plane_index, columns,
                          np.asarray(part.face_ids)[plane_index.order],
-                         part.tol.planar * part.scale, part.tol.zero, part.key)
+                         part.tol.planar * part.scale, ZERO_LENGTH * part.scale,
+                         part.tol.angle, part.tol.zero, part.key)
     return CACHE.get_or_compute(("geometry", part.key), build)
 
 
@@ -191,15 +202,18 @@ def _segments(geo, q, tri, a, f, b):
         x = [X[v][j][tri] for j in range(3)]
         t_c.append(x[0] * aj[0] + x[1] * aj[1] + x[2] * aj[2])
         l_c.append(-(x[0] * fj[0] + x[1] * fj[1] + x[2] * fj[2]))
-    # Candidate end points: corners on the plane, then crossing edges. (The two
-    # triangles of an edge may round its crossing differently in the last bit;
-    # breakpoints are fused within eps, so that is harmless.)
+    # Candidate end points: corners on the plane, then crossing edges. An edge's
+    # crossing is (w_i x_j - w_j x_i) / (w_i - w_j), which gives the same bits
+    # with i and j swapped (rounding to nearest is odd: fl(-x) = -fl(x)), so the
+    # edge's two triangles, which list it in opposite orders, agree exactly: a
+    # fan's breakpoints may lie closer than any tolerance, and must not be fused
+    # to join the two copies of one. (Opposite signs of w: no cancellation.)
     cand_t, cand_l, valid = list(t_c), list(l_c), [wv == 0 for wv in w]
     for i, j in ((0, 1), (1, 2), (2, 0)):
         crossing = w[i] * w[j] < 0
-        r = np.where(crossing, w[i] / np.where(crossing, w[i] - w[j], 1.0), 0.0)
-        cand_t.append(t_c[i] + r * (t_c[j] - t_c[i]))
-        cand_l.append(l_c[i] + r * (l_c[j] - l_c[i]))
+        den = np.where(crossing, w[i] - w[j], 1.0)
+        cand_t.append((w[i] * t_c[j] - w[j] * t_c[i]) / den)
+        cand_l.append((w[i] * l_c[j] - w[j] * l_c[i]) / den)
         valid.append(crossing)
     cand_t, cand_l, valid = np.stack(cand_t, 1), np.stack(cand_l, 1), np.stack(valid, 1)
     rows = np.arange(len(q))
@@ -212,6 +226,9 @@ def _segments(geo, q, tri, a, f, b):
     flip = lam[:, 0] > lam[:, 1]
     t[flip] = t[flip, ::-1]
     lam[flip] = lam[flip, ::-1]
+    # Heights within the planar tolerance of 0 are the COG's own (the COG on a
+    # face's plane): segments that end there are dropped, as a shift of the COG
+    # by less than the tolerance must not add or remove an interval.
     keep = lam[:, 1] > eps
     t, lam, q, tri = t[keep], lam[keep], q[keep], tri[keep]
     below = lam[:, 0] < 0
@@ -223,27 +240,75 @@ def _segments(geo, q, tri, a, f, b):
             "face": geo.sorted_face[tri]}
 
 
-def _breakpoints(cell, lam, eps):
+def _breakpoints(cell, lam, eps, flat=None, face=None, t=None):
     """Fuse the end heights of the segments into sorted breakpoints per cell.
+
+    Ends closer than ``eps`` (the zero length) are one breakpoint; a chain of such
+    steps is one too, which is harmless at that size. So are all the ends within
+    the lambda range of a ``flat`` segment (one parallel to the axis within the
+    tolerances): a finger slides along such a piece and touches only its end, an
+    edge; fusing its range, rather than dropping the segment, keeps the polygon's
+    chain closed (dropped, the finger would reach the far side over that range).
+
+    With ``face`` and ``t``, a breakpoint where nothing happens but one segment
+    handing over to the next of the same face at the same point (a planar face
+    cut across its triangulation, a fan's apex among them) is dropped: the two
+    pieces lie on one line up to the face's flatness, so each is evaluated as
+    if it went on. That keeps the pieces evaluated per segment at about what
+    fusing within the planar tolerance left, with no breakpoint that separates
+    faces fused.
 
     Returns
     -------
     beta, beta_cell : (n_iv,) breakpoint heights and their cells, sorted by
         (cell, lambda); elementary interval i spans beta[i]..beta[i+1].
     k0, k1 : (n_segments,) breakpoint index of each segment's ends.
+    handover : (n_segments,) int, optional
+        Where a breakpoint was dropped at a segment's higher end, the segment of
+        the same face that goes on from there; -1 elsewhere. Only with ``face``.
     """
     end_cell = np.repeat(cell, 2)
     end_lam = lam.reshape(-1)
     # One float sort instead of a lexsort: cell + lambda / (just over its max);
-    # float64 leaves ~1e-12 relative resolution, far below eps.
+    # float64 leaves ~1e-15 relative resolution, below eps (1e-9 of the size).
     end_scale = end_lam.max() * (1 + 1e-9) + 1e-300
     order = np.argsort(end_cell + end_lam / end_scale, kind="stable")
     sc, sl = end_cell[order], end_lam[order]
     new = np.ones(len(sl), bool)
     new[1:] = (sc[1:] != sc[:-1]) | (sl[1:] - sl[:-1] > eps)
+    if flat is not None and flat.any():
+        rank = np.empty(len(order), np.int64)
+        rank[order] = np.arange(len(order))
+        p, q = rank[0::2][flat], rank[1::2][flat]
+        p, q = np.minimum(p, q), np.maximum(p, q)
+        cover = np.zeros(len(sl) + 1, np.int64)
+        np.add.at(cover, p + 1, 1)
+        np.add.at(cover, q + 1, -1)
+        new &= np.cumsum(cover[:-1]) <= 0
+    cluster = np.cumsum(new) - 1               # per sorted end
+    keep = np.ones(int(cluster[-1]) + 1 if len(cluster) else 0, bool)
+    handover = np.full(len(cell), -1, np.int64)
+    if face is not None and len(sl) > 1:
+        size = np.bincount(cluster)
+        upper = (order % 2).astype(bool)       # the higher end of its segment
+        ef, et = face[order // 2], t.reshape(-1)[order]
+        pair = np.flatnonzero(new[:-1] & (size[cluster[:-1]] == 2))   # first of the two
+        through = ((upper[pair] != upper[pair + 1]) & (ef[pair] == ef[pair + 1])
+                   & (order[pair] // 2 != order[pair + 1] // 2)
+                   & (np.abs(et[pair] - et[pair + 1]) <= eps))
+        keep[cluster[pair[through]]] = False
+        i, j = pair[through], pair[through] + 1
+        ending = np.where(upper[i], order[i], order[j]) // 2
+        handover[ending] = np.where(upper[i], order[j], order[i]) // 2
+    kept = np.cumsum(keep) - 1                 # per cluster: itself or the last kept below
+    sorted_cluster = np.where(keep[cluster], kept[cluster],
+                              kept[cluster] + (order % 2))  # dropped: start down, end up
     end_cluster = np.empty(len(order), np.int64)
-    end_cluster[order] = np.cumsum(new) - 1
-    return sl[new], sc[new], end_cluster[0::2], end_cluster[1::2]
+    end_cluster[order] = sorted_cluster
+    heads = np.flatnonzero(new)[keep]
+    if face is None:
+        return sl[heads], sc[heads], end_cluster[0::2], end_cluster[1::2]
+    return sl[heads], sc[heads], end_cluster[0::2], end_cluster[1::2], handover
 
 
 def _tops(k0, k1, beta, line, mu_p1, mu_p2, eps):
@@ -270,7 +335,7 @@ def _tops(k0, k1, beta, line, mu_p1, mu_p2, eps):
 
 def _envelopes(geo, seg, s, f, a, height, options):
     n_cells = len(s)
-    eps = geo.eps
+    eps = geo.zero_length
     cell, t, lam = seg["cell"], seg["t"], seg["lam"]
     results = [([], None) for _ in range(n_cells)]
     if not len(cell):
@@ -283,7 +348,11 @@ def _envelopes(geo, seg, s, f, a, height, options):
     cos = np.einsum("ij,ij->i", normals, axes)
     sin = np.linalg.norm(np.cross(normals, axes), axis=1)
     mu_p1, mu_p2 = required_mu(cos, sin), required_mu(-cos, sin)
-    beta, beta_cell, k0, k1 = _breakpoints(cell, lam, eps)
+    # Parallel to the axis within the tolerances: a lambda extent within the planar
+    # tolerance and a direction within the angle tolerance (float noise on a face
+    # along the axis; a fan's tiny chords are steep, and stay).
+    flat = (d_lam <= geo.eps) & (d_lam <= geo.angle * np.abs(t[:, 1] - t[:, 0]))
+    beta, beta_cell, k0, k1, handover = _breakpoints(cell, lam, eps, flat, seg["face"], t)
     top1, top2 = _tops(k0, k1, beta, line, mu_p1, mu_p2, eps)
     alive = np.flatnonzero(top1 >= 0)
     s1, s2 = top1[alive], top2[alive]
@@ -313,8 +382,8 @@ def _envelopes(geo, seg, s, f, a, height, options):
         np.searchsorted(lo[first[r]:last[r] + 1], ls, side="right") - 1
         for r, ls in zip(best, lam_star)], dtype=np.int64)
     cb = r_cell[best]
-    p1 = _point(seg, s1[piece], lam_star, a[cb], f[cb])
-    p2 = _point(seg, s2[piece], lam_star, a[cb], f[cb])
+    p1 = _point(seg, _holding(seg, handover, s1[piece], lam_star), lam_star, a[cb], f[cb])
+    p2 = _point(seg, _holding(seg, handover, s2[piece], lam_star), lam_star, a[cb], f[cb])
     grasp_of = {int(c): (float(lam_star[k]), p1[k], p2[k], float(r_mu[best[k]]))
                 for k, c in enumerate(cb)}
     bounds = np.searchsorted(r_cell, np.arange(n_cells + 1)).tolist()
@@ -361,8 +430,12 @@ def _pick(iv, tm, mu, seg, n_iv, eps, *, largest):
     """Per elementary interval, the segment a finger from one side meets first.
 
     Ties (an edge lying in the grasp plane shows up as the same segment from
-    both of its triangles) go to the one needing less friction, then to the
-    lower segment index so results do not depend on numpy's scatter order.
+    both of its triangles, with the same bits: its corners are on the plane) go
+    to the one needing less friction, then to the lower segment index so results
+    do not depend on numpy's scatter order. ``eps`` is the zero length, not the
+    planar tolerance: in a narrow elementary interval two distinct segments that
+    share an end differ by less than the planar tolerance at its middle, and the
+    one in front must win there.
     """
     key = tm if largest else -tm
     extreme = np.full(n_iv, -np.inf)
@@ -376,6 +449,24 @@ def _pick(iv, tm, mu, seg, n_iv, eps, *, largest):
     np.minimum.at(out, iv[chosen], seg[chosen])
     out[out == np.iinfo(np.int64).max] = -1
     return out
+
+
+def _holding(seg, handover, ids, lam_star):
+    """The segments, along the chains of ``handover``, whose own lambda range holds
+    ``lam_star``: a segment evaluated past a dropped breakpoint (same face, one
+    line up to the face's flatness) gives way to the triangle that is really
+    there, so that a contact lies on the part's surface."""
+    ids = ids.copy()
+    lam = seg["lam"]
+    back = np.full(len(handover), -1, np.int64)
+    back[handover[handover >= 0]] = np.flatnonzero(handover >= 0)
+    for _ in range(len(handover)):
+        up = (lam_star > lam[ids, 1]) & (handover[ids] >= 0)
+        down = (lam_star < lam[ids, 0]) & (back[ids] >= 0)
+        if not (up.any() or down.any()):
+            break
+        ids = np.where(up, handover[ids], np.where(down, back[ids], ids))
+    return ids
 
 
 def _point(seg, ids, lam_star, a, f):
@@ -422,7 +513,7 @@ def _apply_options(geo, seg, alive, s1, s2, c_iv, lo, hi, mu, s, f, a, height, o
         hi = np.where(wm > 0, np.minimum(hi, cross), hi)
         const = wm == 0
         hi = np.where(const & (w0 > limit), -np.inf, hi)
-    keep = hi - lo > geo.eps
+    keep = hi - lo > geo.zero_length
     alive, s1, s2, c_iv, lo, hi, mu = (x[keep] for x in (alive, s1, s2, c_iv, lo, hi, mu))
     if options.edge_margin:
         alive, s1, s2, c_iv, lo, hi, mu = allowed_by_margin(
