@@ -18,8 +18,9 @@ import numpy as np
 from .part import Part, argsort_stable
 from .types import UserError
 from .tolerances import TOL, Tolerances
+from .units import DEFAULT_UNITS
 
-__all__ = ["PartError", "load_part", "make_part", "MESH_FORMATS"]
+__all__ = ["PartError", "load_part", "make_part", "with_com", "MESH_FORMATS"]
 
 MESH_FORMATS = (".stl", ".obj", ".ply", ".off", ".3mf", ".glb", ".gltf")
 """File suffixes :func:`load_part` reads (through trimesh)."""
@@ -106,7 +107,8 @@ def load_part(path, com=None, *, tol: Tolerances = TOL) -> Part:
 
 
 def make_part(vertices, triangles, com=None, *, source: str = "",
-              tol: Tolerances = TOL, manifold_output: bool = False) -> Part:
+              tol: Tolerances = TOL, manifold_output: bool = False,
+              units: str = DEFAULT_UNITS) -> Part:
     """Validate and repair an in-memory triangle mesh and build a :class:`Part`.
 
     Used by :func:`load_part` and after boolean edits: manifold3d's float32
@@ -127,6 +129,8 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
         oriented, vertices shared. Only degenerate triangles are dropped; the
         merge and shell analysis (~60% of the time at 20k triangles, on every
         edit) are skipped.
+    units : str
+        The label of the numbers (:mod:`planner.units`); nothing is rescaled.
 
     Raises
     ------
@@ -142,7 +146,7 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
             v, t = _compact(v, t)
             notes, tets = [], None
         else:
-            v, t, notes, tets = _repair(v, t, tol, unite=True)
+            v, t, notes, tets = _repair(v, t, tol, unite=True, units=units)
     except PartError:
         raise
     except MemoryError as err:
@@ -156,11 +160,35 @@ def make_part(vertices, triangles, com=None, *, source: str = "",
     if manifold_output and not volume > 0:
         raise _flat()
     part = Part(v, t, given if given is not None else centroid, source=source,
-                com_given=given is not None, notes=tuple(notes), tol=tol)
+                com_given=given is not None, notes=tuple(notes), tol=tol, units=units)
     part.prime_cache(volume=volume)
     if given is not None:
         _com_inside_hull(part)  # a uniform-density COG is inside the solid, so the hull
     return part
+
+
+def with_com(part: Part, com=None) -> Part:
+    """``part`` with another centre of gravity, checked as :func:`make_part` checks one.
+
+    ``com=None``: uniform density (the solid's centroid). The mesh is not
+    checked again (it passed when ``part`` was made); what was computed of it
+    (faces, volume) is kept.
+
+    Raises
+    ------
+    PartError
+        If ``com`` is not three finite numbers, or lies on or outside the convex hull.
+    """
+    from dataclasses import replace
+
+    given = _check_com(com)
+    if given is None:
+        com = _mass(np.asarray(part.vertices), np.asarray(part.triangles))[1]
+    new = replace(part, com=given if given is not None else com, com_given=given is not None)
+    new.prime_cache(**{k: part.cached(k) for k in Part._PRIMABLE if part.cached(k) is not None})
+    if given is not None:
+        _com_inside_hull(new)
+    return new
 
 
 def _com_inside_hull(part: Part) -> None:
@@ -178,7 +206,7 @@ def _com_inside_hull(part: Part) -> None:
         return
     where = ", ".join(f"{x:.6g}" for x in part.com)
     if height.min() < -limit:
-        what = f"lies outside the part's convex hull, by {-height.min():.3g} file units"
+        what = f"lies outside the part's convex hull, by {-height.min():.3g} {part.units}"
     else:
         what = "lies on the surface of the part's convex hull"
     raise PartError(f"The centre of gravity ({where}) {what}: the part has no stable pose "
@@ -316,7 +344,8 @@ def _compact(v, t):
     return v[used], (np.cumsum(used) - 1)[t]
 
 
-def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
+def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None, debris=True,
+            units: str = DEFAULT_UNITS):
     """Merge, clean, check and orient a mesh, and unite overlapping shells.
 
     Returns the repaired ``(vertices, triangles, notes, tets)``: ``tets``,
@@ -324,6 +353,8 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
     :func:`_mass` computes them) where they are known, else None. ``known``: the first
     pass's merge (see :func:`_merge_vertices`), for the union's output;
     ``pieces``: its number of connected components, as manifold3d counts them.
+    ``debris``: where the mesh is refused, look for debris (:func:`_debris`),
+    drop it and try again; ``units`` label its note.
     """
     notes = []
     scale = float(np.linalg.norm(_span(v)))
@@ -349,7 +380,17 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
         # joined at vertices: one, in one piece.
         labels, n_shells = np.zeros(len(t), np.int32), 1
     else:
-        labels, n_shells = _shells(v, t, tol, runs)
+        try:
+            labels, n_shells = _shells(v, t, tol, runs)
+        except PartError:
+            # CAD exports glue zero-volume specks onto good solids (a flattened
+            # tetrahedron on an edge): without them the solid may be fine.
+            dropped = _debris(v, t, tol, scale, units) if debris and unite else None
+            if dropped is None:
+                raise
+            v, t, more, tets = _repair(v, t[~dropped[0]], tol, unite, debris=False,
+                                       units=units)
+            return v, t, [dropped[1]] + more, tets
 
     lo, hi = _bounds(v)
     origin = 0.5 * (lo + hi)  # near the part: less cancellation
@@ -367,6 +408,13 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
         raise _flat()
     if flat.any():
         notes.append(f"{_plural(int(flat.sum()), 'flat shell')} without volume removed")
+    if n_shells - int(flat.sum()) > 1 and debris:
+        # A speck thin at the part's scale, not its own, is debris too (a 0.07
+        # mm fragment whose float noise is a volume for its size).
+        specks = _debris_shells(volume, area, tol, scale) & ~flat
+        if specks.any():
+            flat |= specks
+            notes.append(_debris_note(v, t, specks[labels], int(specks.sum()), units))
 
     cavities = {i: [] for i in np.flatnonzero((volume > 0) & ~flat)}
     positive, turned = list(cavities), 0
@@ -389,10 +437,58 @@ def _repair(v, t, tol: Tolerances, unite: bool, known=None, pieces=None):
             raise PartError("Uniting the shells of the mesh did not give one solid.", _REPAIR)
         *united, pieces = _unite(v, t, labels, cavities)
         v, t, more, tets = _repair(*united, tol, unite=False, known=known_here,
-                                   pieces=pieces)
+                                   pieces=pieces, units=units)
         notes += [f"{len(cavities)} overlapping shells were united into one solid"] + more
         return v, t, notes, tets
     return (*_compact(v, t), notes, tets)
+
+
+def _debris(v, t, tol: Tolerances, scale: float, units: str = DEFAULT_UNITS):
+    """Triangles of debris in a mesh that was refused, and a note; None if none.
+
+    Debris: pieces of surface (triangles joined across edges of exactly two
+    triangles, so a speck glued onto an edge of the solid is a piece of its
+    own) that enclose no volume at the part's tolerance (thinner than
+    ``tol.planar * scale``, closed or not) and have less area than a square
+    ``tol.debris * scale`` on a side. What is left is checked again as it would have been: a real
+    defect of the solid (a hole, a fin, a second body with volume) is still
+    refused.
+    """
+    order, start, counts, _ = _edge_runs(t)
+    two = counts == 2
+    pairs = np.c_[order[start[two]], order[start[two] + 1]] // 3
+    n_pieces, labels = _components(pairs, len(t))
+    if n_pieces < 2:
+        return None
+    corners = v[t]
+    # Volumes about each piece's own corner: an open piece's "volume" is then
+    # zero where it is flat.
+    rel = corners - corners[np.unique(labels, return_index=True)[1][labels], 0][:, None, :]
+    tet = np.einsum("ij,ij->i", rel[:, 0], np.cross(rel[:, 1], rel[:, 2])) / 6.0
+    volume = np.abs(np.bincount(labels, weights=tet, minlength=n_pieces))
+    area = np.bincount(labels, weights=_areas(v, t), minlength=n_pieces)
+    specks = (area <= (tol.debris * scale) ** 2) & (volume <= tol.planar * scale * area)
+    if not specks.any() or specks.all():
+        return None
+    dropped = specks[labels]
+    return dropped, _debris_note(v, t, dropped, int(specks.sum()), units)
+
+
+def _debris_shells(volume, area, tol: Tolerances, scale: float):
+    """Which shells are debris (see :func:`_debris`): (n_shells,) bool."""
+    specks = ((area <= (tol.debris * scale) ** 2)
+              & (np.abs(volume) <= tol.planar * scale * area))
+    return specks if not specks.all() else np.zeros(len(area), bool)
+
+
+def _debris_note(v, t, dropped, n_pieces: int, units: str = DEFAULT_UNITS) -> str:
+    """What was dropped as debris, for the part's notes."""
+    corners = v[t[dropped]].reshape(-1, 3)
+    size = float(np.linalg.norm(np.ptp(corners, axis=0)))
+    area = float(_areas(v, t[dropped]).sum())
+    return (f"{_plural(n_pieces, 'speck')} of debris without volume dropped "
+            f"({_plural(int(dropped.sum()), 'triangle')}, {area:.2g} {units}² in all, "
+            f"spanning {size:.2g} {units})")
 
 
 def _merge_vertices(v, t, radius: float, soup: bool = True, known=None):

@@ -26,9 +26,11 @@ FORMAT = "pivotfeed.plan/1"
 def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
     """The report of ``CONTRACT-plan-json.md``, plus a few extra fields, as one dict.
 
-    Extra fields: ``marginal_poses``, ``removed_poses`` (the stable poses that
-    ``options.min_tip_angle`` left out of planning: not in ``stable_poses`` nor in
-    any cell, their parts counted as not fed in ``feeding``), ``options``, ``components`` (strongly
+    Extra fields: ``units`` (of every length and coordinate, also ``part.units``:
+    a label of the part file's numbers, :mod:`planner.units`), ``marginal_poses``,
+    ``removed_poses`` (the stable poses that ``options.min_tip_angle`` left out of
+    planning: not in ``stable_poses`` nor in any cell, their parts counted as not fed in
+    ``feeding``), ``options``, ``components`` (strongly
     connected components at ``mu``), ``plans`` (shortest plans of the pairs
     that need more than one grasp), ``feeding`` (per target pose, the share of
     dropped parts that can be brought to it and the mean number of grasps),
@@ -66,6 +68,7 @@ def report_fields(matrix: TransitionMatrix, mu: float | None, *, encoded: bool =
     summary = {**part.summary(), "com_given": part.com_given, "notes": list(part.notes)}
     return {
         "format": FORMAT,
+        "units": part.units,
         "part": summary,
         "mu": mu,
         "stable_poses": [_pose(p, tables[p.id]) for p in matrix.poses],
@@ -95,13 +98,13 @@ def _cells(matrix, mu, tables, *, encoded: bool = False):
     ``encoded``: each cell as its JSON text (:class:`_Encoded`), its intervals
     written by :func:`_intervals_json` (the bulk of a big report).
     """
-    index = {p.id: k for k, p in enumerate(matrix.poses)}
+    by_id = {p.id: p for p in matrix.poses}  # ids may have gaps (planner.identity.relabel)
     memo: dict = {}
     for s in matrix.poses:
         row = [matrix.cells[(s.id, f.id)] for f in matrix.poses if f is not s]
         dicts = [cell.as_dict(mu, intervals=not encoded) for cell in row]
         with_grasp = [k for k, cell in enumerate(row) if cell.grasp is not None]
-        in_table = grasps_in_table(matrix.part, s, [matrix.poses[index[row[k].target]]
+        in_table = grasps_in_table(matrix.part, s, [by_id[row[k].target]
                                                     for k in with_grasp],
                                    [row[k].grasp for k in with_grasp], tables[s.id])
         for k, table in zip(with_grasp, in_table):
@@ -274,10 +277,12 @@ def format_table(matrix: TransitionMatrix, mu: float | None, *, mu_default: bool
     part = matrix.part
     lines = []
     summary = part.summary()
+    u = part.units
     lines.append(f"part      {summary['source'] or '(in memory)'}: {summary['triangles']} triangles, "
-                 f"{summary['faces']} faces, volume {summary['volume']:.6g}")
+                 f"{summary['faces']} faces, volume {summary['volume']:.6g} {u}³")
+    lines.append(f"units     {u} (every length and coordinate)")
     com = ", ".join(f"{x:.6g}" for x in part.com)
-    lines.append(f"COG       ({com}){' (given)' if part.com_given else ''}")
+    lines.append(f"COG       ({com}) {u}{' (given)' if part.com_given else ''}")
     for note in part.notes:
         lines.append(f"note      {note}")
     lines.append(f"friction  μ = {format_mu(mu)}"
@@ -287,18 +292,20 @@ def format_table(matrix: TransitionMatrix, mu: float | None, *, mu_default: bool
     wide = m > WIDE_POSES
     feasible = matrix.feasible(mu)
     planned = "planned " if matrix.removed_poses else ""
-    lines.append(f"{m} {planned}stable poses (normal = direction of gravity in the part frame)")
-    lines.append("  pose  normal                          COG height   tip angle   probability"
-                 + ("   out   in" if wide else ""))
+    lines.append(f"{m} {planned}stable poses (normal = direction of gravity in the part "
+                 f"frame; COG height in {u})")
+    lines.append("  pose  normal                   COG height  tip angle  probability"
+                 + ("   out   in" if wide else "") + "  name")
     for k, p in enumerate(matrix.poses):
         n = " ".join(f"{x:+.4f}" for x in p.normal)
-        prob = "" if p.probability is None else f"{100 * p.probability:10.1f} %"
-        line = (f"  {p.id:4d}  {n:30s}  {p.distance:10.5g}   "
-                f"{math.degrees(p.tip_angle):6.2f} deg  {prob}")
+        prob = f"{'':11s}" if p.probability is None else f"{100 * p.probability:9.1f} %"
+        line = (f"  {p.id:4d}  {n:23s}  {p.distance:10.5g}  {math.degrees(p.tip_angle):6.2f} deg"
+                f"  {prob}")
         if wide:  # the row's and the column's feasible cells (the diagonal is nan: False)
-            line = f"{line:77s}  {int(feasible[k].sum()):4d} {int(feasible[:, k].sum()):4d}"
-        lines.append(line)
+            line += f"  {int(feasible[k].sum()):4d} {int(feasible[:, k].sum()):4d}"
+        lines.append(f"{line}  {p.name}".rstrip())
     lines.append("  (probability: quasi-static estimate of how often a dropped part lands in the pose)")
+    lines.append("  (name: the side of the part file it rests on; base = -Z)")
     for p in matrix.marginal:
         n = " ".join(f"{x:+.4f}" for x in p.normal)
         lines.append(f"  (marginal, not planned: normal {n}, COG projection on the face's edge)")

@@ -209,14 +209,20 @@ def test_wide_matrices_print_a_summary():
     proc = _run("plan", counter, "--mu", "inf")
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
-    assert max(len(line) for line in lines) <= 100
+    pose_rows = [line for line in lines if " deg " in line]
+    # Every line fits a terminal; a pose's row ends with its name (up to ~35 characters).
+    assert max(len(line) for line in lines if line not in pose_rows) <= 100
+    assert max(len(line) for line in pose_rows) <= 120
     assert "--csv OUT writes the whole matrix" in proc.stdout
     assert len(lines) < 120  # not 6 blocks of 64 rows
     from planner import load_part, transition_matrix
     matrix = transition_matrix(load_part(counter))
     feasible = matrix.feasible(None)
-    rows = {int(line.split()[0]): line.split()[-2:] for line in lines
-            if line.strip() and line.split()[0].isdigit() and "deg" in line}
+    rows = {}
+    for line in pose_rows:  # pose, normal, height, tip, deg, probability, %, out, in, name
+        tokens = line.split()
+        at = tokens.index("%")
+        rows[int(tokens[0])] = tokens[at + 1:at + 3]
     assert len(rows) == matrix.n_poses
     for k, pose in enumerate(matrix.poses):
         assert rows[pose.id] == [str(feasible[k].sum()), str(feasible[:, k].sum())]

@@ -222,7 +222,9 @@ def test_streamed_json_is_the_report(tmp_path):
     assert size == len(text.encode())
     # Parsed floats are the same doubles: full precision survives the compact writer.
     assert json.loads(text) == json.loads(json.dumps(plan_report(matrix, 0.5)))
-    assert ", " not in text.split('"table_frame"')[0]  # compact separators in the numbers
+    import re
+    outside_strings = re.sub(r'"(?:[^"\\]|\\.)*"', '""', text)
+    assert ", " not in outside_strings and ": " not in outside_strings  # compact separators
     assert len(text.splitlines()) > len(matrix.cells)  # still one cell a line
 
 
@@ -302,3 +304,18 @@ def test_intervals_text_is_what_json_writes():
     for bad in (math.inf, math.nan, -math.inf):
         with pytest.raises(ValueError, match="non-finite"):
             _intervals_json((Interval(0.0, 1.0, bad, 1, 2),), {})
+
+
+def test_relabelled_matrix_numbers_its_removed_poses_too():
+    from planner.identity import PoseNumbering, relabel
+
+    part = _gear(3)
+    matrix = transition_matrix(part, GripperOptions(min_tip_angle=2.0))
+    everyone = tuple(matrix.poses) + tuple(matrix.removed_poses)
+    labels = {p.id: 1000 - p.id for p in everyone}
+    again = relabel(matrix, labels)
+    assert [p.id for p in again.removed_poses] == [1000 - p.id for p in matrix.removed_poses]
+    assert {p.id for p in again.poses}.isdisjoint(p.id for p in again.removed_poses)
+    numbered = PoseNumbering().relabel(matrix)
+    ids = [p.id for p in numbered.poses] + [p.id for p in numbered.removed_poses]
+    assert len(set(ids)) == len(ids) == len(everyone)
