@@ -430,8 +430,45 @@ def _bench(args) -> int:
     return run_bench(args)
 
 
+class _PipeSafe:
+    """stdout that outlives its reader: ``pivotfeed plan PART --json out | head``.
+
+    When the reader goes away the rest of the text is dropped, and the files the
+    command was asked to write are still written (a BrokenPipeError would end it
+    with "cannot write out.json: Broken pipe" or a traceback).
+    """
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text):
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._drop()
+            return len(text)
+
+    def flush(self):
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._drop()
+
+    def _drop(self):
+        # The interpreter flushes stdout at exit: point the descriptor at /dev/null.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, self._stream.fileno())
+        os.close(devnull)
+        self._stream = open(os.devnull, "w")  # noqa: SIM115 - lives as long as the process
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 def main(argv=None) -> int:
     is_program = argv is None  # the console script's call: nothing runs after it
+    if is_program and not isinstance(sys.stdout, _PipeSafe):
+        sys.stdout = _PipeSafe(sys.stdout)
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv:
         if _has_display():

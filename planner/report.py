@@ -13,8 +13,10 @@ import types
 
 import numpy as np
 
+from .assumptions import assumptions
 from .fileio import atomic_path, atomic_write
 from .frames import REFERENCE, grasps_in_table, to_table
+from .pivot import ZERO_LENGTH
 from .transitions import TransitionMatrix
 
 __all__ = ["dumps_report", "format_mu", "format_table", "id_ranges", "plan_report", "report_fields",
@@ -74,7 +76,8 @@ def report_fields(matrix: TransitionMatrix, mu: float | None, *, encoded: bool =
         "stable_poses": [_pose(p, tables[p.id]) for p in matrix.poses],
         "cells": _cells(matrix, mu, tables, encoded=encoded),
         "table_frame": REFERENCE,
-        "tolerances": part.tol.as_dict(),
+        "tolerances": {**part.tol.as_dict(), "zero_length": ZERO_LENGTH},
+        "assumptions": assumptions(matrix.options),
         "marginal_poses": [p.as_dict() for p in matrix.marginal],
         "removed_poses": [p.as_dict() for p in matrix.removed_poses],
         "options": matrix.options.as_dict(),

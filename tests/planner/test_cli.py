@@ -226,3 +226,15 @@ def test_wide_matrices_print_a_summary():
     assert len(rows) == matrix.n_poses
     for k, pose in enumerate(matrix.poses):
         assert rows[pose.id] == [str(feasible[k].sum()), str(feasible[:, k].sum())]
+
+
+def test_a_closed_pipe_still_writes_the_files(tmp_path):
+    """`pivotfeed plan PART --json out | head`: the reader leaves early, the JSON is written."""
+    out = tmp_path / "plan.json"
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "plan", SAMPLE, "--json", out],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT)
+    proc.stdout.close()  # the reader is gone before the first line
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0, err
+    assert "Traceback" not in err and "Broken pipe" not in err, err
+    assert json.loads(out.read_text())["format"] == "pivotfeed.plan/1"

@@ -44,3 +44,18 @@ def test_the_pdf_has_them(tmp_path):
         # The PDF writes mu and x as symbols where its font has them.
         words = item["text"].split()[:6]
         assert " ".join(words) in text, words
+
+
+def test_the_json_has_them_and_every_tolerance(tmp_path):
+    import json
+
+    import planner
+    from planner.pivot import ZERO_LENGTH
+    from planner.report import write_json
+    options = GripperOptions(max_opening=5.0)
+    matrix = planner.transition_matrix(planner.load_part(PART), options)
+    out = tmp_path / "plan.json"
+    write_json(matrix, 0.5, out)
+    doc = json.loads(out.read_text())
+    assert doc["assumptions"] == assumptions(options)
+    assert doc["tolerances"]["zero_length"] == ZERO_LENGTH
