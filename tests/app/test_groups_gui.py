@@ -9,7 +9,6 @@ from manifold3d import CrossSection
 from PySide6.QtCore import Qt
 
 from app.gui.models.transition_model import CellRole
-from app.gui.widgets.pose_filter import supported
 from app.gui.widgets.poses_strip import MembersRole
 
 from .conftest import open_and_wait
@@ -113,17 +112,13 @@ def test_fragile_disc_says_so_and_offers_the_filter(qtbot, make_window, fake_cli
     assert w.model.rowCount() == 2  # top and bottom (a half turn apart), the rim
     assert sorted(t.split("\n")[0] for t, _ in _strip_entries(w)) == [
         "2 × opposite faces", "24 × on the rim"]
-    if supported():
-        assert banner.button.isVisible()
-        with qtbot.waitSignal(w.grid_completed, timeout=15000):
-            banner.button.click()
-        assert w.document.options.min_tip_angle == pytest.approx(2.0)
-        assert w.pose_filter.value() == pytest.approx(2.0)
-    else:
-        # The planner in use has no tip-angle filter: the bar says so without a button,
-        # the field is shown, disabled.
-        assert banner.button.isHidden()
-        assert not w.pose_filter.check.isEnabled()
+    assert banner.button.isVisible()
+    with qtbot.waitSignal(w.grid_completed, timeout=15000):
+        banner.button.click()
+    assert w.document.options.min_tip_angle == pytest.approx(2.0)
+    assert w.pose_filter.value() == pytest.approx(2.0)
+    # The rim poses are left out of planning and the bar says which.
+    assert {p.id for p in w.matrix.removed_poses} and len(w.matrix.poses) == 2
     banner.close_button.click()
     assert banner.isHidden()
 
@@ -141,20 +136,10 @@ def test_a_pose_cell_inside_a_group_is_shown_itself(qtbot, cube_window):
     assert w.selection.cell == (w.labels[other.source], w.labels[other.target])
 
 
-def test_min_tip_angle_sets_the_option_where_the_planner_has_it(qtbot, monkeypatch):
-    # Against the interface helper "scale" adds (GripperOptions.min_tip_angle, degrees,
-    # None = off): a stand-in dataclass with that field.
-    import dataclasses
+def test_min_tip_angle_sets_the_option(qtbot):
+    from planner import GripperOptions
 
     from app.gui.widgets import pose_filter
-
-    @dataclasses.dataclass(frozen=True)
-    class Options:
-        max_opening: float | None = None
-        min_tip_angle: float | None = None
-
-    monkeypatch.setattr(pose_filter, "GripperOptions", Options)
-    assert pose_filter.supported()
     widget = pose_filter.PoseFilter()
     qtbot.addWidget(widget)
     assert widget.check.isEnabled() and widget.value() is None  # off by default
@@ -162,8 +147,10 @@ def test_min_tip_angle_sets_the_option_where_the_planner_has_it(qtbot, monkeypat
     widget.changed.connect(seen.append)
     widget.check.setChecked(True)
     assert seen == [2.0]
-    assert widget.apply(Options(max_opening=3.0)) == Options(max_opening=3.0, min_tip_angle=2.0)
-    widget.set_options(Options(min_tip_angle=0.5))  # a project: shown, not emitted
+    limits = GripperOptions(max_opening=3.0)
+    assert widget.apply(limits) == GripperOptions(max_opening=3.0, min_tip_angle=2.0)
+    widget.set_options(GripperOptions(min_tip_angle=0.5))  # a project: shown, not emitted
     assert widget.value() == 0.5 and seen == [2.0]
     widget.set_value(None, emit=True)
-    assert seen == [2.0, None] and widget.apply(Options(min_tip_angle=1.0)) == Options()
+    assert seen == [2.0, None]
+    assert widget.apply(GripperOptions(min_tip_angle=1.0)) == GripperOptions()

@@ -65,8 +65,7 @@ class FragileBanner(QFrame):
         self._dismissed = None  # the text the user closed
         self.hide()
 
-    def update_for(self, poses, removed=(), min_tip_angle: float | None = None,
-                   *, can_filter: bool = True) -> None:
+    def update_for(self, poses, removed=(), min_tip_angle: float | None = None) -> None:
         """Show or hide the bar for the planned ``poses`` and the ``removed`` ones."""
         if removed and min_tip_angle is not None:
             n = len(removed)
@@ -85,8 +84,7 @@ class FragileBanner(QFrame):
         text = (f"{under} of {n} poses are practically unstable "
                 f"(tip angle < {THRESHOLD_DEG:g}°): a part set down slightly off level "
                 f"tips out of them.")
-        self._set("hide" if can_filter else "info", text,
-                  f"Hide poses under {THRESHOLD_DEG:g}°" if can_filter else "")
+        self._set("hide", text, f"Hide poses under {THRESHOLD_DEG:g}°")
 
     def _set(self, mode, text, button) -> None:
         self._mode = mode

@@ -3,8 +3,7 @@
 Sets ``GripperOptions.min_tip_angle`` (degrees; None: off, the default). A pose
 whose tip angle is below it rests so close to tipping over that a set-down lands
 in it only by luck; the planner then lists it in ``matrix.removed_poses`` instead
-of planning it. Where the planner in use has no such option, the field is shown
-disabled and says so.
+of planning it.
 """
 from __future__ import annotations
 
@@ -15,19 +14,14 @@ from PySide6.QtWidgets import QCheckBox, QDoubleSpinBox, QFormLayout, QGroupBox
 
 from planner import GripperOptions
 
-__all__ = ["PoseFilter", "supported", "with_min_tip_angle"]
+__all__ = ["PoseFilter", "with_min_tip_angle"]
 
 DEFAULT_DEG = 2.0
 
 
-def supported() -> bool:
-    """Does the planner's ``GripperOptions`` have ``min_tip_angle``?"""
-    return any(f.name == "min_tip_angle" for f in dataclasses.fields(GripperOptions))
-
-
-def with_min_tip_angle(options, degrees: float | None):
-    """``options`` with ``min_tip_angle`` set (unchanged where it has none)."""
-    if not supported() or getattr(options, "min_tip_angle", None) == degrees:
+def with_min_tip_angle(options: GripperOptions, degrees: float | None) -> GripperOptions:
+    """``options`` with ``min_tip_angle`` set (the same object when it already is)."""
+    if options.min_tip_angle == degrees:
         return options
     return dataclasses.replace(options, min_tip_angle=degrees)
 
@@ -51,9 +45,6 @@ class PoseFilter(QGroupBox):
         self.spin.setValue(DEFAULT_DEG)
         self.spin.setKeyboardTracking(False)
         self.spin.setEnabled(False)
-        if not supported():
-            tip = "needs a planner with the tip-angle filter (GripperOptions.min_tip_angle)"
-            self.check.setEnabled(False)
         for w in (self.check, self.spin):
             w.setToolTip(tip)
         self.check.toggled.connect(self.spin.setEnabled)
@@ -76,7 +67,7 @@ class PoseFilter(QGroupBox):
 
     def set_options(self, options) -> None:
         """Show the value of ``options`` (a project opened), without emitting."""
-        self.set_value(getattr(options, "min_tip_angle", None))
+        self.set_value(options.min_tip_angle)
 
     def apply(self, options):
         """``options`` with this field's value."""

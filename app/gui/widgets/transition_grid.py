@@ -23,7 +23,6 @@ from app.gui.models.transition_model import CellRole, TransitionModel
 from app.gui.widgets.cell_delegate import CellDelegate
 from app.gui.widgets.fragile_banner import FragileBanner
 from app.gui.widgets.friction_control import FrictionControl
-from app.gui.widgets.pose_filter import supported as filter_supported
 from app.gui.widgets.legend import FrictionLegend
 
 __all__ = ["TransitionGrid"]
@@ -210,7 +209,7 @@ class TransitionGrid(QWidget):
         """
         poses = tuple(poses)
         self._part, self._poses = part, poses
-        self.banner.update_for(poses, can_filter=filter_supported())
+        self.banner.update_for(poses)
         if part is None or not poses:
             self._token = None
             self._apply_groups(None, ())
@@ -255,7 +254,7 @@ class TransitionGrid(QWidget):
     def set_removed(self, poses, removed, min_tip_angle) -> None:
         """The fragile-poses bar for a finished matrix: its ``poses`` and the
         ``removed_poses`` the tip-angle filter left out."""
-        self.banner.update_for(poses, removed, min_tip_angle, can_filter=filter_supported())
+        self.banner.update_for(poses, removed, min_tip_angle)
 
     def set_expanded(self, pose_id: int, expanded: bool) -> None:
         """Open or close the group of ``pose_id`` (from the poses strip): no signal."""
