@@ -207,8 +207,10 @@ class Renderer:
 
         Drawn: the part (translucent so both fingers' envelopes show), the
         accessible envelopes as thick lines (p1 red, p2 blue), the recommended
-        contacts as orange disks and the grasp axis. A cell without a grasp
-        shows the part alone, faded.
+        contacts as orange disks, the two jaws at them, the grasp axis and the
+        swing arrow (:func:`scene.cell_overlay`, colours of
+        :data:`scene.OVERLAY_LEGEND`). A cell without a grasp shows the part
+        alone, faded.
 
         Parameters
         ----------
@@ -230,13 +232,18 @@ class Renderer:
                     self._add(pl, overlay[name], _C[name], line_width=thick, matrix=T)
             # Unlit: the disks keep their orange under the translucent part.
             self._add(pl, overlay["contacts"], _C["contacts"], matrix=T, lighting=False)
+            # Faint: a finger seen along the axis must not hide its contact.
+            self._add(pl, overlay["jaws"], _C["jaws"], opacity=0.3, matrix=T)
             self._add(pl, overlay["axis"], _C["axis"], line_width=max(1.0, width), matrix=T)
+            self._add(pl, overlay["swing"], _C["swing"], line_width=_line_width(size, 4.0),
+                      matrix=T, lighting=False)
             # Look across the grasp axis from above and a little along it, so
             # the axis reads as a line and both envelopes are seen.
             a = T[:3, :3] @ np.asarray(cell.axis, float)
             side = np.cross((0.0, 0.0, 1.0), a)
             direction = side + 0.35 * a + np.array([0.0, 0.0, 0.8])
-            framing = (overlay["axis"].transform(T, inplace=False).points,)
+            framing = tuple(overlay[name].transform(T, inplace=False).points
+                            for name in ("axis", "jaws", "swing"))
         else:
             direction = _ISO
         return self._shoot(pl, self._points(part, T, *framing), direction)

@@ -37,7 +37,7 @@ import pyvista as pv
 __all__ = [
     "pose_transform", "part_polydata", "table_polydata", "cog_marker", "cell_overlay",
     "friction_color", "text_color", "FRICTION_LEGEND", "FRICTION_MU_MAX", "NO_GRASP_COLOR",
-    "VIRIDIS", "PALETTE",
+    "VIRIDIS", "PALETTE", "OVERLAY_LEGEND", "JAW_SIZE", "jaw_boxes", "swing_arrow",
 ]
 
 # Matplotlib's viridis sampled at 9 evenly spaced points; linear interpolation
@@ -74,11 +74,25 @@ PALETTE = MappingProxyType({
     "envelope_p2": (0.10, 0.35, 0.85),  # finger coming from -axis: blue
     "contacts": (1.0, 0.60, 0.0),       # recommended contacts: orange disks
     "axis": (0.1, 0.1, 0.1),            # grasp axis: near black
+    "jaws": (0.36, 0.40, 0.47),         # the two fingers: gripper steel, darker than the part
+    "swing": (0.05, 0.62, 0.35),        # the swing arrow: green, apart from every other overlay
 })
 """RGB in [0, 1] of each part of a picture, by the name of its actor.
 
 Read-only (a mapping proxy): a widget that changed it would change the report.
 """
+
+OVERLAY_LEGEND = (
+    ("plane", "grasp plane", "pale yellow"),
+    ("envelope_p1", "envelope of the finger from +axis", "red"),
+    ("envelope_p2", "envelope of the finger from \u2212axis", "blue"),
+    ("contacts", "contacts", "orange"),
+    ("jaws", "jaws", "grey"),
+    ("axis", "grasp axis", "black"),
+    ("swing", "swing", "green"),
+)
+"""``(overlay name, label, colour in words)`` of a cell's overlay, in drawing order: the
+viewport's legend and the report's caption, both in :data:`PALETTE`'s colours."""
 
 
 def friction_color(mu: float | None, mu_max: float = FRICTION_MU_MAX) -> tuple[float, float, float]:
@@ -239,9 +253,14 @@ def cell_overlay(part, matrix_or_poses, cell) -> dict[str, pv.PolyData]:
         ``"envelope_p1"``, ``"envelope_p2"``: the accessible envelopes as line
         segments (one per lambda interval) for the finger from +a and from -a;
         ``"contacts"``: two disks at the recommended grasp's contacts, facing
-        along the axis; ``"axis"``: the grasp axis through both contacts,
-        extended 15% of the part size each side. Empty for a cell without a
-        grasp. Transform with :func:`pose_transform` of ``cell.source``.
+        along the axis; ``"jaws"``: the two fingers (:func:`jaw_boxes`), one
+        outside each contact, hanging from above in the start pose;
+        ``"axis"``: the grasp axis through both contacts, extended 15% of the
+        part size each side; ``"swing"``: an arc about the axis beyond the
+        +axis finger with an arrowhead (:func:`swing_arrow`), spanning the swing
+        angle in its sense (:func:`planner.frames.grasp_in_table`). Empty for a
+        cell without a grasp. Transform with :func:`pose_transform` of
+        ``cell.source``.
     """
     if cell.grasp is None or cell.axis is None or not cell.intervals:
         return {}
@@ -286,4 +305,121 @@ def cell_overlay(part, matrix_or_poses, cell) -> dict[str, pv.PolyData]:
     direction = direction / length if length > 0 else a
     # float64 points (pv.Line would store float32: 1e-8 relative error)
     out["axis"] = _lines(np.array([[p2 - ext * direction, p1 + ext * direction]]))
+    source, target = poses[cell.source], poses[cell.target]
+    out["jaws"] = jaw_boxes(part, source, g)
+    from planner.frames import grasp_in_table
+
+    swing = grasp_in_table(part, source, target, g)["swing_deg"]
+    centre = p1 + (JAW_SIZE["gap"] + JAW_SIZE["thickness"] + 0.05) * scale * a
+    out["swing"] = swing_arrow(centre, a, -np.asarray(source.normal, float), swing,
+                               JAW_SIZE["swing_radius"] * scale)
     return out
+
+
+JAW_SIZE = MappingProxyType({
+    "width": 0.10,         # across the axis, horizontal
+    "thickness": 0.035,    # along the axis
+    "below": 0.04,         # how far the tip reaches below the contact
+    "above": 0.06,         # how far the finger rises above the part's top
+    "gap": 0.004,          # off the contact, outward: the pad and the disk do not z-fight
+    "swing_radius": 0.14,  # of the swing arrow's arc
+})
+"""Finger and swing-arrow proportions, in units of the part's size (``part.scale``).
+
+The gripper limits (:class:`planner.GripperOptions`) give no finger size, so the
+fingers are drawn to the part's scale: they say where the jaws touch and from
+which side, not how big a real finger is."""
+
+
+_BOX_CORNERS = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)], float)
+_BOX_QUADS = np.array([[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1],
+                       [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]])
+
+
+def jaw_boxes(part, source, grasp) -> pv.PolyData:
+    """The two fingers of ``grasp`` in the start pose ``source``, part file frame.
+
+    Each finger is a box outside its contact: its pad (the face towards the
+    part) lies ``JAW_SIZE["gap"]`` off the contact along the axis, it is
+    ``thickness`` thick along the axis and ``width`` wide across it, and it runs
+    from ``below`` under the contact (never under the table) up to ``above``
+    over the part's highest point: a parallel-jaw finger coming from above.
+    Finger 1 (the one from +axis) touches ``grasp.p1``.
+
+    Returns
+    -------
+    pyvista.PolyData
+        12 quads: finger 1's six faces, then finger 2's.
+    """
+    scale = float(part.scale)
+    a = np.asarray(grasp.axis, float)
+    a = a / np.linalg.norm(a)
+    up = -np.asarray(source.normal, float)
+    up = up - (up @ a) * a  # the axis is horizontal in its start pose; guard rounding
+    up /= np.linalg.norm(up)
+    across = np.cross(a, up)
+    com = np.asarray(part.com, float)
+    # Heights above the table in the start pose: the COG is at source.distance.
+    heights = (np.asarray(part.vertices, float) - com) @ up + float(source.distance)
+    top = float(heights.max()) + JAW_SIZE["above"] * scale
+    half = 0.5 * JAW_SIZE["width"] * scale
+    points, quads = [], []
+    for k, (p, out) in enumerate(((grasp.p1, a), (grasp.p2, -a))):
+        p = np.asarray(p, float)
+        h = float((p - com) @ up) + float(source.distance)
+        bottom = max(h - JAW_SIZE["below"] * scale, 0.01 * scale)
+        base = p + (bottom - h) * up + JAW_SIZE["gap"] * scale * out - half * across
+        edges = np.stack([JAW_SIZE["thickness"] * scale * out, 2 * half * across,
+                          (top - bottom) * up])
+        points.append(base + _BOX_CORNERS @ edges)
+        quads.append(_BOX_QUADS + 8 * k)
+    faces = np.hstack([np.full((12, 1), 4), np.vstack(quads)]).ravel()
+    return pv.PolyData(np.vstack(points), faces=faces)
+
+
+def swing_arrow(centre, axis, up, swing_deg: float, radius: float,
+                n: int = 48) -> pv.PolyData:
+    """A curved arrow about ``axis`` through ``centre``, turning by ``swing_deg``.
+
+    The arc lies in the plane through ``centre`` perpendicular to ``axis``, at
+    ``radius``, centred on the direction ``up`` (so it stays above the axis for
+    any swing under 180 degrees), and runs from angle ``-swing/2`` to
+    ``+swing/2`` about ``axis`` (right hand); the arrowhead, a cone at the end,
+    points along the turn. Any frame: build it in the part's and transform it
+    with the part.
+
+    Returns
+    -------
+    pyvista.PolyData
+        One polyline (the arc, ``n`` + 1 points) and the cone's triangles.
+    """
+    centre = np.asarray(centre, float)
+    a = np.asarray(axis, float)
+    a = a / np.linalg.norm(a)
+    up = np.asarray(up, float)
+    up = up - (up @ a) * a
+    up /= np.linalg.norm(up)
+    side = np.cross(a, up)  # +90 degrees from up about a
+    phi = np.radians(float(swing_deg)) * np.linspace(-0.5, 0.5, n + 1)
+    arc = centre + radius * (np.cos(phi)[:, None] * up + np.sin(phi)[:, None] * side)
+    # Arrowhead: a cone from the arc's end along the tangent of the turn.
+    sense = 1.0 if swing_deg >= 0 else -1.0
+    end = arc[-1] - centre
+    tangent = sense * np.cross(a, end)
+    tangent /= np.linalg.norm(tangent)
+    length = 0.32 * radius
+    ring_u = end / np.linalg.norm(end)
+    ring_v = np.cross(tangent, ring_u)
+    m = 16
+    theta = np.linspace(0.0, 2.0 * np.pi, m, endpoint=False)
+    ring = arc[-1] + 0.38 * length * (np.cos(theta)[:, None] * ring_u
+                                      + np.sin(theta)[:, None] * ring_v)
+    apex = arc[-1] + length * tangent
+    i = np.arange(m)
+    first = len(arc)
+    cone = np.column_stack([np.full(m, 3), first + i, first + (i + 1) % m, np.full(m, first + m)])
+    base = np.column_stack([np.full(m, 3), first + (i + 1) % m, first + i,
+                            np.full(m, first + m + 1)])
+    points = np.vstack([arc, ring, apex[None], arc[-1][None]])
+    lines = np.concatenate([[len(arc)], np.arange(len(arc))])
+    return pv.PolyData(points, faces=np.vstack([cone, base]).ravel(), lines=lines)

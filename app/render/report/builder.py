@@ -484,11 +484,13 @@ class Builder:
             return out + [self.P("A single pose: nothing to show.")]
         accessible = np.isfinite(self.matrix.min_mu)
         k = self.picture_poses = self._cap()
-        intro = (f"Cell (i, j): the part in pose i (row) with the grasp half-plane (pale "
-                 f"yellow), the accessible envelopes (red: finger from +axis, blue: finger "
-                 f"from {F.minus}axis), the recommended contacts (orange disks) and the grasp "
-                 f"axis; the number is the cell's minimum friction. The part is drawn "
-                 f"translucent so both fingers show. Column headers show the target pose j.")
+        key = "; ".join(f"{label.replace(chr(0x2212), F.minus)} ({colour})"
+                        for _, label, colour in scene.OVERLAY_LEGEND)
+        intro = (f"Cell (i, j): the part in pose i (row) with the recommended grasp: {key}. "
+                 f"The jaws are drawn to the part's size, not the gripper's; the arrow turns "
+                 f"the way the part swings about the axis (right hand), by the swing angle. "
+                 f"The number is the cell's minimum friction. The part is drawn translucent "
+                 f"so both fingers show. Column headers show the target pose j.")
         out.append(self.P(intro, "small"))
         if k < 2:
             out.append(self.P(
