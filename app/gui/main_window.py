@@ -209,9 +209,8 @@ class MainWindow(QMainWindow):
         e.addAction(self.undo_action)
         e.addAction(self.redo_action)
         v = self.menuBar().addMenu("&View")
-        for key in ("iso", "top", "front", "fit"):
-            a = v.addAction(self.viewport.buttons[key].toolTip().capitalize())
-            a.triggered.connect(lambda _=False, k=key: self.viewport.set_view(k))
+        v.addActions(list(self.viewport.view_actions.values()))  # Front ... Iso, Fit
+        v.addAction(self.viewport.perspective_action)
         v.addSeparator()
         for dock in self.docks.values():
             v.addAction(dock.toggleViewAction())

@@ -4,22 +4,54 @@ Wraps ``pyvistaqt.QtInteractor(parent, auto_update=False)`` and renders
 explicitly. Everything part-related is built in the part file frame (by
 :mod:`app.render.scene`) and placed with one 4x4 ``user_matrix``, so the play
 animation only updates matrices.
+
+Frames: the world of the viewport is the *table frame* of the pose shown
+(:func:`planner.frames.to_table`): origin on the table under the COG, z up, x
+along the part file's x seen from above. The axis triad (lower left), the view
+gizmo (upper right), the X/Y marks on the table and the standard views
+(Front looks along +y, Right along -x, Top down -z) are all in that frame, the
+frame of the Grasp dock's "table frame" numbers. The part file's own origin
+and axes ride on the part as a small grey triad (x, y, z in lower case).
 """
 from __future__ import annotations
 
 import numpy as np
 from pyvistaqt import QtInteractor
-from PySide6.QtCore import Qt, QTimer, Signal
+from PySide6.QtCore import QSignalBlocker, Qt, QTimer, Signal
+from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import QHBoxLayout, QStyle, QToolButton, QVBoxLayout, QWidget
 
 from app.render import scene
 from app.render.scene import PALETTE
 from planner.caching import LRU
 
-__all__ = ["Viewport", "OVERLAY_NAMES"]
+__all__ = ["OVERLAY_NAMES", "VIEWS", "Viewport"]
 
-OVERLAY_NAMES = ("plane", "envelope_p1", "envelope_p2", "contacts", "axis")
-_PART_FRAME = ("part", "edges", "cog", "tool", *OVERLAY_NAMES)
+OVERLAY_NAMES = ("plane", "envelope_p1", "envelope_p2", "contacts", "axis", "jaws", "swing")
+_PART_FRAME = ("part", "edges", "cog", "tool", "file_axes", *OVERLAY_NAMES)
+
+# Standard views in the table frame: (direction from the focal point to the
+# camera, view up). Bottom is Top turned over about x (front edge at the top).
+VIEWS = {
+    "front": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
+    "back": ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
+    "left": ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "right": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "top": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+    "bottom": ((0.0, 0.0, -1.0), (0.0, -1.0, 0.0)),
+    "iso": ((1.0, -1.0, 1.0), (0.0, 0.0, 1.0)),  # front, right and top: the CAD isometric
+}
+# (key, button text, tooltip, shortcut): SolidWorks' Ctrl+1..7 for the seven views.
+_VIEW_ACTIONS = (
+    ("front", "Front", "front view (orthographic), looking along +Y", "Ctrl+1"),
+    ("back", "Back", "back view (orthographic), looking along \u2212Y", "Ctrl+2"),
+    ("left", "Left", "left view (orthographic), looking along +X", "Ctrl+3"),
+    ("right", "Right", "right view (orthographic), looking along \u2212X", "Ctrl+4"),
+    ("top", "Top", "top view (orthographic), looking down \u2212Z", "Ctrl+5"),
+    ("bottom", "Bottom", "bottom view (orthographic), looking up +Z", "Ctrl+6"),
+    ("iso", "Iso", "isometric view (orthographic) from front, right and above", "Ctrl+7"),
+    ("fit", "Fit", "fit the part in the view, keeping the direction", "F"),
+)
 
 # Colours from scene.PALETTE (the report's too); sizes and opacities are the screen's.
 _STYLE = {
@@ -28,7 +60,15 @@ _STYLE = {
     "envelope_p2": dict(color=PALETTE["envelope_p2"], line_width=7, render_lines_as_tubes=True),
     "contacts": dict(color=PALETTE["contacts"], show_edges=True, edge_color=PALETTE["axis"]),
     "axis": dict(color=PALETTE["axis"], line_width=3),
+    # Translucent: a finger seen along the axis must not hide its contact.
+    "jaws": {"color": PALETTE["jaws"], "opacity": 0.5, "show_edges": True,
+             "edge_color": PALETTE["edges"], "line_width": 1},
+    "swing": {"color": PALETTE["swing"], "line_width": 5, "render_lines_as_tubes": True,
+              "lighting": False},
 }
+# A selected cell draws the part see-through (as the report's cell pictures do), so
+# both contacts, both envelopes and both jaws show whichever side they are on.
+_SEE_THROUGH = 0.55
 
 
 def _rotation(axis, angle) -> np.ndarray:
@@ -47,7 +87,8 @@ _MESHES = LRU(maxsize=16)
 
 
 def part_meshes(part, outline=None):
-    """``(surface, outline edges, COG marker, table)`` PolyData of a part, cached by key.
+    """``(surface, outline edges, COG marker, table, table axes, file axes)`` PolyData
+    of a part, cached by key.
 
     The outline is CAD-style: face boundaries and creases over 8 degrees
     (:func:`planner.part.feature_edges`, or ``outline`` if computed elsewhere),
@@ -65,10 +106,72 @@ def part_meshes(part, outline=None):
         outline = feature_edges(part)
     lines = np.hstack([np.full((len(outline), 1), 2, np.int64), outline]).ravel()
     edges = pv.PolyData(np.asarray(part.vertices, float), lines=lines)
-    meshes = (mesh, edges, scene.cog_marker(part), scene.table_polydata(part))
+    meshes = (mesh, edges, scene.cog_marker(part), scene.table_polydata(part),
+              _table_axes(part), _file_axes(part))
     # Two threads missing at once both build it; the second put wins, same content.
     _MESHES.put(part.key, meshes)
     return meshes
+
+
+_TABLE_AXIS_LENGTH = 0.55  # of part.scale: past the part's footprint in any pose
+_FILE_AXIS_LENGTH = 0.15
+_FILE_ORIGIN_NEAR = 1.5    # file axes drawn only this close to the COG (in part.scale)
+
+
+def _segments(points):
+    """Independent line segments from consecutive pairs of ``points`` (PolyData)."""
+    import pyvista as pv
+
+    points = np.asarray(points, float).reshape(-1, 3)
+    n = len(points) // 2
+    lines = np.hstack([np.full((n, 1), 2), np.arange(2 * n).reshape(n, 2)]).ravel()
+    return pv.PolyData(points, lines=lines)
+
+
+def _table_axes(part):
+    """The table frame's origin mark, world frame: X and Y from the origin (under
+    the COG) along the table, a hair above it, past the part's footprint."""
+    length = _TABLE_AXIS_LENGTH * float(part.scale)
+    z = 4e-3 * float(part.scale)  # clear of the table's depth
+    return _segments([(0, 0, z), (length, 0, z), (0, 0, z), (0, length, z)])
+
+
+def _file_axes(part):
+    """The part file's origin and axes (x, y, z), part frame; empty when the origin
+    is far from the part (a file placed far from its origin: the triad would be
+    off screen), then a single point with no line."""
+    import pyvista as pv
+
+    scale = float(part.scale)
+    if np.linalg.norm(np.asarray(part.com, float)) > _FILE_ORIGIN_NEAR * scale:
+        # One point and no line: nothing drawn, and pyvista plots no empty mesh.
+        return pv.PolyData(np.asarray(part.com, float)[None])
+    length = _FILE_AXIS_LENGTH * scale
+    return _segments([((0, 0, 0), length * e) for e in np.eye(3)])
+
+
+_SYMBOLS = {}
+
+
+def _legend_symbol(name: str):
+    """The legend's swatch of an overlay part, coloured by RGB cell scalars (the
+    legend's text is drawn in the entry colour, black; the swatch in its own)."""
+    hit = _SYMBOLS.get(name)
+    if hit is None:
+        from pyvista.plotting.renderer import make_legend_face
+
+        face = {"plane": "rectangle", "contacts": "circle", "jaws": "rectangle",
+                "swing": "triangle"}.get(name, "line")
+        if face == "line":  # pyvista's line swatch is a hairline at legend size
+            import pyvista as pv
+
+            face = pv.Rectangle().scale((1.0, 0.35, 1.0))
+        hit = make_legend_face(face)
+        rgb = np.round(np.asarray(PALETTE[name]) * 255).astype(np.uint8)
+        hit.cell_data["rgb"] = np.tile(rgb, (hit.n_cells, 1))
+        hit.set_active_scalars("rgb", preference="cell")
+        _SYMBOLS[name] = hit
+    return hit
 
 
 def tool_polydata(edit: dict, tools, meshes=None, part=None):
@@ -136,6 +239,7 @@ class Viewport(QWidget):
         self._caption = ""  # the cell's caption (restored when a replay starts)
         self._matrix_poses = ()
         self._transform = np.eye(4)
+        self._legend = None  # the overlay's vtkLegendBoxActor, made on the first cell
         self._anim = None
         self._anim_timer = QTimer(self)
         self._anim_timer.setInterval(30)
@@ -143,16 +247,37 @@ class Viewport(QWidget):
 
         bar = QHBoxLayout()
         bar.setContentsMargins(4, 2, 4, 2)
+        bar.setSpacing(1)
+        # One QAction per view: the buttons here and the window's View menu share them
+        # (and their shortcuts).
+        self.view_actions: dict[str, QAction] = {}
         self.buttons = {}
-        for key, text, tip in (("iso", "Iso", "isometric view"), ("top", "Top", "view from above"),
-                               ("front", "Front", "view from the front"),
-                               ("fit", "Fit", "fit the part in the view")):
+        for key, text, tip, shortcut in _VIEW_ACTIONS:
+            action = QAction(text, self)
+            action.setToolTip(f"{tip} ({shortcut})")
+            action.setStatusTip(tip)
+            action.setShortcut(QKeySequence(shortcut))
+            action.setShortcutContext(Qt.WindowShortcut)
+            action.triggered.connect(lambda _=False, k=key: self.set_view(k))
+            self.view_actions[key] = action
             b = QToolButton(self)
-            b.setText(text)
-            b.setToolTip(tip)
-            b.clicked.connect(lambda _=False, k=key: self.set_view(k))
+            b.setDefaultAction(action)
+            b.setAutoRaise(True)
             bar.addWidget(b)
             self.buttons[key] = b
+            if key in ("bottom", "iso"):
+                bar.addSpacing(8)
+        self.perspective_action = QAction("Perspective", self)
+        self.perspective_action.setCheckable(True)
+        self.perspective_action.setToolTip(
+            "perspective projection (off: orthographic, as a drawing; the standard views "
+            "switch it off)")
+        self.perspective_action.toggled.connect(self.set_perspective)
+        b = QToolButton(self)
+        b.setDefaultAction(self.perspective_action)
+        b.setAutoRaise(True)
+        bar.addWidget(b)
+        self.buttons["perspective"] = b
         bar.addStretch(1)
         self.play_button = QToolButton(self)
         self.play_button.setIcon(self.style().standardIcon(QStyle.SP_MediaPlay))
@@ -176,6 +301,28 @@ class Viewport(QWidget):
         host.setContentsMargins(0, 0, 0, 0)
         host.addWidget(self.plotter.interactor)
         layout.addWidget(self._gl_host, 1)
+        self._add_orientation_aids()
+
+    def _add_orientation_aids(self) -> None:
+        """The table frame's axis triad (lower left) and the view gizmo (upper right).
+
+        The gizmo (``vtkCameraOrientationWidget``) is the view cube: a click on
+        an axis end looks along it; it keeps the projection (the standard views
+        set it orthographic). Both show the viewport's world, the table frame.
+        """
+        p = self.plotter
+        self.triad = p.add_axes(interactive=False, line_width=2, color="#212529",
+                                xlabel="X", ylabel="Y", zlabel="Z",
+                                viewport=(0.0, 0.0, 0.14, 0.2))
+        try:
+            self.view_gizmo = p.add_camera_orientation_widget(animate=False)
+        except AttributeError:  # VTK < 9.1: the view buttons remain
+            self.view_gizmo = None
+        else:
+            rep = self.view_gizmo.GetRepresentation()
+            rep.AnchorToUpperRight()
+            rep.SetSize(90, 90)
+            rep.SetPadding(4, 4)
 
     def _gl_renderer(self) -> str:
         if not hasattr(self, "_gl_name"):
@@ -206,7 +353,9 @@ class Viewport(QWidget):
         self._clear_overlay()
         self._pose = pose
         self.play_button.setEnabled(False)
+        self._see_through(False)
         self._place(scene.pose_transform(part, pose) if pose is not None else np.eye(4))
+        self._label_frames()
         if first or reset_camera:
             self.set_view("iso")
         elif render:
@@ -222,7 +371,7 @@ class Viewport(QWidget):
 
     def _set_part_actors(self, part) -> None:
         p = self.plotter
-        mesh, edges, cog, table = part_meshes(part)
+        mesh, edges, cog, table, table_axes, file_axes = part_meshes(part)
         actors = p.renderer.actors
         if "part" in actors:
             # Swap the data under the existing actors: far cheaper than add_mesh.
@@ -230,6 +379,8 @@ class Viewport(QWidget):
             actors["edges"].mapper.dataset = edges
             actors["cog"].mapper.dataset = cog
             actors["table"].mapper.dataset = table
+            actors["table_axes"].mapper.dataset = table_axes
+            actors["file_axes"].mapper.dataset = file_axes
             return
         # The part is closed and outward-wound: its back faces are never seen, and
         # culling them halves the part's share of a software-GL frame.
@@ -242,6 +393,11 @@ class Viewport(QWidget):
                    render=False)
         p.add_mesh(table, name="table", color=PALETTE["table"], lighting=False,
                    show_edges=False, reset_camera=False, render=False, pickable=False)
+        p.add_mesh(table_axes, name="table_axes", color=PALETTE["edges"], line_width=2.0,
+                   lighting=False, reset_camera=False, render=False, pickable=False)
+        p.add_mesh(file_axes, name="file_axes", color=PALETTE["edges"], line_width=1.0,
+                   opacity=0.8, lighting=False, reset_camera=False, render=False,
+                   pickable=False)
 
     def set_caption(self, text: str, render: bool = True) -> None:
         """The line in the upper left corner (what the view shows)."""
@@ -262,6 +418,9 @@ class Viewport(QWidget):
         for name, mesh in overlay.items():
             if mesh.n_points:
                 self.plotter.add_mesh(mesh, name=name, reset_camera=False, render=False, **_STYLE[name])
+        if overlay:
+            self._see_through(True)
+            self._show_legend(part, by_id, cell, overlay)
         mu = cell.min_mu
         self._caption = (label + ("   no exact pivot grasp" if mu is None
                                   else f"   μ ≥ {mu:.2f}")).strip()
@@ -321,26 +480,154 @@ class Viewport(QWidget):
         part_frame = np.linalg.inv(self._transform) @ np.append(np.asarray(center, float), 1.0)
         self.tool_moved.emit(part_frame[:3])
 
-    def set_view(self, key: str) -> None:
-        p = self.plotter
-        if key == "iso":
-            p.view_isometric(render=False)
-        elif key == "top":
-            p.view_xy(render=False)
-        elif key == "front":
-            p.view_xz(render=False)
-        actor = p.renderer.actors.get("part")
+    def _see_through(self, on: bool) -> None:
+        actor = self.plotter.renderer.actors.get("part")
         if actor is not None:
-            # Frame the part, not the (much larger) table under it.
-            b = np.asarray(actor.GetBounds(), float)
-            pad = 0.12 * np.linalg.norm(b[1::2] - b[0::2])
-            b[0::2] -= pad
-            b[1::2] += pad
-            b[4] = 0.0
-            p.renderer.ResetCamera(*b)
-        else:
+            actor.prop.opacity = _SEE_THROUGH if on else 1.0
+
+    def _label_frames(self) -> None:
+        """Labels X, Y at the table axes' ends and x, y, z at the file axes'
+        (world positions: rebuilt when the pose changes, hidden while playing)."""
+        p, part = self.plotter, self._part
+        if part is None:
+            return
+        length = _TABLE_AXIS_LENGTH * float(part.scale)
+        points = [(length, 0.0, 0.0), (0.0, length, 0.0)]
+        labels = ["X", "Y"]
+        if p.renderer.actors["file_axes"].mapper.dataset.n_lines:
+            tips = _FILE_AXIS_LENGTH * float(part.scale) * np.eye(3)
+            world = tips @ self._transform[:3, :3].T + self._transform[:3, 3]
+            points += [tuple(x) for x in world]
+            labels += ["file x", "file y", "file z"]
+        p.add_point_labels(np.asarray(points, float), labels, name="frame_labels",
+                           font_size=12, bold=True, text_color=PALETTE["edges"],
+                           shape=None, show_points=False, always_visible=True,
+                           reset_camera=False, render=False)
+
+    def _show_legend(self, part, by_id, cell, overlay) -> None:
+        """The overlay's key in the lower right corner: a swatch in the palette's
+        colour and a label in black for each part of the overlay drawn."""
+        from planner.frames import grasp_in_table
+
+        swing = grasp_in_table(part, by_id[cell.source], by_id[cell.target], cell.grasp)
+        entries = []
+        for name, label, _ in scene.OVERLAY_LEGEND:
+            if name not in overlay or not overlay[name].n_points:
+                continue
+            if name == "swing":
+                label = f"swing {abs(swing['swing_deg']):.0f}\u00b0 about the axis"
+            elif name == "jaws":
+                label = f"jaws (opening {cell.grasp.opening:.3g})"
+            entries.append((_legend_symbol(name), label))
+        legend = self._legend
+        if legend is None:
+            from vtkmodules.vtkRenderingAnnotation import vtkLegendBoxActor
+
+            legend = self._legend = vtkLegendBoxActor()
+            legend.SetScalarVisibility(True)  # swatches coloured by their own scalars
+            legend.SetUseBackground(True)
+            legend.SetBackgroundColor(1.0, 1.0, 1.0)
+            legend.SetBackgroundOpacity(0.85)
+            legend.SetBorder(True)
+            legend.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
+            legend.GetPosition2Coordinate().SetCoordinateSystemToNormalizedViewport()
+            text = legend.GetEntryTextProperty()
+            text.SetColor(*PALETTE["axis"])
+            text.SetFontSize(12)
+            text.SetBold(False)
+            text.SetShadow(False)
+        legend.SetNumberOfEntries(len(entries))
+        for k, (symbol, label) in enumerate(entries):
+            legend.SetEntry(k, symbol, label, PALETTE["axis"])
+        # Normalized viewport units, sized for ~12 px text at the current size (the
+        # box keeps its corner on a resize, its text scales with it).
+        w_px, h_px = (max(int(v), 1) for v in self.plotter.window_size)
+        width = min(0.45, 250.0 / w_px)
+        height = min(0.6, (19.0 * len(entries) + 8.0) / h_px)
+        legend.SetPosition(1.0 - width - 0.01, 0.01)
+        legend.SetPosition2(width, height)
+        self.plotter.add_actor(legend, name="legend", reset_camera=False, pickable=False,
+                               render=False)
+
+    def set_perspective(self, on: bool) -> None:
+        """Perspective (``on``) or orthographic projection, keeping the apparent size."""
+        cam = self.plotter.renderer.GetActiveCamera()
+        if bool(cam.GetParallelProjection()) != (not on):
+            half = np.tan(np.radians(cam.GetViewAngle()) / 2.0)
+            if on:
+                # Keep what the focal plane shows: distance * tan(angle / 2) = scale.
+                distance = cam.GetParallelScale() / half
+                fp = np.asarray(cam.GetFocalPoint())
+                direction = np.asarray(cam.GetDirectionOfProjection())
+                cam.SetPosition(*(fp - direction * distance))
+            else:
+                cam.SetParallelScale(cam.GetDistance() * half)
+            cam.SetParallelProjection(not on)
+            self.plotter.renderer.ResetCameraClippingRange()
+        if self.perspective_action.isChecked() != on:
+            blocker = QSignalBlocker(self.perspective_action)
+            self.perspective_action.setChecked(on)
+            del blocker
+        self._render()
+
+    def set_view(self, key: str) -> None:
+        """A standard view (:data:`VIEWS`, orthographic) or ``"fit"`` (framing only)."""
+        p = self.plotter
+        cam = p.renderer.GetActiveCamera()
+        if key in VIEWS:
+            direction, up = (np.asarray(v, float) for v in VIEWS[key])
+            direction /= np.linalg.norm(direction)
+            fp = np.asarray(cam.GetFocalPoint())
+            cam.SetPosition(*(fp + direction * max(cam.GetDistance(), 1e-6)))
+            cam.SetViewUp(*up)
+            cam.SetParallelProjection(True)
+            p.renderer.camera_set = True
+            if self.perspective_action.isChecked():
+                blocker = QSignalBlocker(self.perspective_action)
+                self.perspective_action.setChecked(False)
+                del blocker
+        elif key != "fit":
+            raise ValueError(f"unknown view {key!r}: one of {', '.join(VIEWS)} or fit")
+        self._fit()
+        self._render()
+
+    def _fit(self) -> None:
+        """Frame the part (not the much larger table under it) as it is drawn now.
+
+        Orthographic: the part's vertices, projected on the screen's axes, fill
+        the view with a 10% margin (a bounding sphere would leave side views
+        half empty). Perspective: VTK's reset on the part's bounds.
+        """
+        p = self.plotter
+        renderer = p.renderer
+        cam = renderer.GetActiveCamera()
+        if self._part is None:
             p.reset_camera(render=False)
-        p.render()
+            return
+        T = self._transform
+        points = np.asarray(self._part.vertices, float) @ T[:3, :3].T + T[:3, 3]
+        if not cam.GetParallelProjection():
+            lo, hi = points.min(axis=0), points.max(axis=0)
+            pad = 0.12 * float(np.linalg.norm(hi - lo))
+            renderer.ResetCamera(lo[0] - pad, hi[0] + pad, lo[1] - pad, hi[1] + pad,
+                                 0.0, hi[2] + pad)
+            return
+        forward = np.asarray(cam.GetDirectionOfProjection(), float)
+        up = np.asarray(cam.GetViewUp(), float)
+        up = up - (up @ forward) * forward
+        up /= np.linalg.norm(up)
+        right = np.cross(forward, up)
+        x, y, z = points @ right, points @ up, points @ forward
+        centre = (0.5 * (x.min() + x.max()) * right + 0.5 * (y.min() + y.max()) * up
+                  + 0.5 * (z.min() + z.max()) * forward)
+        w, h = (max(int(v), 1) for v in p.window_size)
+        half = max(0.5 * np.ptp(y), 0.5 * np.ptp(x) * h / w, 1e-9 * float(self._part.scale))
+        distance = 3.0 * float(self._part.scale)
+        cam.SetFocalPoint(*centre)
+        cam.SetPosition(*(centre - forward * distance))
+        cam.SetViewUp(*up)
+        cam.SetParallelScale(1.1 * half)
+        renderer.ResetCameraClippingRange()
 
     def close_plotter(self) -> None:
         self._stop_animation()
@@ -380,6 +667,12 @@ class Viewport(QWidget):
                           c_world=c_world, lift=lift, drop=drop, step=0, n=max(3, int(self.animation_frames)))
         self.play_button.setEnabled(False)
         self.set_caption(self._caption, render=False)  # a replay starts from the source pose
+        # The arrow shows the swing from the start pose, the labels sit where the
+        # start pose put them: neither rides along.
+        for name in ("swing", "frame_labels-labels"):  # pyvista names a label actor so
+            actor = self.plotter.renderer.actors.get(name)
+            if actor is not None:
+                actor.SetVisibility(False)
         self._anim_timer.start()
 
     def _on_anim_timer_timeout(self) -> None:
@@ -425,5 +718,5 @@ class Viewport(QWidget):
             self._handle.Off()
 
     def _clear_overlay(self) -> None:
-        for name in (*OVERLAY_NAMES, "mu_text"):
+        for name in (*OVERLAY_NAMES, "mu_text", "legend"):
             self.plotter.remove_actor(name, render=False)
