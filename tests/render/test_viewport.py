@@ -171,3 +171,34 @@ def test_window_view_menu_has_the_views(qtbot, tmp_path):
             assert text in texts
     finally:
         window.close()
+
+
+def test_view_gizmo_clicks_look_along_each_axis(viewport):
+    # A click on each of the gizmo's six handles looks along that axis of the table
+    # frame, and the projection stays orthographic. The handles sit around the
+    # gizmo's centre along the axes as the main camera sees them.
+    iren = viewport.plotter.iren.interactor
+    cam = viewport.plotter.renderer.GetActiveCamera()
+    gizmo = viewport.view_gizmo.GetRepresentation().GetRenderer()
+    w, h = viewport.plotter.window_size
+    x0, y0, x1, y1 = gizmo.GetViewport()
+    centre = np.array([(x0 + x1) / 2 * w, (y0 + y1) / 2 * h])
+    size = min((x1 - x0) * w, (y1 - y0) * h)
+    seen = set()
+    for axis in np.vstack([np.eye(3), -np.eye(3)]):
+        for reach in np.linspace(0.2, 0.45, 6) * size:
+            viewport.set_view("iso")
+            up = np.asarray(cam.GetViewUp())
+            right = np.cross(np.asarray(cam.GetDirectionOfProjection()), up)
+            x, y = centre + reach * np.array([axis @ right, axis @ up])
+            iren.SetEventInformation(round(x), round(y), 0, 0, "\0", 0)
+            for event in ("MouseMoveEvent", "LeftButtonPressEvent", "LeftButtonReleaseEvent"):
+                iren.InvokeEvent(event)
+            d = np.round(cam.GetDirectionOfProjection(), 6)
+            if np.count_nonzero(d) == 1:
+                # The +X handle gives the Right view: looking from +X, along -X.
+                np.testing.assert_allclose(d, -axis, atol=1e-6)
+                assert cam.GetParallelProjection()
+                seen.add(tuple(axis))
+                break
+    assert len(seen) == 6, "some handle did not respond to a click"
