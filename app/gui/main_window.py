@@ -211,6 +211,7 @@ class MainWindow(QMainWindow):
         v = self.menuBar().addMenu("&View")
         v.addActions(list(self.viewport.view_actions.values()))  # Front ... Iso, Fit
         v.addAction(self.viewport.perspective_action)
+        v.addAction(self.viewport.gizmo_action)
         v.addSeparator()
         for dock in self.docks.values():
             v.addAction(dock.toggleViewAction())

@@ -116,6 +116,10 @@ def test_triad_gizmo_and_table_origin(viewport, planned):
     assert (triad.GetXAxisLabelText(), triad.GetYAxisLabelText(),
             triad.GetZAxisLabelText()) == ("X", "Y", "Z")
     assert viewport.view_gizmo is not None and viewport.view_gizmo.GetEnabled()
+    viewport.gizmo_action.trigger()  # View > View gizmo turns it off and on
+    assert not viewport.view_gizmo.GetEnabled()
+    viewport.gizmo_action.trigger()
+    assert viewport.view_gizmo.GetEnabled()
     # The table frame's X and Y marks start at the origin under the COG.
     actors = viewport.plotter.renderer.actors
     marks = actors["table_axes"].mapper.dataset.points
@@ -167,7 +171,7 @@ def test_window_view_menu_has_the_views(qtbot, tmp_path):
         menu = next(a.menu() for a in window.menuBar().actions() if a.text() == "&View")
         texts = [a.text() for a in menu.actions()]
         for text in ("Front", "Back", "Left", "Right", "Top", "Bottom", "Iso", "Fit",
-                     "Perspective"):
+                     "Perspective", "View gizmo"):
             assert text in texts
     finally:
         window.close()

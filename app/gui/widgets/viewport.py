@@ -11,7 +11,8 @@ along the part file's x seen from above. The axis triad (lower left), the view
 gizmo (upper right), the X/Y marks on the table and the standard views
 (Front looks along +y, Right along -x, Top down -z) are all in that frame, the
 frame of the Grasp dock's "table frame" numbers. The part file's own origin
-and axes ride on the part as a small grey triad (x, y, z in lower case).
+and axes (the frame of the edit tool's centre and rotation) ride on the part
+as a small grey triad labelled "file x", "file y", "file z".
 """
 from __future__ import annotations
 
@@ -240,6 +241,7 @@ class Viewport(QWidget):
         self._matrix_poses = ()
         self._transform = np.eye(4)
         self._legend = None  # the overlay's vtkLegendBoxActor, made on the first cell
+        self._labelled = None  # (part key, placement) the frame labels were made for
         self._anim = None
         self._anim_timer = QTimer(self)
         self._anim_timer.setInterval(30)
@@ -302,6 +304,14 @@ class Viewport(QWidget):
         host.addWidget(self.plotter.interactor)
         layout.addWidget(self._gl_host, 1)
         self._add_orientation_aids()
+        self.gizmo_action = QAction("View gizmo", self)
+        self.gizmo_action.setCheckable(True)
+        self.gizmo_action.setChecked(self.view_gizmo is not None)
+        self.gizmo_action.setEnabled(self.view_gizmo is not None)
+        self.gizmo_action.setToolTip(
+            "the clickable axes in the upper right corner (a click on an axis end looks "
+            "along it); off saves ~6 ms a frame on software GL")
+        self.gizmo_action.toggled.connect(self.set_gizmo_visible)
 
     def _add_orientation_aids(self) -> None:
         """The table frame's axis triad (lower left) and the view gizmo (upper right).
@@ -323,6 +333,16 @@ class Viewport(QWidget):
             rep.AnchorToUpperRight()
             rep.SetSize(90, 90)
             rep.SetPadding(4, 4)
+            # Coarser discs and shafts: the gizmo is a second renderer drawn every
+            # frame, and at 90 px 16 segments look as round as 32.
+            rep.SetHandleCircumferentialResolution(16)
+            rep.SetContainerCircumferentialResolution(16)
+            rep.SetShaftResolution(6)
+
+    def set_gizmo_visible(self, on: bool) -> None:
+        if self.view_gizmo is not None:
+            self.view_gizmo.SetEnabled(bool(on))
+            self._render()
 
     def _gl_renderer(self) -> str:
         if not hasattr(self, "_gl_name"):
@@ -391,12 +411,14 @@ class Viewport(QWidget):
                    reset_camera=False, render=False, pickable=False)
         p.add_mesh(cog, name="cog", color=PALETTE["cog"], reset_camera=False,
                    render=False)
+        # Culled from below: the Bottom view sees the part, not the table's underside.
         p.add_mesh(table, name="table", color=PALETTE["table"], lighting=False,
-                   show_edges=False, reset_camera=False, render=False, pickable=False)
+                   show_edges=False, reset_camera=False, render=False, pickable=False,
+                   culling="back")
         p.add_mesh(table_axes, name="table_axes", color=PALETTE["edges"], line_width=2.0,
                    lighting=False, reset_camera=False, render=False, pickable=False)
         p.add_mesh(file_axes, name="file_axes", color=PALETTE["edges"], line_width=1.0,
-                   opacity=0.8, lighting=False, reset_camera=False, render=False,
+                   lighting=False, reset_camera=False, render=False,
                    pickable=False)
 
     def set_caption(self, text: str, render: bool = True) -> None:
@@ -481,9 +503,11 @@ class Viewport(QWidget):
         self.tool_moved.emit(part_frame[:3])
 
     def _see_through(self, on: bool) -> None:
-        actor = self.plotter.renderer.actors.get("part")
-        if actor is not None:
-            actor.prop.opacity = _SEE_THROUGH if on else 1.0
+        actors = self.plotter.renderer.actors
+        if "part" in actors:
+            actors["part"].prop.opacity = _SEE_THROUGH if on else 1.0
+            # Hidden edges show through too: lighter, so the overlay stays in front.
+            actors["edges"].prop.opacity = 0.45 if on else 1.0
 
     def _label_frames(self) -> None:
         """Labels X, Y at the table axes' ends and x, y, z at the file axes'
@@ -491,6 +515,10 @@ class Viewport(QWidget):
         p, part = self.plotter, self._part
         if part is None:
             return
+        key = (part.key, self._transform.tobytes())
+        if key == self._labelled:
+            return  # a cell of the same start pose: the labels are where they were
+        self._labelled = key
         length = _TABLE_AXIS_LENGTH * float(part.scale)
         points = [(length, 0.0, 0.0), (0.0, length, 0.0)]
         labels = ["X", "Y"]
@@ -500,7 +528,7 @@ class Viewport(QWidget):
             points += [tuple(x) for x in world]
             labels += ["file x", "file y", "file z"]
         p.add_point_labels(np.asarray(points, float), labels, name="frame_labels",
-                           font_size=12, bold=True, text_color=PALETTE["edges"],
+                           font_size=11, bold=False, text_color=PALETTE["edges"],
                            shape=None, show_points=False, always_visible=True,
                            reset_camera=False, render=False)
 
@@ -594,9 +622,10 @@ class Viewport(QWidget):
     def _fit(self) -> None:
         """Frame the part (not the much larger table under it) as it is drawn now.
 
-        Orthographic: the part's vertices, projected on the screen's axes, fill
-        the view with a 10% margin (a bounding sphere would leave side views
-        half empty). Perspective: VTK's reset on the part's bounds.
+        Orthographic: the part's vertices (and a cell's jaws, axis and arrow),
+        projected on the screen's axes, fill the view with a margin for the
+        caption and the corner widgets (a bounding sphere would leave side views
+        half empty). Perspective: VTK's reset on those points' bounds.
         """
         p = self.plotter
         renderer = p.renderer
@@ -605,7 +634,12 @@ class Viewport(QWidget):
             p.reset_camera(render=False)
             return
         T = self._transform
-        points = np.asarray(self._part.vertices, float) @ T[:3, :3].T + T[:3, 3]
+        points = [np.asarray(self._part.vertices, float)]
+        for name in ("jaws", "swing", "axis"):  # a cell's fingers and arrow stand out
+            actor = renderer.actors.get(name)
+            if actor is not None:
+                points.append(np.asarray(actor.mapper.dataset.points, float))
+        points = np.vstack(points) @ T[:3, :3].T + T[:3, 3]
         if not cam.GetParallelProjection():
             lo, hi = points.min(axis=0), points.max(axis=0)
             pad = 0.12 * float(np.linalg.norm(hi - lo))
@@ -626,7 +660,7 @@ class Viewport(QWidget):
         cam.SetFocalPoint(*centre)
         cam.SetPosition(*(centre - forward * distance))
         cam.SetViewUp(*up)
-        cam.SetParallelScale(1.1 * half)
+        cam.SetParallelScale(1.5 * half)
         renderer.ResetCameraClippingRange()
 
     def close_plotter(self) -> None:
@@ -669,6 +703,7 @@ class Viewport(QWidget):
         self.set_caption(self._caption, render=False)  # a replay starts from the source pose
         # The arrow shows the swing from the start pose, the labels sit where the
         # start pose put them: neither rides along.
+        self._labelled = None  # shown again at the next pose
         for name in ("swing", "frame_labels-labels"):  # pyvista names a label actor so
             actor = self.plotter.renderer.actors.get(name)
             if actor is not None:
@@ -708,8 +743,9 @@ class Viewport(QWidget):
     # -- helpers ------------------------------------------------------------
     def _place(self, T) -> None:
         self._transform = np.asarray(T, float)
+        actors = self.plotter.renderer.actors  # a new dict per call: ~0.5 ms, once
         for name in _PART_FRAME:
-            actor = self.plotter.renderer.actors.get(name)
+            actor = actors.get(name)
             if actor is not None:
                 actor.user_matrix = self._transform
         if self._tool_center is not None and self._anim is None:
