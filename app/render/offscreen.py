@@ -30,7 +30,7 @@ if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
 import numpy as np
 import pyvista as pv
 from vtkmodules.vtkCommonMath import vtkMatrix4x4
-from vtkmodules.vtkRenderingCore import vtkActor, vtkPolyDataMapper
+from vtkmodules.vtkRenderingCore import vtkActor, vtkPolyDataMapper, vtkRenderer
 
 from planner.caching import LRU
 
@@ -70,6 +70,14 @@ class Renderer:
         # does not re-upload either.
         self._mappers = LRU(maxsize=2)
         self._resized = False
+        # A layer over the scene with the same camera: what is drawn there (a cell's
+        # contacts) shows through the part and the jaws, as a CAD tool's highlight.
+        self._top = vtkRenderer()
+        self._top.SetLayer(1)
+        self._top.InteractiveOff()
+        self._top.SetActiveCamera(self._plotter.renderer.GetActiveCamera())
+        self._plotter.render_window.SetNumberOfLayers(2)
+        self._plotter.render_window.AddRenderer(self._top)
 
     def close(self) -> None:
         """Release the OpenGL context."""
@@ -77,7 +85,7 @@ class Renderer:
 
     # -- helpers ------------------------------------------------------------
     def _add(self, pl, mesh, color, *, opacity=1.0, line_width=None, lighting=True,
-             specular=0.0, matrix=None, mapper=None):
+             specular=0.0, matrix=None, mapper=None, on_top=False):
         """Add ``mesh`` as a plain VTK actor.
 
         pyvista's ``add_mesh`` costs ~10 ms of Python per call (themes, argument
@@ -104,12 +112,13 @@ class Renderer:
                 for j in range(4):
                     m.SetElement(i, j, float(matrix[i, j]))
             actor.SetUserMatrix(m)
-        pl.renderer.AddActor(actor)
+        (self._top if on_top else pl.renderer).AddActor(actor)
         return actor
 
     def _begin(self, size):
         pl = self._plotter
         pl.renderer.RemoveAllViewProps()
+        self._top.RemoveAllViewProps()
         if tuple(pl.window_size) != tuple(size):
             pl.window_size = list(size)
             # The first frame after a resize is drawn with the old viewport
@@ -174,6 +183,7 @@ class Renderer:
         # Keep pyvista from resetting our camera on the first render.
         pl.camera_set = True
         pl.renderer.ResetCameraClippingRange()
+        self._top.ResetCameraClippingRange()
         if self._resized:
             pl.render()  # see _begin
             self._resized = False
@@ -207,7 +217,8 @@ class Renderer:
 
         Drawn: the part (translucent so both fingers' envelopes show), the
         accessible envelopes as thick lines (p1 red, p2 blue), the recommended
-        contacts as orange disks, the two jaws at them, the grasp axis and the
+        contacts as orange disks drawn over everything (seen through the part
+        and the jaws), the two jaws at them, the grasp axis and the
         swing arrow (:func:`scene.cell_overlay`, colours of
         :data:`scene.OVERLAY_LEGEND`). A cell without a grasp shows the part
         alone, faded.
@@ -230,8 +241,10 @@ class Renderer:
             for name in ("envelope_p1", "envelope_p2"):
                 if overlay[name].n_points:
                     self._add(pl, overlay[name], _C[name], line_width=thick, matrix=T)
-            # Unlit: the disks keep their orange under the translucent part.
-            self._add(pl, overlay["contacts"], _C["contacts"], matrix=T, lighting=False)
+            # On top and unlit: both contacts show in full orange, whichever side of
+            # the part and behind whichever jaw they are.
+            self._add(pl, overlay["contacts"], _C["contacts"], matrix=T, lighting=False,
+                      on_top=True)
             # Faint: a finger seen along the axis must not hide its contact.
             self._add(pl, overlay["jaws"], _C["jaws"], opacity=0.3, matrix=T)
             self._add(pl, overlay["axis"], _C["axis"], line_width=max(1.0, width), matrix=T)

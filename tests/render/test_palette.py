@@ -63,7 +63,9 @@ def test_offscreen_pictures_use_only_the_palettes_colours(planned, cell):
     renderer = Renderer(size=(120, 90))
     try:
         renderer.render_cell(planned.part, planned, cell, (120, 90))
-        colors = {tuple(a.GetProperty().GetColor()) for a in renderer._plotter.renderer.GetActors()}
+        colors = {tuple(a.GetProperty().GetColor()) for r in (renderer._plotter.renderer,
+                                                              renderer._top)
+                  for a in r.GetActors()}
         renderer.render_pose(planned.part, planned.poses[0], (120, 90))
         colors |= {tuple(a.GetProperty().GetColor()) for a in renderer._plotter.renderer.GetActors()}
     finally:

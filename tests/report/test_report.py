@@ -257,7 +257,7 @@ def test_cell_overlay_geometry(planned):
     part = planned.part
     cell = next(c for c in planned.cells.values() if c.grasp is not None)
     ov = scene.cell_overlay(part, planned, cell)
-    assert set(ov) == {"plane", "envelope_p1", "envelope_p2", "contacts", "axis"}
+    assert set(ov) == {"plane", "envelope_p1", "envelope_p2", "contacts", "axis", "jaws", "swing"}
     assert ov["envelope_p1"].n_cells == len(cell.intervals)
     # the axis line passes through both contacts
     a, b = ov["axis"].points
