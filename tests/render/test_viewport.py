@@ -130,7 +130,8 @@ def test_triad_gizmo_and_table_origin(viewport, planned):
     np.testing.assert_allclose(marks[3, :2] / np.linalg.norm(marks[3, :2]), (0, 1), atol=1e-12)
     cog = (viewport._transform @ np.append(planned.part.com, 1.0))[:3]
     np.testing.assert_allclose(cog[:2], 0.0, atol=1e-9 * float(planned.part.scale))
-    assert "frame_labels-labels" in actors
+    labels = actors["frame_labels"].GetMapper().GetInput().GetPointData().GetAbstractArray("labels")
+    assert [labels.GetValue(k) for k in range(labels.GetNumberOfValues())][:2] == ["X", "Y"]
 
 
 def test_cell_shows_see_through_part_and_legend(viewport, planned):

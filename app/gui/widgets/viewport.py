@@ -114,6 +114,7 @@ def part_meshes(part, outline=None):
     return meshes
 
 
+_FIT_MARGIN = 1.8  # view height over the part's: room for the caption, gizmo and legend
 _TABLE_AXIS_LENGTH = 0.55  # of part.scale: past the part's footprint in any pose
 _FILE_AXIS_LENGTH = 0.15
 _FILE_ORIGIN_NEAR = 1.5    # file axes drawn only this close to the COG (in part.scale)
@@ -527,10 +528,32 @@ class Viewport(QWidget):
             world = tips @ self._transform[:3, :3].T + self._transform[:3, 3]
             points += [tuple(x) for x in world]
             labels += ["file x", "file y", "file z"]
-        p.add_point_labels(np.asarray(points, float), labels, name="frame_labels",
-                           font_size=11, bold=False, text_color=PALETTE["edges"],
-                           shape=None, show_points=False, always_visible=True,
-                           reset_camera=False, render=False)
+        import pyvista as pv
+        from vtkmodules.vtkRenderingCore import vtkActor2D
+        from vtkmodules.vtkRenderingLabel import vtkLabeledDataMapper
+
+        data = pv.PolyData(np.asarray(points, float))
+        names = pv.pyvista_ndarray(np.array(labels))
+        data.point_data["labels"] = names
+        actor = p.renderer.actors.get("frame_labels")
+        if actor is None:
+            # A plain labeled-data mapper: pyvista's point labels use a placement
+            # mapper that sorts and culls labels on every frame (~4 ms on llvmpipe).
+            mapper = vtkLabeledDataMapper()
+            mapper.SetLabelModeToLabelFieldData()
+            text = mapper.GetLabelTextProperty()
+            text.SetColor(*PALETTE["edges"])
+            text.SetFontSize(12)
+            text.SetBold(False)
+            text.SetItalic(False)
+            text.SetShadow(False)
+            actor = vtkActor2D()
+            actor.SetMapper(mapper)
+            p.add_actor(actor, name="frame_labels", reset_camera=False, pickable=False,
+                        render=False)
+        actor.GetMapper().SetInputData(data)
+        actor.GetMapper().SetFieldDataName("labels")
+        actor.SetVisibility(True)
 
     def _show_legend(self, part, by_id, cell, overlay) -> None:
         """The overlay's key in the lower right corner: a swatch in the palette's
@@ -660,7 +683,7 @@ class Viewport(QWidget):
         cam.SetFocalPoint(*centre)
         cam.SetPosition(*(centre - forward * distance))
         cam.SetViewUp(*up)
-        cam.SetParallelScale(1.5 * half)
+        cam.SetParallelScale(_FIT_MARGIN * half)
         renderer.ResetCameraClippingRange()
 
     def close_plotter(self) -> None:
@@ -704,7 +727,7 @@ class Viewport(QWidget):
         # The arrow shows the swing from the start pose, the labels sit where the
         # start pose put them: neither rides along.
         self._labelled = None  # shown again at the next pose
-        for name in ("swing", "frame_labels-labels"):  # pyvista names a label actor so
+        for name in ("swing", "frame_labels"):
             actor = self.plotter.renderer.actors.get(name)
             if actor is not None:
                 actor.SetVisibility(False)
