@@ -489,8 +489,9 @@ class Builder:
         intro = (f"Cell (i, j): the part in pose i (row) with the recommended grasp: {key}. "
                  f"The jaws are drawn to the part's size, not the gripper's; the arrow turns "
                  f"the way the part swings about the axis (right hand), by the swing angle. "
-                 f"The number is the cell's minimum friction. The part is drawn translucent "
-                 f"so both fingers show. Column headers show the target pose j.")
+                 f"The number is the cell's minimum friction. The part and the jaws are drawn "
+                 f"translucent and the contacts over them, so both contacts show. Column "
+                 f"headers show the target pose j.")
         out.append(self.P(intro, "small"))
         if k < 2:
             out.append(self.P(
