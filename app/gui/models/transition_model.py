@@ -83,6 +83,16 @@ def value_color(value: float, low: float, high: float) -> tuple[float, float, fl
     return (float(rgb[0]), float(rgb[1]), float(rgb[2]))
 
 
+LIMIT_NAMES = {"max_opening": "the max jaw opening", "min_height": "the min contact height",
+               "edge_margin": "the edge margin"}
+
+
+def limit_names(limits) -> str:
+    """``("max_opening", "edge_margin")`` -> "the max jaw opening and the edge margin"."""
+    names = [LIMIT_NAMES.get(n, n) for n in limits]
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
 class TransitionModel(QAbstractTableModel):
     """Cells of the current part; see the roles above."""
 
@@ -730,9 +740,6 @@ class TransitionModel(QAbstractTableModel):
             text += f"\nNOT possible at the current μ = {self._mu:.2f}"
         return text + self._change_text(r, c)
 
-    _LIMIT_NAMES = {"max_opening": "the max jaw opening", "min_height": "the min contact height",
-                    "edge_margin": "the edge margin"}
-
     def _why_none(self, r, c) -> str:
         """Why a grey cell has no grasp: the geometry, or the gripper limits (which)."""
         cell = self._cells.get((r, c))
@@ -741,8 +748,7 @@ class TransitionModel(QAbstractTableModel):
         if cell.parallel:
             return "no exact pivot grasp (opposite faces: no pivot axis)"
         if cell.excluded_by:
-            names = [self._LIMIT_NAMES.get(n, n) for n in cell.excluded_by]
-            which = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+            which = limit_names(cell.excluded_by)
             return (f"no grasp within the gripper limits: excluded by {which} "
                     f"(the part has grasps without the limits)")
         return "no exact pivot grasp"

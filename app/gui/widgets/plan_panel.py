@@ -4,6 +4,8 @@ from __future__ import annotations
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import QComboBox, QFormLayout, QLabel, QListWidget, QListWidgetItem, QVBoxLayout, QWidget
 
+from app.gui.models.transition_model import limit_names
+
 __all__ = ["PlanPanel"]
 
 
@@ -80,7 +82,7 @@ class PlanPanel(QWidget):
         plan = m.plans(self._mu).get((a, b))
         if plan is None:
             self.summary.setText(f"<b>No plan</b> from pose {lab(a)} to pose {lab(b)} at "
-                                 f"μ = {mu_text}: raise the friction or edit the part.")
+                                 f"μ = {mu_text}. {self._advice(m, a, b)}")
             return
         self.summary.setText(f"<b>{len(plan.steps)} grasp(s)</b> from pose {said(a)} to pose "
                              f"{said(b)}, needs μ ≥ {plan.mu:.2f} (current μ = {mu_text})")
@@ -90,6 +92,27 @@ class PlanPanel(QWidget):
             item.setData(Qt.UserRole, (cell.source, cell.target))
             item.setToolTip(f"pose {said(cell.source)} → pose {said(cell.target)}")
             self.steps.addItem(item)
+
+    def _advice(self, m, a, b) -> str:
+        """Why there is no plan from ``a`` to ``b``, and what would give one."""
+        cell = m.cells.get((a, b))
+        if cell is None or cell.parallel:
+            direct = "The two poses rest on opposite faces: no single pivot turns one into the other."
+        elif cell.excluded_by:
+            direct = (f"The direct grasp is excluded by {limit_names(cell.excluded_by)} "
+                      f"(it exists without the limits).")
+        elif cell.min_mu is None:
+            direct = "No exact pivot grasp joins them directly."
+        else:
+            direct = f"The direct grasp needs μ ≥ {cell.min_mu:.2f}."
+        if self._mu is not None:
+            anyhow = m.plans(None).get((a, b))
+            if anyhow is not None:
+                return (f"{direct} With more friction: {len(anyhow.steps)} grasp(s), "
+                        f"μ ≥ {anyhow.mu:.2f}.")
+        if m.options.active:
+            return f"{direct} Loosen the gripper limits or edit the part."
+        return f"{direct} No friction connects them: edit the part."
 
     def _on_steps_current_item_changed(self, current, _previous):
         if current is not None:
