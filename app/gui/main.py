@@ -14,7 +14,10 @@ def run_gui(args) -> int:
     """Open the window on ``args.part`` (or the bundled sample); see ``app.cli``.
 
     With ``args.screenshot`` the window waits until the grid (and the pose
-    pictures) are complete, saves ``window.grab()`` there and exits 0.
+    pictures) are complete, saves ``window.grab()`` there and exits 0; 1 when
+    it timed out, the picture could not be saved, or anything in the window
+    raised meanwhile (a script must be able to trust the exit code: Qt prints
+    a slot's traceback and carries on).
     """
     from PySide6.QtCore import QTimer
     from PySide6.QtWidgets import QApplication
@@ -53,10 +56,27 @@ def run_gui(args) -> int:
 
     start = time.perf_counter()
     status = {"code": 1}
+    errors = []
+    previous_hook = sys.excepthook
+
+    def hook(kind, value, tb):  # PySide6 hands a slot's exception to sys.excepthook
+        errors.append(value)
+        previous_hook(kind, value, tb)
+
+    def finish():
+        window.close()
+        app.quit()
 
     def poll():
+        try:
+            shoot()
+        except Exception:
+            hook(*sys.exc_info())
+            finish()  # never leave the loop running with no poll to end it
+
+    def shoot():
         done = window.is_idle() and not window.thumbnails_pending()
-        if done or time.perf_counter() - start > SCREENSHOT_TIMEOUT_S:
+        if errors or done or time.perf_counter() - start > SCREENSHOT_TIMEOUT_S:
             if window.matrix is not None and window.model.rowCount():
                 # Show the first feasible-looking cell so the picture has an overlay.
                 _select_example_cell(window)
@@ -64,16 +84,23 @@ def run_gui(args) -> int:
             window.viewport.plotter.render()
             app.processEvents()
             ok = window.grab().save(str(screenshot))
-            status["code"] = 0 if ok and done else 1
-            if not done:
+            status["code"] = 0 if ok and done and not errors else 1
+            if not done and not errors:
                 print("pivotfeed: timed out waiting for the grid", file=sys.stderr)
-            window.close()
-            app.quit()
+            finish()
         else:
             QTimer.singleShot(50, poll)
 
-    QTimer.singleShot(50, poll)
-    app.exec()
+    sys.excepthook = hook
+    try:
+        QTimer.singleShot(50, poll)
+        app.exec()
+    finally:
+        sys.excepthook = previous_hook
+    if errors:
+        print(f"pivotfeed: the window raised {len(errors)} error(s) while making the "
+              f"screenshot (the traceback is above): {errors[0]!r}", file=sys.stderr)
+        return 1
     return status["code"]
 
 

@@ -5,6 +5,7 @@ import argparse
 import math
 
 import numpy as np
+import pytest
 from PySide6.QtCore import QMimeData, QPoint, QPointF, Qt, QUrl
 from PySide6.QtGui import QColor, QDropEvent
 from PySide6.QtWidgets import QApplication
@@ -145,3 +146,30 @@ def test_screenshot_of_a_bad_part_fails_without_a_picture(tmp_path):
                            str(out)], capture_output=True, text=True, cwd=root, timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert "bad.stl" in proc.stderr and not out.exists()
+
+
+@pytest.mark.qt_no_exception_capture
+@pytest.mark.parametrize("where", ["slot", "poll"])
+def test_screenshot_fails_when_the_window_raised(qtbot, tmp_path, monkeypatch, capsys, where):
+    """Something raises while the screenshot is made: exit 1, not a picture and 0.
+
+    ``slot``: a slot Qt calls (its traceback goes to sys.excepthook and Qt goes on);
+    ``poll``: the screenshot's own wait.
+    """
+    from PySide6.QtCore import QTimer
+
+    from app.gui import main
+    from app.gui.main_window import MainWindow
+
+    def fail(*args, **kwargs):
+        raise RuntimeError("a slot failed")
+
+    if where == "poll":
+        monkeypatch.setattr(MainWindow, "thumbnails_pending", fail)
+    else:
+        show = MainWindow.show
+        monkeypatch.setattr(MainWindow, "show",
+                            lambda self: (show(self), QTimer.singleShot(0, fail)))
+    out = tmp_path / "win.png"
+    assert main.run_gui(argparse.Namespace(part=None, screenshot=out)) == 1
+    assert "a slot failed" in capsys.readouterr().err
