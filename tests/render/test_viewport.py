@@ -149,6 +149,8 @@ def test_cell_shows_see_through_part_and_legend(viewport, planned):
         planned.part, *(next(p for p in planned.poses if p.id == i)
                         for i in (cell.source, cell.target)), cell.grasp)["swing_deg"]
     assert f"{abs(swing):.0f}\u00b0" in labels[-1]
+    jaws = next(label for label in labels if label.startswith("jaws"))
+    assert jaws.endswith(f"{cell.grasp.opening:.3g} {planned.part.units})")
     # Each swatch in its overlay's palette colour.
     for k, (name, _, _) in enumerate(scene.OVERLAY_LEGEND):
         rgb = np.asarray(legend.GetEntrySymbol(k).GetCellData().GetScalars().GetTuple3(0))

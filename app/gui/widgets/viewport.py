@@ -568,7 +568,7 @@ class Viewport(QWidget):
             if name == "swing":
                 label = f"swing {abs(swing['swing_deg']):.0f}\u00b0 about the axis"
             elif name == "jaws":
-                label = f"jaws (opening {cell.grasp.opening:.3g})"
+                label = f"jaws (opening {cell.grasp.opening:.3g} {part.units})"
             entries.append((_legend_symbol(name), label))
         legend = self._legend
         if legend is None:
