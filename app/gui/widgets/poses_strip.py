@@ -133,8 +133,10 @@ class PosesStrip(QListWidget):
         chance = "" if pose.probability is None else f"  {100 * pose.probability:.0f}%"
         group = self._group_of(pose.id)
         mark = "▾ " if group is not None else ""
-        item = QListWidgetItem(f"{mark}pose {number}{chance}\n"
-                               f"({n[0]:+.2f}, {n[1]:+.2f}, {n[2]:+.2f})")
+        # The name a person says ("base (-Z)", "+X side"; the view elides a long one),
+        # the normal in the tooltip.
+        said = (pose.name or "").removeprefix("on the ") or f"({n[0]:+.2f}, {n[1]:+.2f}, {n[2]:+.2f})"
+        item = QListWidgetItem(f"{mark}pose {number}{chance}\n{said}")
         item.setData(Qt.UserRole, pose.id)
         item.setData(MembersRole, (pose.id,))
         name = f" {pose.name}" if getattr(pose, "name", "") else ""
