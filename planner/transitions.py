@@ -506,7 +506,9 @@ def assemble_matrix(part: Part, poses, options: GripperOptions, cells: dict,
         if c.value is not None:
             values[row_of[i], row_of[j]] = c.value
     marginal = marginal_poses(part) if marginal is None else tuple(marginal)
-    removed = planned_poses(part, options)[1] if removed is None else tuple(removed)
+    if removed is None:  # the GUI passes what the worker sent: no hull on its thread
+        removed = () if options.min_tip_angle is None else planned_poses(part, options)[1]
+    removed = tuple(removed)
     return TransitionMatrix(part, poses, marginal, options,
                             types.MappingProxyType(dict(cells)), readonly(min_mu), seconds,
                             info_of(criterion, mu), readonly(values), removed)

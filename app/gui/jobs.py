@@ -465,7 +465,8 @@ class PlanScheduler(QObject):
         job = self.client.plan(doc.part, doc.options, criterion=self.criterion, mu=self.mu)
         self._jobs[job] = {"revision": doc.revision, "part": doc.part, "options": doc.options,
                            "criterion": self._criterion_key(),
-                           "poses": None, "marginal": None, "cells": {}, "rows": 0}
+                           "poses": None, "marginal": None, "removed": (), "cells": {},
+                           "rows": 0}
         self._current_job = job
         self.jobs_started += 1
         self.started.emit(doc.revision)
@@ -477,7 +478,7 @@ class PlanScheduler(QObject):
         job = self._jobs.get(reply.job)
         if job is None:
             return
-        job["poses"], job["marginal"] = reply.poses, reply.marginal
+        job["poses"], job["marginal"], job["removed"] = reply.poses, reply.marginal, reply.removed
         if self._current(job["revision"]):
             self.poses_ready.emit(job["revision"], reply.poses)
 
@@ -507,7 +508,8 @@ class PlanScheduler(QObject):
         info = reply.criterion
         matrix = planner.assemble_matrix(job["part"], job["poses"], job["options"],
                                          job["cells"], reply.seconds, job["marginal"],
-                                         criterion=info, mu=getattr(info, "mu", None))
+                                         criterion=info, mu=getattr(info, "mu", None),
+                                         removed=job["removed"])
         # Stale or not, the result is right for its own inputs: keep it for undo.
         self.document.store_matrix(matrix, job["criterion"])
         if self._current(job["revision"]):

@@ -189,8 +189,9 @@ def _plan(service: Service, request: p.PlanRequest) -> None:
             _prepare(service, part)
             # The planned poses (without those the tip-angle filter removes).
             from planner.transitions import planned_poses
-            poses, _ = planned_poses(part, request.options)
-            held.append(p.PosesReady(job, tuple(poses), planner.marginal_poses(part)))
+            poses, removed = planned_poses(part, request.options)
+            held.append(p.PosesReady(job, tuple(poses), planner.marginal_poses(part),
+                                     tuple(removed)))
             matrix = planner.transition_matrix(part, request.options, cancel=token,
                                                on_cells=on_cells,
                                                **_criterion_arguments(request))

@@ -88,19 +88,21 @@ class MatrixData:
     seconds: float
     marginal: Any
     criterion: Any = None  # planner.criteria.CriterionInfo of the cells' grasps
+    removed: tuple = ()  # poses the tip-angle filter left out
 
     @classmethod
     def of(cls, matrix) -> "MatrixData":
         return cls(matrix.part.key, tuple(matrix.poses), matrix.options, dict(matrix.cells),
                    float(matrix.seconds), getattr(matrix, "marginal", None),
-                   getattr(matrix, "criterion_info", None))
+                   getattr(matrix, "criterion_info", None),
+                   tuple(getattr(matrix, "removed_poses", ())))
 
     def matrix(self, part):
         import planner
         info = self.criterion
         return planner.assemble_matrix(part, self.poses, self.options, self.cells,
                                        self.seconds, self.marginal, criterion=info,
-                                       mu=getattr(info, "mu", None))
+                                       mu=getattr(info, "mu", None), removed=self.removed)
 
 
 # -- requests --------------------------------------------------------------
@@ -225,6 +227,7 @@ class PosesReady:
     job: int
     poses: tuple
     marginal: Any
+    removed: tuple = ()  # the poses GripperOptions.min_tip_angle left out of planning
 
 
 @dataclass(frozen=True)

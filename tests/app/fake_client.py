@@ -124,8 +124,8 @@ class FakeClient(QObject):
                 return
             yield derived_data(part)
             from planner.transitions import planned_poses  # as the real process does
-            yield p.PosesReady(job, tuple(planned_poses(part, request.options)[0]),
-                               planner.marginal_poses(part))
+            poses, removed = planned_poses(part, request.options)
+            yield p.PosesReady(job, tuple(poses), planner.marginal_poses(part), tuple(removed))
             chunks: list = []
             matrix = planner.transition_matrix(part, request.options,
                                                on_cells=lambda cells: chunks.append(cells),

@@ -23,3 +23,12 @@ def test_the_criterion_survives_the_trip():
     assert back.criterion_info == matrix.criterion_info
     assert back.criterion_info.mu == 0.5
     assert {k: c.value for k, c in back.cells.items()} == {k: c.value for k, c in matrix.cells.items()}
+
+
+def test_removed_poses_survive_the_trip():
+    from planner import GripperOptions
+    part = planner.load_part(sample_part_path("counter.unitsmm.STL"))
+    matrix = planner.transition_matrix(part, GripperOptions(min_tip_angle=2.0))
+    assert len(matrix.removed_poses) == 62 and len(matrix.poses) == 2
+    back = pickle.loads(pickle.dumps(MatrixData.of(matrix))).matrix(part)
+    assert [p.id for p in back.removed_poses] == [p.id for p in matrix.removed_poses]
