@@ -37,7 +37,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["ALIGNED_DEG", "RIM_POSES", "name_poses", "pose_names"]
+__all__ = ["ALIGNED_DEG", "RIM_POSES", "describe_pose", "name_poses", "pose_names"]
 
 ALIGNED_DEG = 0.5
 """A normal within this many degrees of a side (or of a plane of two sides) is on it:
@@ -183,3 +183,19 @@ def name_poses(poses: Sequence) -> tuple:
     """``poses`` with their :attr:`planner.types.Pose.name` set (see :func:`pose_names`)."""
     poses = tuple(poses)
     return tuple(dataclasses.replace(p, name=n) for p, n in zip(poses, pose_names(poses)))
+
+
+def describe_pose(pose, number, units: str = "mm") -> str:
+    """One line on a pose for a tooltip: its number and name, the face it rests on,
+    the COG height, how far it tips, how often it lands.
+
+    >>> describe_pose(pose, 4)  # doctest: +SKIP
+    'pose 4 on the +X side: resting on the face with outward normal (+1.000, +0.000,
+    +0.000); tips over at 12.30°; 11 % of drops; COG height 0.664 mm'
+    """
+    n = pose.normal
+    name = f" {pose.name}" if getattr(pose, "name", "") else ""
+    chance = "" if pose.probability is None else f"; {100 * pose.probability:.2g} % of drops"
+    return (f"pose {number}{name}: resting on the face with outward normal "
+            f"({n[0]:+.3f}, {n[1]:+.3f}, {n[2]:+.3f}); tips over at "
+            f"{math.degrees(pose.tip_angle):.2f}°{chance}; COG height {pose.distance:.4g} {units}")

@@ -76,7 +76,7 @@ def run_gui(args) -> int:
 
     def shoot():
         done = window.is_idle() and not window.thumbnails_pending()
-        if errors or done or time.perf_counter() - start > SCREENSHOT_TIMEOUT_S:
+        if done or time.perf_counter() - start > SCREENSHOT_TIMEOUT_S:
             if window.matrix is not None and window.model.rowCount():
                 # Show the first feasible-looking cell so the picture has an overlay.
                 _select_example_cell(window)

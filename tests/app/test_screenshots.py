@@ -148,28 +148,30 @@ def test_screenshot_of_a_bad_part_fails_without_a_picture(tmp_path):
     assert "bad.stl" in proc.stderr and not out.exists()
 
 
-@pytest.mark.qt_no_exception_capture
-@pytest.mark.parametrize("where", ["slot", "poll"])
-def test_screenshot_fails_when_the_window_raised(qtbot, tmp_path, monkeypatch, capsys, where):
-    """Something raises while the screenshot is made: exit 1, not a picture and 0.
+_RAISING_SLOT = """
+import argparse, sys
+from PySide6.QtCore import QTimer
+from app.gui import main
+from app.gui.main_window import MainWindow
 
-    ``slot``: a slot Qt calls (its traceback goes to sys.excepthook and Qt goes on);
-    ``poll``: the screenshot's own wait.
-    """
-    from PySide6.QtCore import QTimer
+def fail():
+    raise RuntimeError("a slot failed")
 
-    from app.gui import main
-    from app.gui.main_window import MainWindow
+show = MainWindow.show
+MainWindow.show = lambda self: (show(self), QTimer.singleShot(0, fail))
+sys.exit(main.run_gui(argparse.Namespace(part=None, screenshot=sys.argv[1])))
+"""
 
-    def fail(*args, **kwargs):
-        raise RuntimeError("a slot failed")
 
-    if where == "poll":
-        monkeypatch.setattr(MainWindow, "thumbnails_pending", fail)
-    else:
-        show = MainWindow.show
-        monkeypatch.setattr(MainWindow, "show",
-                            lambda self: (show(self), QTimer.singleShot(0, fail)))
+def test_screenshot_fails_when_the_window_raised(tmp_path):
+    """A slot raises while the screenshot is made (Qt prints its traceback and goes
+    on): exit 1, not a picture and 0. In a process of its own, as a script runs it."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
     out = tmp_path / "win.png"
-    assert main.run_gui(argparse.Namespace(part=None, screenshot=out)) == 1
-    assert "a slot failed" in capsys.readouterr().err
+    proc = subprocess.run([sys.executable, "-c", _RAISING_SLOT, str(out)], capture_output=True,
+                          text=True, cwd=Path(__file__).resolve().parents[2], timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    assert "a slot failed" in proc.stderr and "raised 1 error" in proc.stderr

@@ -30,6 +30,7 @@ from PySide6.QtCore import QAbstractTableModel, QModelIndex, Qt
 from PySide6.QtGui import QBrush, QColor, QFont, QIcon
 
 from planner.criteria import DEFAULT_INFO, LEAST_FRICTION, info_of
+from planner.naming import describe_pose
 from app.render.scene import NO_GRASP_COLOR, VIRIDIS, friction_color, text_color
 
 __all__ = ["TransitionModel", "CellRole", "MuRole", "InfeasibleRole", "ChangedRole",
@@ -240,10 +241,7 @@ class TransitionModel(QAbstractTableModel):
         if role == GroupRole:
             return tuple(self._poses[k].id for k in members)
         if role == Qt.ToolTipRole:
-            n = pose.normal
             what = "from" if orientation == Qt.Vertical else "to"
-            chance = ("" if pose.probability is None
-                      else f", drop probability {100 * pose.probability:.2g} %")
             if len(members) > 1:
                 numbers = ", ".join(str(self._labels[k]) for k in members)
                 total = sum(self._poses[k].probability or 0.0 for k in members)
@@ -252,11 +250,7 @@ class TransitionModel(QAbstractTableModel):
                         f"together {100 * total:.2g} % of drops\n"
                         f"each cell shows the best of the cells between the poses it "
                         f"stands for\ndouble-click to expand")
-            name = f" {pose.name}" if getattr(pose, "name", "") else ""
-            text = (f"{what} pose {self._labels[i]}{name}: resting on normal "
-                    f"({n[0]:+.2f}, {n[1]:+.2f}, {n[2]:+.2f}), tip angle "
-                    f"{math.degrees(pose.tip_angle):.2f}°{chance}, COG height "
-                    f"{pose.distance:.3g} {self.units}")
+            text = f"{what} {describe_pose(pose, self._labels[i], self.units)}"
             if group is not None:
                 text += f"\none of {len(group)} alike poses: double-click to collapse"
             return text

@@ -12,6 +12,8 @@ from PySide6.QtCore import QRect, QSize, Qt, Signal
 from PySide6.QtGui import QColor, QFont, QIcon, QPainter, QPixmap
 from PySide6.QtWidgets import QListView, QListWidget, QListWidgetItem
 
+from planner.naming import describe_pose
+
 __all__ = ["MembersRole", "PosesStrip", "badge_icon"]
 
 ICON = QSize(120, 90)
@@ -139,11 +141,7 @@ class PosesStrip(QListWidget):
         item = QListWidgetItem(f"{mark}pose {number}{chance}\n{said}")
         item.setData(Qt.UserRole, pose.id)
         item.setData(MembersRole, (pose.id,))
-        name = f" {pose.name}" if getattr(pose, "name", "") else ""
-        tip = (f"pose {number}{name}: resting on the face with outward "
-               f"normal ({n[0]:+.3f}, {n[1]:+.3f}, {n[2]:+.3f}); COG height "
-               f"{pose.distance:.4g} {self.units}; tips over at "
-               f"{math.degrees(pose.tip_angle):.1f}°")
+        tip = describe_pose(pose, number, self.units)
         if group is not None:
             tip += f"\none of {len(group.ids)} alike poses: double-click to fold them up"
         item.setToolTip(tip)
