@@ -180,7 +180,10 @@ def test_pdf_prints_units_on_lengths(inch_matrix, tmp_path):
     assert "Units" in text and "inch: every length" in text
     assert "inch³" in text
     assert "max opening 3.5 inch" in text
-    assert "Opening (inch)" in text and "Height (inch)" in text
+    # Column headers carry the unit (on a second line where the column is narrow: the
+    # grasp table's Height, lambda, lambda interval, Opening; the table frame's own).
+    assert "Axis height (inch)" in text and "Opening (inch)" in text
+    assert text.count("(inch)") >= 6
     assert "COG height" in text and " inch" in text.split("COG height", 1)[1][:30]
     assert "file units" not in text
 

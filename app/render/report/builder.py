@@ -648,8 +648,8 @@ class Builder:
         feasible = self.matrix.feasible(self.mu)
         u = self.u
         header = ["To", f"{F.mu} min", f"Contacts p1 / p2 (x, y, z; {u})", "Face",
-                  "Axis a (unit)", f"Height ({u})", f"{F.lam} ({u})", f"{F.lam} interval ({u})",
-                  f"Opening ({u})"]
+                  "Axis a (unit)", f"Height\n({u})", f"{F.lam}\n({u})", f"{F.lam} interval\n({u})",
+                  f"Opening\n({u})"]  # units on a second line: the columns are narrow
         widths = np.array([8, 11, 46, 9, 31, 15, 12, 27, 13], float)
         widths = widths * (self.width / MM) / widths.sum() * MM
         any_rows = False
