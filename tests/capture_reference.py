@@ -363,8 +363,29 @@ class CaptureRegions:
                 holds[a] = ha | hb
         return levels
 
-    def member(self, f, q, *, neighbours=8):
-        """Certified q in C(f): (n,) bool for (n, 3) q (f: 0-based pose index)."""
+    def member(self, f, q, *, neighbours=8, refine=True):
+        """Certified q in C(f): (n,) bool for (n, 3) q (f: 0-based pose index).
+
+        With ``refine``, a q that no arc to its nearest samples certifies (close to the
+        boundary, in a corner of the region) gets a second chance through 96 points
+        around it within 1.5 sample spacings that are certified themselves."""
+        out = self._member(f, q, neighbours)
+        if refine and not out.all():
+            q = np.atleast_2d(_unit(q))
+            rng = np.random.default_rng(0)
+            for i in np.flatnonzero(~out):
+                if self.potential(q[i])[0] >= self.levels[f]:
+                    continue
+                t = _unit(np.cross(q[i], rng.normal(size=(96, 3))))
+                r = rng.uniform(0.05, 1.5, 96) * self.h
+                ring = _unit(q[i] * np.cos(r)[:, None] + t * np.sin(r)[:, None])
+                ok = self._member(f, ring, neighbours)
+                if ok.any():
+                    arcs = arc_max(self.verts, np.repeat(q[i][None], ok.sum(), 0), ring[ok])
+                    out[i] = bool((arcs < self.levels[f]).any())
+        return out
+
+    def _member(self, f, q, neighbours):
         q = np.atleast_2d(_unit(q))
         level = self.levels[f]
         if not np.isfinite(level):
@@ -387,6 +408,14 @@ class CaptureRegions:
             out[rest[good]] = True
         return out
 
+    def cap_radius(self, f):
+        """Angular radius of the largest cap about pose f's normal whose samples are all
+        certified members of C(f)."""
+        out = ~self.inside[f]
+        if not out.any():
+            return math.pi
+        return float(np.arccos(np.clip(self.points[out] @ self.normals[f], -1, 1)).min())
+
     def approx_member(self, f, q):
         """Fast prefilter: u(q) < level and the nearest sample is a certified member."""
         q = np.atleast_2d(q)
@@ -405,10 +434,11 @@ def regions(part, n=40000) -> CaptureRegions:
     return _CACHE[key]
 
 
-def capture_region_member(part, f, q, *, n=40000):
+def capture_region_member(part, f, q, *, n=40000, refine=True):
     """Certified membership of configurations q (n, 3) in C(f), f a 0-based index into
-    ``stable_poses(part)``; resolution: ``n`` sphere samples (edge <= ~2.2/sqrt(n) rad)."""
-    return regions(part, n).member(f, q)
+    ``stable_poses(part)``; resolution: ``n`` sphere samples (edge <= ~4.6/sqrt(n) rad;
+    with ``refine``, points 1e-3 rad inside the boundary away from saddles certify)."""
+    return regions(part, n).member(f, q, refine=refine)
 
 
 # --------------------------------------------------------------------------------------
@@ -512,9 +542,12 @@ def capturing_cells(part, *, n_phi=120, n_grid=40, n_sphere=40000, pairs=None):
                                               if i != j]
     for si in sorted({i for i, _ in wanted}):
         smp = _start_samples(ref, reg.normals[si], n_phi, n_grid)
-        finite = np.isfinite(smp["mu"])
+        finite = np.flatnonzero(np.isfinite(smp["mu"]))
+        u_fin = reg.potential(smp["q"][finite])
+        _, nb_fin = reg.tree.query(smp["q"][finite], k=1)
         for fi in [j for i, j in wanted if i == si]:
-            cand = np.flatnonzero(finite & reg.approx_member(fi, smp["q"]))
+            # prefilter (as approx_member), certified below
+            cand = finite[(u_fin < reg.levels[fi]) & reg.inside[fi, nb_fin]]
             cand = cand[np.argsort(smp["mu"][cand], kind="stable")]
             best = None
             for lo in range(0, len(cand), 256):
