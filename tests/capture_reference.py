@@ -47,8 +47,15 @@ from scipy.spatial import ConvexHull, cKDTree
 
 from tests.reference import GOLDEN, RefPart, friction
 
-__all__ = ["CaptureRegions", "settle", "basin_probabilities", "capture_region_member",
-           "capturing_cells", "fibonacci_sphere", "box_basin_probabilities"]
+__all__ = [
+    "CaptureRegions",
+    "basin_probabilities",
+    "box_basin_probabilities",
+    "capture_region_member",
+    "capturing_cells",
+    "fibonacci_sphere",
+    "settle",
+]
 
 
 def _unit(v):
@@ -237,7 +244,7 @@ def _exact_saddles(verts, hull):
     vals = []
     for f, nbrs in enumerate(hull.neighbors):
         for slot, g in enumerate(nbrs):
-            if g < f or np.linalg.norm(eq[f] - eq[g]) < 1e-9:
+            if g < f or np.linalg.norm(eq[f] - eq[g]) < 1e-6:   # coplanar (noise)
                 continue
             e = [hull.simplices[f][m] for m in range(3) if m != slot]
             v1, v2 = pts[e[0]], pts[e[1]]
@@ -248,7 +255,7 @@ def _exact_saddles(verts, hull):
             w = v1 + t * d
             # w = alpha n_f + beta n_g with alpha, beta > 0
             gram = np.array([[eq[f] @ eq[f], eq[f] @ eq[g]], [eq[f] @ eq[g], eq[g] @ eq[g]]])
-            ab = np.linalg.solve(gram, [w @ eq[f], w @ eq[g]])
+            ab = np.linalg.lstsq(gram, [w @ eq[f], w @ eq[g]], rcond=None)[0]
             if (ab > 1e-9 * np.linalg.norm(w)).all():
                 vals.append(float(np.linalg.norm(w)))
     return np.array(sorted(vals))
@@ -580,7 +587,7 @@ def solid_angle_probabilities(part, *, step=2e-3):
     """The solid-angle estimate (contract's ``probability_solid_angle``): each hull
     facet's solid angle seen from the COG / 4 pi, given to the pose that steepest descent
     from the facet's normal reaches (a stable facet's normal is its own pose)."""
-    verts, hull = _hull(part)
+    _, hull = _hull(part)
     pts = hull.points
     omega = np.array([_tri_area(*_unit(pts[s])) for s in hull.simplices])
     lab = settle(part, hull.equations[:, :3], step=step)

@@ -168,7 +168,8 @@ def _nonconvex_parts():
     for kind, gen, seed in (("u_shape", generated.u_shape, 1),
                             ("star_prism", generated.star_prism, 2)):
         v, t = gen(np.random.default_rng(seed))
-        v, t = generated.rotated((v, t), np.random.default_rng(seed + 10))
+        v, t = generated.float32_noise(generated.rotated((v, t),
+                                                         np.random.default_rng(seed + 10)))
         out.append((kind, Part(v, t, trimesh.Trimesh(v, t, process=False).center_mass)))
     return out
 
@@ -198,6 +199,18 @@ def test_capture_region_lies_in_its_basin(name):
         assert (cr.settle(part, reg.points[pick]) == k).all()
 
 
+def test_capture_region_is_not_the_basin():
+    """Cube: q = (0.8, 0.45, 0.4) / |.| lies above the level (sqrt 2 / 2) of every region
+    (so in none, the regions do not cover the sphere), yet steepest descent takes it to
+    +x: an admissible capturing grasp needs C(f), not the basin."""
+    part, rot = box_part((1, 1, 1), np.random.default_rng(23))
+    from planner import stable_poses
+    q = (rot @ cr._unit(np.array([0.8, 0.45, 0.4])))[None]
+    k = next(i for i, p in enumerate(stable_poses(part)) if _axis_of(p.normal, rot) == (0, 1))
+    assert cr.settle(part, q)[0] == k
+    assert not any(cr.capture_region_member(part, j, q)[0] for j in range(6))
+
+
 # --------------------------------------------------------------------------------------
 # Capturing grasps
 
@@ -213,7 +226,7 @@ def test_cube_capturing_cells_need_no_friction():
     normal to, which passes through f and meets C(f) in an open arc. So every cell needs
     mu = 0 (up to the axis-direction sampling), inversions included, where exact pivots
     have no axis at all."""
-    part, rot = box_part((1, 1, 1), np.random.default_rng(11))
+    part, _ = box_part((1, 1, 1), np.random.default_rng(11))
     cells = _cells(part)
     from planner import stable_poses
     poses = stable_poses(part)
@@ -258,7 +271,8 @@ def test_cuboid_inversions():
         assert np.abs(rot.T @ cell["axis"]).max() > 0.99
 
 
-@pytest.mark.parametrize("name", ["cube", "cuboid", "dice", "u_shape", "star_prism"])
+@pytest.mark.parametrize("name", ["cube", "cuboid", "dice", "u_shape", "star_prism",
+                                  "7_8ths_cube"])
 def test_capturing_never_needs_more_than_exact(name):
     """Wherever the exact-pivot reference (q = f) finds a grasp, the capturing sampler
     finds one needing at most as much friction, up to the axis-direction sampling; and
@@ -269,6 +283,8 @@ def test_capturing_never_needs_more_than_exact(name):
         part, _ = box_part((1, 2, 3), np.random.default_rng(19))
     elif name == "dice":
         part = load_part(DATA / "dice" / "binom3.obj")
+    elif name == "7_8ths_cube":
+        part = load_part(DATA / "7_8ths_cube.stl")
     else:
         part = dict(_nonconvex_parts())[name]
     from planner import stable_poses
