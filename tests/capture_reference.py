@@ -4,7 +4,8 @@ Independent of the planner's capture code (``planner.capture`` is never imported
 uses the planner only for the part (vertices, triangles, COG, merged-face labels) and
 its stable poses, and :mod:`tests.reference` for ray casting. Everything here is
 sampling with stated resolution; nothing is solved in closed form except the exact
-saddle values of u, which the sampled merge levels are snapped to.
+saddle values of u (edges of the hull), which the sampled merge levels are snapped to,
+and the maximum of u along an arc.
 
 Conventions (NOTES, contract): the part frame is centred on the COG; a configuration
 q is the gravity direction in the part frame; u(q) = max over hull vertices v of v.q.
@@ -12,19 +13,23 @@ q is the gravity direction in the part frame; u(q) = max over hull vertices v of
 - :func:`settle`: steepest descent of u on the sphere with steps of ``step`` radians
   along minus the min-norm element of the convex hull of the (nearly) active vertices'
   projected gradients (so the descent slides along creases: rolling over edges), until
-  q is within ``3 step`` of a stable pose's normal. Vectorised over many q.
+  q is in a certified trap around a stable pose's normal (a cap whose boundary lies
+  above a value that q is below). Vectorised over many q.
 - :class:`CaptureRegions`: C(f), the component containing f of {u < level(f)}, with
   level(f) the lowest saddle value at which f's component meets another stable pose's.
   The sphere is sampled (Fibonacci points plus the pose normals, triangulated by their
-  convex hull); the merge levels come from a Kruskal sweep of that graph with edge
-  weight max(u_x, u_y), then are snapped to the nearest exact edge saddle value of the
-  hull (within the sampling error R h). Membership is *certified*: the maximum of u
-  along a great-circle arc is computed exactly (:func:`arc_max`, per vertex a sinusoid),
-  and q is a member iff a chain of arcs that stay strictly below the level (q to one of
-  its nearest samples, then graph edges) joins it to f. This is conservative: points
-  whose arcs to all their 8 nearest samples leave the region (within about one sample
-  spacing of the boundary, or in the cusps at a saddle) may be rejected, never wrongly
-  accepted (given the level).
+  convex hull); each graph edge's weight is the exact maximum of u along its arc
+  (:func:`arc_max`, per vertex a sinusoid), so a Kruskal sweep gives a rigorous upper
+  bound U_f of level(f) (within about |grad u| h / 2 of it); level(f) is then the
+  largest exact edge saddle value of the hull <= U_f at which the graph of arcs below
+  it still keeps f apart from every other pose (the true level passes that test
+  rigorously, so the result is >= the true level, and equal to it unless another saddle
+  value lies within the sampling error above it with an unresolved neck).
+  Membership is *certified*: q is a member iff a chain of arcs that stay strictly below
+  the level (q to one of its nearest samples, or via a ring of points around it, then
+  graph edges) joins it to f. This is conservative: points within about 1e-3 rad of the
+  boundary, or in the cusps at a saddle, may be rejected, never wrongly accepted
+  (given the level).
 - :func:`capturing_cells`: for every ordered pair (s, f) of stable poses, the least
   friction over a dense sample of capturing grasps: directions phi of the (horizontal)
   axis in s's table plane, and axis points p on a grid in the plane perpendicular to
@@ -307,39 +312,54 @@ class CaptureRegions:
         self.h = float(self.edge_len.max())
         m = len(self.poses)
         pose_pts = np.arange(n, n + m)
-        self.sampled_levels = self._merge_levels(pose_pts)
-        saddles = _exact_saddles(self.verts, hull)
-        self.saddles = saddles
-        levels = self.sampled_levels.copy()
-        window = self.R * self.h
-        for i, lev in enumerate(levels):
-            if np.isfinite(lev) and len(saddles):
-                j = np.argmin(np.abs(saddles - lev))
-                if abs(saddles[j] - lev) <= window:
-                    levels[i] = saddles[j]
-        self.levels = levels
-        # Certified components per level.
+        # Edge weight: the exact maximum of u along the edge's arc, so a merge at w is a
+        # real path below w: the sweep's merge value U_f >= level(f) (and within about
+        # |grad u| h / 2 of it: the best arc crosses the ridge near the saddle).
         w_cert = arc_max(self.verts, pts[e[:, 0]], pts[e[:, 1]])
+        self.w = w_cert
+        self.sampled_levels = self._merge_levels(pose_pts, w_cert)
+        self.saddles = saddles = _exact_saddles(self.verts, hull)
+        # level(f) is an exact saddle value in (.., U_f]; take the largest one at which
+        # the certified graph still keeps f apart from every other pose (the true level
+        # does, rigorously: arcs strictly below it cannot join two of its components).
+        levels = self.sampled_levels.copy()
+        self.snapped = np.zeros(m, bool)
+        for i, top in enumerate(self.sampled_levels):
+            if not np.isfinite(top):
+                continue
+            for c in saddles[saddles <= top + 1e-12 * self.R][::-1]:
+                lab = self._labels(c)
+                if not np.isin(lab[np.delete(pose_pts, i)], lab[pose_pts[i]]).any():
+                    levels[i], self.snapped[i] = c, True
+                    break
+            else:
+                raise AssertionError(f"pose {i}: no exact saddle value below the sampled "
+                                     f"merge level {top}")
+        self.levels = levels
         self.inside = np.zeros((m, len(pts)), bool)
         for i in range(m):
             if not np.isfinite(levels[i]):
                 self.inside[i] = True
                 continue
-            keep = w_cert < levels[i]
-            graph = coo_matrix((np.ones(keep.sum()), (e[keep, 0], e[keep, 1])),
-                               shape=(len(pts),) * 2)
-            _, lab = connected_components(graph, directed=False)
+            lab = self._labels(levels[i])
             self.inside[i] = (lab == lab[pose_pts[i]]) & (self.u < levels[i])
         self.tree = cKDTree(pts)
 
     def potential(self, q):
         return (np.atleast_2d(q) @ self.verts.T).max(axis=1)
 
-    def _merge_levels(self, pose_pts):
-        """Kruskal sweep over the sample graph with edge weight max(u_x, u_y): the value
-        at which each pose's component first meets another pose's."""
-        e, u = self.edges, self.u
-        w = np.maximum(u[e[:, 0]], u[e[:, 1]])
+    def _labels(self, level):
+        """Components of the certified graph (arcs with max u < level)."""
+        e = self.edges
+        keep = self.w < level
+        graph = coo_matrix((np.ones(keep.sum()), (e[keep, 0], e[keep, 1])),
+                           shape=(len(self.points),) * 2)
+        return connected_components(graph, directed=False)[1]
+
+    def _merge_levels(self, pose_pts, w):
+        """Kruskal sweep over the sample graph with edge weights ``w``: the value at
+        which each pose's component first meets another pose's."""
+        e = self.edges
         shift = w - w.min() + 1.0                      # positive weights for the MST
         n = len(self.points)
         mst = minimum_spanning_tree(coo_matrix((shift, (e[:, 0], e[:, 1])), shape=(n, n)))
