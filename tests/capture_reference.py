@@ -126,7 +126,9 @@ def _min_norm3(g):
 def settle(part, q, *, step=2e-3, max_steps=None, chunk=20000):
     """Where the part released quasi-statically with gravity ``q`` (part frame) comes to
     rest: index into ``stable_poses(part)`` (0-based), -1 where the descent did not
-    reach a stable pose within ``max_steps`` (it stalled on a critical point).
+    reach a stable pose within ``max_steps`` (it stalled on a critical point). The
+    descent stops once q is in a pose's trap (:func:`_traps`), from which every descent
+    ends on that pose.
 
     Parameters
     ----------
