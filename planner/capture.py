@@ -1,0 +1,562 @@
+"""Capture regions and quasi-static pose statistics (paper, Sec. 6).
+
+The potential of a part resting on a table with gravity along the unit vector
+``q`` (part frame, pointing down: a stable pose's outward hull normal) is the
+COG's height above the table, the support function of the convex hull about
+the COG::
+
+    u(q) = max over hull vertices v of (v - com) . q
+
+On the normal cone ("cell") of a hull vertex v, u is linear, its spherical
+gradient ``v - u q``: steepest descent moves q along the great circle away from
+the direction of v. Its minima are the stable faces' normals, its saddles lie
+on the arcs of edges (the part balancing on an edge whose foot of the COG lies
+inside it), its maxima at vertex directions.
+
+Public API
+----------
+:func:`settle`
+    Where steepest descent of u (quasi-static rolling, no inertia) takes each of
+    many configurations: pose ids, vectorised. The flow is followed *exactly*,
+    cell by cell: within a vertex cell along its great circle to the cell's
+    boundary (closed form), across an edge into the next cell, or along an
+    attractive edge arc (a valley the part rolls along on that edge) to a face
+    normal, and from an unstable face on as the part rolls off it.
+:func:`basin_probabilities`
+    The areas of the gradient-flow basins / 4 pi (they partition the sphere).
+    Integrated by :func:`settle` on a spherical Fibonacci lattice of
+    ``n_samples`` points (equal-area, quasi-random): the error of an area
+    fraction is about the basin boundary's length times the lattice spacing
+    squared, well under 1e-3 at the default 2**16 points (tested against a
+    closed form and brute-force descent).
+:func:`capture_regions`
+    For every stable pose f its capture region C(f) (Eq. 4): the component of
+    {u < level} containing f, ``level`` the lowest saddle value at which that
+    component meets another pose's component (a union-find over the edge
+    saddles in increasing order). Its boundary is returned exactly as circular
+    arcs of the circles {(v - com) . q = level}, each arc the part of such a
+    circle inside v's cell that borders C(f); its area is the boundary integral
+    of the arcs (Gauss-Legendre on each smooth arc: exact to ~1e-12 sr); its
+    membership test is exact: ``u(q) < level`` and ``settle(q) == f`` (descent
+    never climbs, so it stays in q's sublevel component, whose only minimum is
+    f).
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .caching import CACHE
+from .part import Part
+from .types import Pose, readonly
+
+__all__ = [
+    "Arc",
+    "CaptureRegion",
+    "basin_probabilities",
+    "capture_regions",
+    "fibonacci_sphere",
+    "potential",
+    "saddles",
+    "settle",
+]
+
+_PUSH = 1e-7  # radians: a start just off an unstable face, toward its roll-off vertex
+
+
+@dataclass(frozen=True)
+class Arc:
+    """A circular arc of C(f)'s boundary: {q : (vertex - com) . q = level}.
+
+    ``vertex`` is the hull vertex (part frame); ``centre`` the unit direction
+    of ``vertex - com`` and ``radius`` the arc's angular radius about it (so
+    the circle is Eq. 4's, k = cos(radius) * centre); ``start`` and ``end`` are
+    unit vectors on it, the region lying to the left going from start to end
+    seen from outside the sphere (``start`` equal to ``end``: a whole circle).
+    ``sweep`` is the angle the arc turns about ``centre`` (clockwise, radians).
+    """
+
+    vertex: np.ndarray
+    centre: np.ndarray
+    radius: float
+    start: np.ndarray
+    end: np.ndarray
+    sweep: float
+
+    def points(self, n: int = 32) -> np.ndarray:
+        """``(n, 3)`` unit vectors along the arc, start to end."""
+        return _arc_points(self, np.linspace(0.0, 1.0, n))
+
+
+@dataclass(frozen=True)
+class CaptureRegion:
+    """C(f) for one stable pose (see the module docstring).
+
+    ``level`` is None (and the region the whole sphere) for a part with one
+    stable pose; ``saddle`` is the saddle direction (unit vector, part frame)
+    at that level, ``area`` the region's area in steradians.
+    """
+
+    pose: int
+    level: float | None
+    saddle: np.ndarray | None
+    area: float
+    arcs: tuple[Arc, ...]
+    _land: _Landscape = field(repr=False, compare=False, default=None)
+
+    def contains(self, q) -> np.ndarray:
+        """``(n,)`` bool: whether each configuration ``q`` (n, 3) lies in C(f)."""
+        q = _unit(np.atleast_2d(np.asarray(q, float)))
+        if self.level is None:
+            return np.ones(len(q), bool)
+        below = self._land.potential(q) < self.level
+        out = np.zeros(len(q), bool)
+        out[below] = self._land.settle(q[below]) == self.pose
+        return out
+
+
+def fibonacci_sphere(n: int) -> np.ndarray:
+    """``(n, 3)`` unit vectors of the spherical Fibonacci lattice (equal-area cells)."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    phi = i * np.pi * (3.0 - np.sqrt(5.0))
+    r = np.sqrt(1.0 - z * z)
+    return np.c_[r * np.cos(phi), r * np.sin(phi), z]
+
+
+def potential(part: Part, q) -> np.ndarray:
+    """``(n,)`` u(q): the COG's height above the table with gravity along ``q`` (n, 3)."""
+    return _landscape(part, None).potential(_unit(np.atleast_2d(np.asarray(q, float))))
+
+
+def settle(part: Part, q, poses: tuple[Pose, ...] | None = None) -> np.ndarray:
+    """``(n,)`` int: the pose id steepest descent of u takes each ``q`` (n, 3) to."""
+    return _landscape(part, poses).settle(_unit(np.atleast_2d(np.asarray(q, float))))
+
+
+def basin_probabilities(part: Part, poses: tuple[Pose, ...] | None = None, *,
+                        n_samples: int = 2 ** 16) -> dict[int, float]:
+    """The gradient-flow basin of each pose, as a share of the sphere: ``{pose id: p}``.
+
+    They sum to 1. Integrated on a Fibonacci lattice of ``n_samples`` points
+    (see the module docstring for the accuracy).
+    """
+    land = _landscape(part, poses)
+    key = ("capture-basins", part.key, land.ids, n_samples)
+
+    def compute():
+        dest = land.settle(fibonacci_sphere(n_samples))
+        return {int(i): float(np.count_nonzero(dest == i)) / n_samples for i in land.ids}
+
+    return CACHE.get_or_compute(key, compute)
+
+
+def saddles(part: Part, poses: tuple[Pose, ...] | None = None) -> list[dict]:
+    """The edge saddles of u: ``{"q", "value", "edge", "poses"}`` each, lowest first.
+
+    ``poses`` are the ids the two downhill flows from the saddle settle on.
+    """
+    land = _landscape(part, poses)
+    return [{"q": land.saddle_q[i], "value": float(land.saddle_u[i]),
+             "edge": tuple(int(x) for x in land.saddle_edge[i]),
+             "poses": tuple(int(x) for x in land.saddle_poses[i])}
+            for i in range(len(land.saddle_u))]
+
+
+def capture_regions(part: Part, poses: tuple[Pose, ...] | None = None) -> list[CaptureRegion]:
+    """C(f) for every pose (default: :func:`planner.poses.stable_poses`), in pose order."""
+    land = _landscape(part, poses)
+    return CACHE.get_or_compute(("capture-regions", part.key, land.ids),
+                                lambda: land.regions())
+
+
+# --------------------------------------------------------------------------- internals
+
+def _unit(x):
+    return x / np.linalg.norm(x, axis=-1, keepdims=True).clip(1e-300)
+
+
+def _landscape(part: Part, poses) -> _Landscape:
+    if poses is None:
+        from .poses import stable_poses
+
+        poses = stable_poses(part)
+    poses = tuple(poses)
+    ids = tuple(p.id for p in poses)
+    return CACHE.get_or_compute(("capture-landscape", part.key, ids),
+                                lambda: _Landscape(part, poses))
+
+
+class _Landscape:
+    """The hull's cells, edges and faces, and the flow of u over them."""
+
+    def __init__(self, part: Part, poses):
+        from .hull import merge_faces
+        from .poses import _across, _hull
+
+        hull_vertices, tri, tri_n, _ = _hull(part)
+        self.ids = tuple(p.id for p in poses)
+        V = np.asarray(hull_vertices, float) - part.com
+        self.V = V
+        nv = len(V)
+        self.Vn = np.linalg.norm(V, axis=1)
+        self.Vhat = V / self.Vn[:, None].clip(1e-300)
+        tri = np.asarray(tri, np.int64)
+        tri_n = _unit(np.asarray(tri_n, float))
+        labels = merge_faces(hull_vertices, tri, scale=part.scale, tol=part.tol)
+        k = int(labels.max()) + 1
+        normals = np.zeros((k, 3))
+        np.add.at(normals, labels, tri_n)
+        normals = _unit(normals)
+        self.face_normals = normals
+        # Which merged face is which pose: the same normal (poses are built from these).
+        pose_of = np.full(k, -1, np.int64)
+        for p in poses:
+            j = int(np.argmax(normals @ np.asarray(p.normal, float)))
+            pose_of[j] = p.id
+        self.pose_of = pose_of
+
+        # Directed edges v -> w of the hull triangles, each with its triangle.
+        e_from = tri.reshape(-1)
+        e_to = np.roll(tri, -1, axis=1).reshape(-1)
+        e_tri = np.repeat(np.arange(len(tri)), 3)
+        key = e_from * nv + e_to
+        order = np.argsort(key)
+        rkey = e_to * nv + e_from
+        pos = np.clip(np.searchsorted(key[order], rkey), 0, len(order) - 1)
+        rev_tri = np.where(key[order][pos] == rkey, e_tri[order][pos], -1)
+        if np.any(rev_tri < 0):
+            raise ValueError("convex hull is not closed")
+        # Per vertex, padded neighbour slots: (nv, D).
+        deg = np.bincount(e_from, minlength=nv)
+        D = int(deg.max())
+        o = np.argsort(e_from, kind="stable")
+        slot = np.arange(len(o)) - (np.cumsum(deg) - deg)[e_from[o]]
+        nbr = np.full((nv, D), -1, np.int64)
+        nbr[e_from[o], slot] = e_to[o]
+        # The two faces at the arc's ends: the triangle left of v -> w (n1) and
+        # the one on the right (n2).
+        t1 = np.full((nv, D), -1, np.int64)
+        t2 = np.full((nv, D), -1, np.int64)
+        t1[e_from[o], slot] = e_tri[o]
+        t2[e_from[o], slot] = rev_tri[o]
+        self.nbr, self.valid = nbr, nbr >= 0
+        w = np.where(self.valid, nbr, 0)
+        d = V[:, None, :] - V[w]                                   # v - w
+        self.d = d
+        vm = np.einsum("ij,ikj->ik", V, d)                        # v . (v - w)
+        wm = -np.einsum("ikj,ikj->ik", V[w], d)                    # w . (w - v)
+        self.attractive = self.valid & (vm > 0) & (wm > 0)
+        # The arc of edge (v, w): from n1 (angle 0) to n2 (angle S) in the plane
+        # perpendicular to v - w; the COG's foot p on the edge's line at angle sp.
+        n1 = tri_n[np.where(self.valid, t1, 0)]
+        n2 = tri_n[np.where(self.valid, t2, 0)]
+        m = _unit(d)
+        n1p = _unit(n1 - np.einsum("ikj,ikj->ik", n1, m)[..., None] * m)
+        e2 = np.cross(m, n1p)
+        if np.any(self.valid):
+            flip = np.einsum("ikj,ikj->ik", e2, n2) < 0
+            e2[flip] *= -1
+        self.e1, self.e2 = n1p, e2
+        self.S = np.arctan2(np.einsum("ikj,ikj->ik", n2, e2), np.einsum("ikj,ikj->ik", n2, n1p))
+        den = np.einsum("ikj,ikj->ik", d, d).clip(1e-300)
+        s = vm / den                                               # foot = v - s (v - w)
+        self.foot = V[:, None, :] - s[..., None] * d
+        self.sp = np.arctan2(np.einsum("ikj,ikj->ik", self.foot, e2),
+                             np.einsum("ikj,ikj->ik", self.foot, n1p))
+        self.end_label = np.stack([labels[np.where(self.valid, t1, 0)],
+                                   labels[np.where(self.valid, t2, 0)]], axis=-1)
+        self.labels = labels
+
+        # Where each merged face sends the part: itself for a pose; otherwise
+        # over the boundary edge or vertex nearest the COG's foot on its plane.
+        distance = np.full(k, -np.inf)
+        np.maximum.at(distance, labels, np.einsum("tij,tj->ti", V[tri], normals[labels]).max(1))
+        self.face_distance = distance
+        bnd_rev = _across(e_from, e_to, e_from, e_to, np.repeat(labels, 3))
+        boundary = bnd_rev != np.repeat(labels, 3)
+        nxt = np.arange(k)
+        g = np.repeat(labels, 3)[boundary]
+        P, Q = V[e_from[boundary]], V[e_to[boundary]]
+        foot = normals[g] * distance[g, None]
+        seg = Q - P
+        tt = np.einsum("ij,ij->i", foot - P, seg) / np.einsum("ij,ij->i", seg, seg).clip(1e-300)
+        tc = tt.clip(0.0, 1.0)
+        near = P + tc[:, None] * seg
+        gap = np.linalg.norm(foot - near, axis=1)
+        inward = np.cross(normals[g], seg)
+        inside = np.einsum("ij,ij->i", foot - P, inward) > 0
+        push_q, push_face = [], []
+        for f in range(k):
+            if pose_of[f] >= 0:
+                continue
+            sel = np.flatnonzero(g == f)
+            if not len(sel):
+                continue
+            if np.all(inside[sel]):  # a minimum that is not a listed pose: off its nearest edge
+                j = sel[np.argmin(gap[sel])]
+                nxt[f] = bnd_rev[boundary][j]
+                continue
+            j = sel[np.argmin(np.where(inside[sel], np.inf, gap[sel]))]
+            if 1e-9 < tt[j] < 1 - 1e-9:
+                nxt[f] = bnd_rev[boundary][j]   # rolls over that edge onto its neighbour
+            else:
+                direction = _unit(foot[j] - near[j])
+                push_q.append(_unit(normals[f] + _PUSH * direction))
+                push_face.append(f)
+        self.face_next = nxt
+        self.face_dest = None
+        if push_q:
+            reached = self._flow(np.array(push_q))
+            nxt[np.array(push_face)] = reached
+        dest = nxt.copy()
+        for _ in range(int(np.ceil(np.log2(k + 1))) + 2):
+            dest = dest[dest]
+        self.face_dest = dest
+        self.face_pose = np.where(pose_of[dest] >= 0, pose_of[dest], -1)
+
+        # Edge saddles: attractive edges whose foot direction lies inside the arc.
+        sv, sk = np.nonzero(self.attractive & (np.arange(nv)[:, None] < w)
+                            & (self.sp > 1e-12) & (self.sp < self.S - 1e-12))
+        sq = _unit(self.foot[sv, sk])
+        su = np.linalg.norm(self.foot[sv, sk], axis=1)
+        # A foot hidden behind another part of the hull is no critical point.
+        real = self.potential(sq) <= su * (1 + 1e-9) + 1e-12
+        sv, sk, sq, su = sv[real], sk[real], sq[real], su[real]
+        ends = self.face_pose[self.end_label[sv, sk]]
+        order = np.argsort(su, kind="stable")
+        self.saddle_q = readonly(sq[order])
+        self.saddle_u = readonly(su[order])
+        self.saddle_edge = np.stack([sv, nbr[sv, sk]], axis=1)[order]
+        self.saddle_poses = ends[order]
+
+    # ----------------------------------------------------------------- the flow
+
+    def potential(self, q):
+        return (q @ self.V.T).max(axis=1)
+
+    def settle(self, q):
+        return self.face_pose[self.face_dest[self._flow(q)]]
+
+    def _flow(self, q):
+        """Merged face label each q's descent first reaches (exactly, cell by cell)."""
+        q = np.array(q, float)
+        n = len(q)
+        out = np.full(n, -1, np.int64)
+        cell = np.argmax(q @ self.V.T, axis=1)
+        active = np.arange(n)
+        for _ in range(4 * len(self.V) + 8):
+            if not len(active):
+                break
+            c, x = cell[active], q[active]
+            a = self.Vhat[c]
+            b = x - np.einsum("ij,ij->i", x, a)[:, None] * a
+            bn = np.linalg.norm(b, axis=1)
+            at_top = bn < 1e-12   # at the vertex's direction: any way down
+            if np.any(at_top):
+                alt = np.cross(a[at_top], [0.5773502691896258, 0.5773502691896258,
+                                           0.5773502691896258])
+                alt[np.linalg.norm(alt, axis=1) < 1e-6] = np.cross(
+                    a[at_top][np.linalg.norm(alt, axis=1) < 1e-6], [1.0, 0.0, 0.0])
+                b[at_top] = alt
+                bn = np.linalg.norm(b, axis=1)
+            b /= bn[:, None]
+            t0 = np.arctan2(np.einsum("ij,ij->i", x, b), np.einsum("ij,ij->i", x, a))
+            d = self.d[c]                                          # (m, D, 3)
+            A = np.einsum("ikj,ij->ik", d, a)
+            B = np.einsum("ikj,ij->ik", d, b)
+            phi = np.arctan2(B, A)
+            dt = np.mod(phi + np.pi / 2 - t0[:, None], 2 * np.pi)
+            dt = np.where(dt > 1.5 * np.pi, 0.0, np.where(dt > np.pi, np.inf, dt))
+            dt = np.where(self.valid[c] & (np.hypot(A, B) > 1e-15 * self.Vn[c, None]), dt, np.inf)
+            j = np.argmin(dt, axis=1)
+            t = t0 + dt[np.arange(len(c)), j]
+            x = np.cos(t)[:, None] * a + np.sin(t)[:, None] * b
+            slide = self.attractive[c, j]
+            # Attractive: along the arc, away from the foot's direction, to a face.
+            if np.any(slide):
+                cs, js, xs = c[slide], j[slide], x[slide]
+                ang = np.arctan2(np.einsum("ij,ij->i", xs, self.e2[cs, js]),
+                                 np.einsum("ij,ij->i", xs, self.e1[cs, js]))
+                side = (ang >= self.sp[cs, js]).astype(np.int64)
+                out[active[slide]] = self.end_label[cs, js, side]
+            # Otherwise over the edge into the neighbour's cell.
+            go = ~slide
+            q[active[go]] = x[go]
+            cell[active[go]] = self.nbr[c[go], j[go]]
+            active = active[go]
+        if len(active):  # cannot happen (u falls at every step); the face below, to be safe
+            out[active] = np.argmax(q[active] @ self.face_normals.T, axis=1)
+        return out
+
+    # ----------------------------------------------------------------- regions
+
+    def regions(self) -> list[CaptureRegion]:
+        ids = list(self.ids)
+        level = {i: None for i in ids}
+        saddle = {i: None for i in ids}
+        parent = {i: i for i in ids}
+
+        def root(i):
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
+        members = {i: [i] for i in ids}
+        for q, u, (a, b) in zip(self.saddle_q, self.saddle_u, self.saddle_poses):
+            if a < 0 or b < 0:
+                continue
+            ra, rb = root(int(a)), root(int(b))
+            if ra == rb:
+                continue
+            for i in members[ra] + members[rb]:
+                if level[i] is None:
+                    level[i], saddle[i] = float(u), readonly(q)
+            parent[rb] = ra
+            members[ra] += members.pop(rb)
+        out = []
+        for i in ids:
+            if level[i] is None:
+                out.append(CaptureRegion(i, None, None, 4 * np.pi, (), self))
+                continue
+            region = CaptureRegion(i, level[i], saddle[i], 0.0, (), self)
+            arcs = self._arcs(region)
+            area = self._area(arcs)
+            out.append(CaptureRegion(i, level[i], saddle[i], area, tuple(arcs), self))
+        return out
+
+    def _arcs(self, region):
+        """The arcs of C(f)'s boundary: each circle {v . q = level} inside v's cell."""
+        L = region.level
+        arcs = []
+        for v in np.flatnonzero(self.Vn > L * (1 + 1e-12)):
+            c = self.Vhat[v]
+            cosr = L / self.Vn[v]
+            r = np.sqrt(max(0.0, 1 - cosr * cosr))
+            i = _unit(np.cross(c, [1.0, 0.0, 0.0] if abs(c[0]) < 0.9 else [0.0, 1.0, 0.0]))
+            j = np.cross(c, i)
+            k = cosr * c
+            pieces = [(0.0, 2 * np.pi)]
+            for slot in np.flatnonzero(self.valid[v]):
+                d = self.d[v, slot]
+                C, Rc, Rs = d @ k, r * (d @ i), r * (d @ j)
+                R = np.hypot(Rc, Rs)
+                if C >= R:
+                    continue
+                if C <= -R:
+                    pieces = []
+                    break
+                psi, alpha = np.arctan2(Rs, Rc), np.arccos(-C / R)
+                pieces = _intersect(pieces, psi - alpha, 2 * alpha)
+                if not pieces:
+                    break
+            pieces = _join(pieces)
+            full = pieces == [(0.0, 2 * np.pi)]
+            # The boundary changes sides only where the level set crosses
+            # itself: at saddles of exactly this level on the circle.
+            at = np.abs(self.saddle_u - L) <= 1e-9 * L
+            on = at & (np.abs(self.saddle_q @ c - cosr) <= 1e-9)
+            cuts = np.sort(np.mod(np.arctan2(self.saddle_q[on] @ j, self.saddle_q[on] @ i),
+                                  2 * np.pi))
+            pieces = _split(pieces, cuts)
+            if len(cuts):
+                full = False
+            for lo, length in pieces:
+                if length < 1e-12:
+                    continue
+                mid = lo + length / 2
+                qm = k + r * (np.cos(mid) * i + np.sin(mid) * j)
+                inward = _unit(qm * (c @ qm) - c)        # away from c, down the slope
+                probe = _unit(qm + 1e-7 * inward)
+                if not region.contains(probe[None])[0]:
+                    continue
+                # Region outside the cap: left of the arc when theta decreases.
+                start = k + r * (np.cos(lo + length) * i + np.sin(lo + length) * j)
+                end = start.copy() if full else k + r * (np.cos(lo) * i + np.sin(lo) * j)
+                arcs.append(Arc(readonly(self.V[v]), readonly(c), float(np.arccos(cosr)),
+                                readonly(start), readonly(end), float(length)))
+        return arcs
+
+    def _area(self, arcs):
+        """Area to the left of the closed arcs: the boundary integral of (1 - cos theta) dphi
+        about a pole outside the region (the highest vertex direction)."""
+        if not arcs:
+            return 0.0
+        nodes, weights = np.polynomial.legendre.leggauss(24)
+        pts, ders, ws = [], [], []
+        for arc in arcs:
+            pieces = max(1, int(np.ceil(arc.sweep / 0.25)))
+            for p in range(pieces):
+                s = (nodes + 1) / 2 * (1 / pieces) + p / pieces
+                x, dx = _arc_points(arc, s, derivative=True)
+                pts.append(x)
+                ders.append(dx)
+                ws.append(weights / 2 / pieces)
+        pts, ders, ws = np.concatenate(pts), np.concatenate(ders), np.concatenate(ws)
+        for v in np.argsort(-self.Vn)[:8]:
+            pole = self.Vhat[v]
+            if (pts @ -pole).max() < 1 - 0.05:
+                break
+        ex = _unit(np.cross(pole, [1.0, 0.0, 0.0] if abs(pole[0]) < 0.9 else [0.0, 1.0, 0.0]))
+        ey = np.cross(pole, ex)
+        x, y, z = pts @ ex, pts @ ey, pts @ pole
+        dx, dy = ders @ ex, ders @ ey
+        area = float(np.sum(ws * (x * dy - y * dx) / (1 + z)))
+        return area % (4 * np.pi)
+
+
+def _arc_points(arc: Arc, s, derivative=False):
+    """Points of ``arc`` at fractions ``s`` from start to end (and d/ds)."""
+    c = arc.centre
+    k = np.cos(arc.radius) * c
+    i = arc.start - k
+    i = i / np.linalg.norm(i)
+    j = np.cross(c, i)
+    th = -arc.sweep * np.asarray(s, float)   # clockwise about c: region on the left
+    r = np.sin(arc.radius)
+    x = k + r * (np.cos(th)[:, None] * i + np.sin(th)[:, None] * j)
+    if not derivative:
+        return x
+    dx = -arc.sweep * r * (-np.sin(th)[:, None] * i + np.cos(th)[:, None] * j)
+    return x, dx
+
+
+def _split(pieces, cuts):
+    """Split angular intervals ``[(lo, length)]`` at the angles ``cuts`` (in [0, 2 pi))."""
+    out = []
+    for lo, length in pieces:
+        inner = [t for t in list(cuts) + [x + 2 * np.pi for x in cuts]
+                 if lo + 1e-12 < t < lo + length - 1e-12]
+        edges = [lo] + sorted(inner) + [lo + length]
+        out += [(a, b - a) for a, b in itertools.pairwise(edges)]
+    return out
+
+
+def _intersect(pieces, lo, length):
+    """Intersect angular intervals ``[(lo, length)]`` (lo in [0, 2 pi)) with one more."""
+    two = 2 * np.pi
+    lo = lo % two
+    new = [(lo, min(length, two - lo))]
+    if lo + length > two:
+        new.append((0.0, lo + length - two))
+    out = []
+    for a, la in pieces:
+        for b, lb in new:
+            s, e = max(a, b), min(a + la, b + lb)
+            if e > s:
+                out.append((s, e - s))
+    return sorted(out)
+
+
+def _join(pieces):
+    """Intervals in [0, 2 pi) with the two that meet across 0 = 2 pi made one."""
+    two = 2 * np.pi
+    out = sorted(pieces)
+    if len(out) > 1 and out[0][0] == 0.0 and abs(out[-1][0] + out[-1][1] - two) < 1e-15:
+        s, l0 = out.pop()
+        first = out.pop(0)
+        out.append((s, l0 + first[1]))
+    return out
