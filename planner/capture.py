@@ -196,21 +196,28 @@ class _Landscape:
         from .hull import merge_faces
         from .poses import _across, _hull
 
-        hull_vertices, tri, tri_n, _ = _hull(part)
+        hull_vertices, tri, tri_n, tri_area = _hull(part)
         self.ids = tuple(p.id for p in poses)
-        V = np.asarray(hull_vertices, float) - part.com
-        self.V = V
-        nv = len(V)
-        self.Vn = np.linalg.norm(V, axis=1)
-        self.Vhat = V / self.Vn[:, None].clip(1e-300)
+        self.com = np.asarray(part.com, float)
         tri = np.asarray(tri, np.int64)
         tri_n = _unit(np.asarray(tri_n, float))
         labels = merge_faces(hull_vertices, tri, scale=part.scale, tol=part.tol)
         k = int(labels.max()) + 1
         normals = np.zeros((k, 3))
-        np.add.at(normals, labels, tri_n)
+        np.add.at(normals, labels, tri_n * np.asarray(tri_area, float)[:, None])
         normals = _unit(normals)
         self.face_normals = normals
+        V = np.asarray(hull_vertices, float) - self.com
+        corner = np.einsum("tij,tj->ti", V[tri], normals[labels])
+        offsets = (np.bincount(labels, weights=corner.sum(1), minlength=k)
+                   / (3 * np.bincount(labels, minlength=k)).clip(1))
+        cleaned = _clean_polytope(normals, offsets, 10 * part.tol.planar * part.scale)
+        if cleaned is not None:
+            V, tri, labels = cleaned
+        self.V = V
+        nv = len(V)
+        self.Vn = np.linalg.norm(V, axis=1)
+        self.Vhat = V / self.Vn[:, None].clip(1e-300)
         # Which merged face is which pose: the same normal (poses are built from these).
         pose_of = np.full(k, -1, np.int64)
         for p in poses:
@@ -248,11 +255,16 @@ class _Landscape:
         self.d = d
         vm = np.einsum("ij,ikj->ik", V, d)                        # v . (v - w)
         wm = -np.einsum("ikj,ikj->ik", V[w], d)                    # w . (w - v)
-        self.attractive = self.valid & (vm > 0) & (wm > 0)
+        l1 = labels[np.where(self.valid, t1, 0)]
+        l2 = labels[np.where(self.valid, t2, 0)]
+        # An edge inside a merged face (float noise split it) has no arc: the
+        # flow that reaches it is at that face's normal. It "slides" there.
+        self.attractive = self.valid & (((vm > 0) & (wm > 0)) | (l1 == l2))
         # The arc of edge (v, w): from n1 (angle 0) to n2 (angle S) in the plane
         # perpendicular to v - w; the COG's foot p on the edge's line at angle sp.
-        n1 = tri_n[np.where(self.valid, t1, 0)]
-        n2 = tri_n[np.where(self.valid, t2, 0)]
+        # The arcs run between the merged faces' normals (a sliver triangle's
+        # own normal is noise).
+        n1, n2 = normals[l1], normals[l2]
         m = _unit(d)
         n1p = _unit(n1 - np.einsum("ikj,ikj->ik", n1, m)[..., None] * m)
         e2 = np.cross(m, n1p)
@@ -266,8 +278,7 @@ class _Landscape:
         self.foot = V[:, None, :] - s[..., None] * d
         self.sp = np.arctan2(np.einsum("ikj,ikj->ik", self.foot, e2),
                              np.einsum("ikj,ikj->ik", self.foot, n1p))
-        self.end_label = np.stack([labels[np.where(self.valid, t1, 0)],
-                                   labels[np.where(self.valid, t2, 0)]], axis=-1)
+        self.end_label = np.stack([l1, l2], axis=-1)
         self.labels = labels
 
         # Where each merged face sends the part: itself for a pose; otherwise
@@ -476,7 +487,7 @@ class _Landscape:
                 # Region outside the cap: left of the arc when theta decreases.
                 start = k + r * (np.cos(lo + length) * i + np.sin(lo + length) * j)
                 end = start.copy() if full else k + r * (np.cos(lo) * i + np.sin(lo) * j)
-                arcs.append(Arc(readonly(self.V[v]), readonly(c), float(np.arccos(cosr)),
+                arcs.append(Arc(readonly(self.V[v] + self.com), readonly(c), float(np.arccos(cosr)),
                                 readonly(start), readonly(end), float(length)))
         return arcs
 
@@ -526,6 +537,8 @@ def _arc_points(arc: Arc, s, derivative=False):
 
 def _split(pieces, cuts):
     """Split angular intervals ``[(lo, length)]`` at the angles ``cuts`` (in [0, 2 pi))."""
+    if len(cuts) and pieces == [(0.0, 2 * np.pi)]:
+        pieces = [(float(cuts[0]), 2 * np.pi)]   # a whole circle: start at a cut
     out = []
     for lo, length in pieces:
         inner = [t for t in list(cuts) + [x + 2 * np.pi for x in cuts]
@@ -551,12 +564,60 @@ def _intersect(pieces, lo, length):
     return sorted(out)
 
 
-def _join(pieces):
-    """Intervals in [0, 2 pi) with the two that meet across 0 = 2 pi made one."""
+def _join(pieces, gap=1e-9):
+    """Intervals in [0, 2 pi), those less than ``gap`` apart (a tangent constraint's
+    float noise, or across 0 = 2 pi) made one."""
     two = 2 * np.pi
-    out = sorted(pieces)
-    if len(out) > 1 and out[0][0] == 0.0 and abs(out[-1][0] + out[-1][1] - two) < 1e-15:
+    out = []
+    for lo, length in sorted(pieces):
+        if out and lo - (out[-1][0] + out[-1][1]) < gap:
+            out[-1] = (out[-1][0], max(out[-1][1], lo + length - out[-1][0]))
+        else:
+            out.append((lo, length))
+    if len(out) > 1 and out[0][0] + two - (out[-1][0] + out[-1][1]) < gap:
         s, l0 = out.pop()
         first = out.pop(0)
-        out.append((s, l0 + first[1]))
+        out.append((s, first[0] + two - s + first[1]))
+    if len(out) == 1 and out[0][1] > two - gap:
+        out = [(0.0, two)]
     return out
+
+
+def _clean_polytope(normals, offsets, eps):
+    """The hull rebuilt from its merged faces' planes: ``(vertices, triangles, labels)``.
+
+    The hull of an STL's float32 vertices has vertices a noise's width off the
+    planes of its faces and sliver triangles whose own normals are noise, whose
+    vertex cones would steer the flow. The polytope of the merged faces' planes
+    (about the COG, at the origin), its corners closer than ``eps`` made one, is
+    the part's hull to the tolerance without them. None where qhull refuses.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError, cKDTree
+
+    if not len(offsets) or offsets.min() <= eps:
+        return None
+    try:
+        pts = HalfspaceIntersection(np.c_[normals, -offsets], np.zeros(3)).intersections
+        pairs = cKDTree(pts).query_pairs(eps, output_type="ndarray")
+        n = len(pts)
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        m, comp = connected_components(graph, directed=False)
+        pts = np.stack([np.bincount(comp, weights=pts[:, i], minlength=m) for i in range(3)],
+                       axis=1) / np.bincount(comp, minlength=m)[:, None]
+        hull = ConvexHull(pts)
+    except (QhullError, ValueError):
+        return None
+    used = np.unique(hull.simplices)
+    remap = np.full(len(pts), -1, np.int64)
+    remap[used] = np.arange(len(used))
+    vertices = pts[used]
+    tri = remap[hull.simplices]
+    c = vertices[tri]
+    out = np.einsum("ij,ij->i", np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]),
+                    hull.equations[:, :3]) < 0
+    tri[out] = tri[out][:, ::-1]
+    residual = np.abs(np.einsum("tij,kj->tik", vertices[tri], normals) - offsets).max(axis=1)
+    labels = np.argmin(residual, axis=1)
+    return vertices, tri, labels
