@@ -435,7 +435,7 @@ class _Landscape:
                 continue
             region = CaptureRegion(i, level[i], saddle[i], 0.0, (), self)
             arcs = self._arcs(region)
-            area = self._area(arcs)
+            area = self._area(arcs, region)
             out.append(CaptureRegion(i, level[i], saddle[i], area, tuple(arcs), self))
         return out
 
@@ -491,7 +491,7 @@ class _Landscape:
                                 readonly(start), readonly(end), float(length)))
         return arcs
 
-    def _area(self, arcs):
+    def _area(self, arcs, region):
         """Area to the left of the closed arcs: the boundary integral of (1 - cos theta) dphi
         about a pole outside the region (the highest vertex direction)."""
         if not arcs:
@@ -516,7 +516,9 @@ class _Landscape:
         x, y, z = pts @ ex, pts @ ey, pts @ pole
         dx, dy = ders @ ex, ders @ ey
         area = float(np.sum(ws * (x * dy - y * dx) / (1 + z)))
-        return area % (4 * np.pi)
+        if area < 0 and region.contains(pole[None])[0]:   # the pole inside after all
+            area += 4 * np.pi
+        return min(max(area, 0.0), 4 * np.pi)
 
 
 def _arc_points(arc: Arc, s, derivative=False):
@@ -575,7 +577,7 @@ def _join(pieces, gap=1e-9):
         else:
             out.append((lo, length))
     if len(out) > 1 and out[0][0] + two - (out[-1][0] + out[-1][1]) < gap:
-        s, l0 = out.pop()
+        s, _ = out.pop()
         first = out.pop(0)
         out.append((s, first[0] + two - s + first[1]))
     if len(out) == 1 and out[0][1] > two - gap:

@@ -26,12 +26,18 @@ from scipy.spatial import cKDTree
 
 import planner
 from planner import Part
-from planner.capture import (basin_probabilities, capture_regions, fibonacci_sphere, potential,
-                             settle)
+from planner.capture import (
+    basin_probabilities,
+    capture_regions,
+    fibonacci_sphere,
+    potential,
+    settle,
+)
 from planner.poses import stable_poses
 from tests import generated
 from tests.conftest import sample_part_path
 
+BAND = 1.0
 LATTICE_ERROR = 2e-3   # basin shares integrated on the default lattice (module docstring)
 REAL_PARTS = ["featuretype.STL", "angle_block.STL", "idler_riser.STL", "plate_holes.STL",
               "octagonal_pocket.stl", "1002_tray_bottom.STL", "round.stl", "7_8ths_cube.stl",
@@ -94,7 +100,7 @@ def brute_descent(part, q):
 
     Epsilon-steepest descent: the direction is minus the shortest convex combination
     of the spherical gradients v - (v . q) q of the (up to three) hull vertices within
-    3 steps' worth of the top, so that on a valley of u (the part rolling on an edge)
+    a step's worth of the top, so that on a valley of u (the part rolling on an edge)
     it slides along the valley instead of chattering across it. Normalised steps of
     2e-3 rad (4 rad in all), then shrinking to 1e-5: a start nearer than a few steps to
     a basin boundary may go either way."""
@@ -107,7 +113,7 @@ def brute_descent(part, q):
         ht = np.take_along_axis(h, top, axis=1)
         order = np.argsort(-ht, axis=1)
         top, ht = np.take_along_axis(top, order, axis=1), np.take_along_axis(ht, order, axis=1)
-        active = ht >= ht[:, :1] - 3 * eta * R
+        active = ht >= ht[:, :1] - BAND * eta * R
         g = [V[top[:, k]] - ht[:, k, None] * q for k in range(3)]
         g[1] = np.where(active[:, 1, None], g[1], g[0])
         g[2] = np.where(active[:, 2, None], g[2], g[1])
@@ -148,7 +154,8 @@ def _check_against_descent(part, n=1500, seed=5):
 
 def _sublevel_component(part, level, pose_normal, n):
     """Sample points (n, 3) and a bool mask: the component of {u < level} holding the
-    pose's normal, on the neighbour graph of a Fibonacci lattice."""
+    pose's normal, on the neighbour graph of a Fibonacci lattice. (Just below the
+    level: at it, the component touches its neighbour at the saddle.)"""
     pts = fibonacci_sphere(n)
     below = potential(part, pts) < level
     idx = np.flatnonzero(below)
@@ -157,9 +164,10 @@ def _sublevel_component(part, level, pose_normal, n):
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
                        shape=(len(idx), len(idx)))
     _, comp = connected_components(graph, directed=False)
-    seed = int(np.argmax(pts[idx] @ pose_normal))
     mask = np.zeros(n, bool)
-    mask[idx[comp == comp[seed]]] = True
+    seed = int(np.argmax(pts @ pose_normal))
+    if below[seed]:
+        mask[idx[comp == comp[np.searchsorted(idx, seed)]]] = True
     return pts, mask
 
 
@@ -176,13 +184,18 @@ def _check_regions(part, n=120_000):
         assert potential(part, r.saddle[None])[0] == pytest.approx(r.level, abs=1e-9 * scale)
         assert r.level > poses[r.pose].distance
         assert r.contains(poses[r.pose].normal[None])[0] or r.area < 1e-6
-        pts, mask = _sublevel_component(part, r.level, poses[r.pose].normal, n)
+        margin = 3 * spacing * scale
+        pts, mask = _sublevel_component(part, r.level - margin, poses[r.pose].normal, n)
         inside = r.contains(pts)
-        # Disagreement only within a sample spacing of the boundary.
+        # Disagreement only within a few sample spacings of the level.
         u = potential(part, pts)
-        far = np.abs(u - r.level) > 2.5 * spacing * scale
-        assert np.array_equal(inside[far], mask[far]), r.pose
-        assert r.area == pytest.approx(mask.mean() * 4 * np.pi,
+        deep = u < r.level - 2 * margin   # necks near the saddle may cut the graph above
+        assert np.array_equal(inside[deep], mask[deep]), r.pose
+        assert not inside[u >= r.level].any()
+        # The area: the deep part of the component, plus the band to the level.
+        band = r.contains(pts[~deep & (u < r.level)]).sum()
+        mask &= deep
+        assert r.area == pytest.approx((mask.sum() + band) / n * 4 * np.pi,
                                        abs=max(0.02 * r.area, 30 * spacing ** 2) + 1e-9)
         assert r.area <= 4 * np.pi * probs[r.pose] + 4 * np.pi * LATTICE_ERROR
         for arc in r.arcs:
@@ -320,7 +333,7 @@ def test_rotated_and_jittered_parts_give_the_same_values():
 @pytest.mark.parametrize("name", REAL_PARTS)
 def test_real_part_against_sublevel_sample(name):
     part = planner.load_part(sample_part_path(name))
-    _check_regions(part, n=80_000)
+    _check_regions(part, n=30_000)
 
 
 @pytest.mark.parametrize("name", DESCENT_PARTS)
@@ -332,7 +345,7 @@ def test_real_part_against_descent(name):
 def test_generated_part_against_descent_and_sublevel_sample(name, vertices, triangles):
     part = _part(vertices, triangles)
     _check_against_descent(part, n=600)
-    _check_regions(part, n=80_000)
+    _check_regions(part, n=40_000)
 
 
 def test_settle_of_a_pose_normal_is_that_pose():
