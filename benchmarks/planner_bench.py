@@ -33,6 +33,7 @@ def _measure(spec: dict) -> dict:
     """Runs in the child process: load or generate, then time each stage."""
     from planner import stable_poses, transition_matrix
     from planner.caching import CACHE
+    from planner.capture import basin_probabilities, capture_regions
     from planner.loading import load_part, make_part
     from planner.pivot import prepare
 
@@ -64,6 +65,15 @@ def _measure(spec: dict) -> dict:
         t0 = time.perf_counter()
         matrix = transition_matrix(part)
         matrix_s.append(time.perf_counter() - t0)
+    capture_s = []   # issue #10: capture regions and basin probabilities, poses known
+    for _ in range(spec.get("repeat", 3)):
+        forget()
+        stable_poses(part)
+        t0 = time.perf_counter()
+        capture_regions(part)
+        basin_probabilities(part)
+        capture_s.append(time.perf_counter() - t0)
+    out["capture_s"] = statistics.median(capture_s)
     n_cells = len(poses) * (len(poses) - 1)
     out.update(poses=len(poses), cells=n_cells, poses_s=statistics.median(poses_s),
                prep_s=statistics.median(prep_s), matrix_s=statistics.median(matrix_s))
@@ -138,7 +148,7 @@ def run_bench(args) -> int:
           "each part in a fresh process")
     header = (f"{'part':24s} {'tris':>8s} {'poses':>5s} {'cells':>5s} {'load s':>7s} "
               f"{'poses s':>8s} {'prep s':>7s} {'matrix s':>8s} {'cells/s':>8s} {'us/cell':>8s} "
-              f"{'peak MB':>8s} {'ref s':>8s} {'speedup':>8s}")
+              f"{'peak MB':>8s} {'ref s':>8s} {'speedup':>8s} {'capture s':>9s}")
     print(header)
     rows = []
     scratch = tempfile.TemporaryDirectory(prefix="pivotfeed-bench-")
@@ -163,7 +173,8 @@ def run_bench(args) -> int:
         spd = f"{r['speedup']:7.0f}x" if "speedup" in r else f"{'-':>8s}"
         print(f"{r['name']:24s} {r['triangles']:8d} {r['poses']:5d} {r['cells']:5d} "
               f"{r['load_s']:7.3f} {r['poses_s']:8.4f} {r['prep_s']:7.3f} {r['matrix_s']:8.3f} "
-              f"{r['cells_per_s']:8.0f} {us:8.1f} {r['peak_mb']:8.0f} {ref} {spd}", flush=True)
+              f"{r['cells_per_s']:8.0f} {us:8.1f} {r['peak_mb']:8.0f} {ref} {spd} "
+              f"{r.get('capture_s', float('nan')):9.3f}", flush=True)
     plates = [r for r in rows if r["name"].startswith("plate ") and r["cells"]]
     if len(plates) >= 2:
         n = np.array([r["triangles"] for r in plates], float)
