@@ -16,6 +16,8 @@ step a call into the object that owns it.
 """
 from __future__ import annotations
 
+import html
+
 from PySide6.QtCore import QSize, Qt, QTimer, Signal
 from PySide6.QtGui import QIcon, QKeySequence, QPixmap
 from PySide6.QtWidgets import (QDockWidget, QLabel, QMainWindow, QMessageBox, QProgressBar,
@@ -219,6 +221,7 @@ class MainWindow(QMainWindow):
         for dock in self.docks.values():
             v.addAction(dock.toggleViewAction())
         h = self.menuBar().addMenu("&Help")
+        self.assumptions_action = h.addAction("What the &numbers assume…")
         self.plugins_action = h.addAction("&Plugins…")
         tb = self.addToolBar("Main")
         tb.setObjectName("toolbar_main")
@@ -283,6 +286,7 @@ class MainWindow(QMainWindow):
         self.export_data_action.triggered.connect(files.on_export_data)
         self.quit_action.triggered.connect(self.close)
         self.plugins_action.triggered.connect(self.show_plugins)
+        self.assumptions_action.triggered.connect(self.show_assumptions)
 
     # ------------------------------------------------------------------ public API
     @property
@@ -382,6 +386,22 @@ class MainWindow(QMainWindow):
         self.status_label.setStyleSheet("color: #c92a2a;" if error else "")
         self.status_label.setText(text)
 
+
+    def show_assumptions(self) -> QMessageBox:
+        """Help → What the numbers assume: planner.assumptions for the current limits,
+        the words the PDF's last section and the JSON's ``assumptions`` use."""
+        from planner.assumptions import assumptions
+        items = "".join(f"<li>{html.escape(a['text'])}</li>"
+                        for a in assumptions(self.document.options))
+        box = QMessageBox(QMessageBox.Information, "What the numbers assume",
+                          "Every friction number and grasp rests on the paper's quasi-static "
+                          "model:", QMessageBox.Close, self)
+        box.setInformativeText(f"<ul>{items}</ul>")
+        box.setTextFormat(Qt.RichText)
+        box.setAttribute(Qt.WA_DeleteOnClose)
+        box.setModal(False)
+        box.show()
+        return box
 
     def show_plugins(self) -> PluginsDialog:
         """Help → Plugins: every plugin found, its version, and why a failed one failed."""

@@ -59,3 +59,4 @@ def test_the_json_has_them_and_every_tolerance(tmp_path):
     doc = json.loads(out.read_text())
     assert doc["assumptions"] == assumptions(options)
     assert doc["tolerances"]["zero_length"] == ZERO_LENGTH
+
