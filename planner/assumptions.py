@@ -60,15 +60,15 @@ def assumptions(options=None) -> list[dict]:
                     f"set-down in simulation; treat them as unreliable targets."),
     ]
     if options is not None:
-        if getattr(options, "edge_margin", None) is not None:
+        if options.edge_margin is not None:
             out.append(("edge-margin", "The edge margin stands for the finger's contact "
                                        "patch and placement error: contacts closer than it "
                                        "to an edge of their face are not used."))
-        if getattr(options, "min_height", None) is not None:
+        if options.min_height is not None:
             out.append(("min-height", "The minimum contact height is the fingers' clearance "
                                       "above the table in the start pose (finger tips are "
                                       "taken as points at the contacts)."))
-        if getattr(options, "max_opening", None) is not None:
+        if options.max_opening is not None:
             out.append(("max-opening", "The maximum opening is compared with the distance "
                                        "between the two contact points (fingers of zero "
                                        "thickness)."))

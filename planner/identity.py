@@ -194,7 +194,7 @@ class PoseNumbering:
         screen get the numbers they show, since every number given is kept.
         """
         # The poses the tip-angle filter removed are numbered too: one number, one face.
-        removed = tuple(getattr(matrix, "removed_poses", ()))
+        removed = tuple(matrix.removed_poses)
         return relabel(matrix, self.number(tuple(matrix.poses) + removed))
 
     def number(self, poses: Sequence) -> dict[int, int]:
@@ -252,7 +252,7 @@ def relabel(matrix, labels: Mapping[int, int] | None):
 
     if labels is None or (all(labels.get(p.id) == p.id for p in matrix.poses)
                           and all(labels.get(p.id, p.id) == p.id
-                                  for p in getattr(matrix, "removed_poses", ()))):
+                                  for p in matrix.removed_poses)):
         return matrix
     ids = [p.id for p in matrix.poses]
     missing = [i for i in ids if i not in labels]
@@ -266,7 +266,7 @@ def relabel(matrix, labels: Mapping[int, int] | None):
     grid = np.ix_(order, order)
     values = None if matrix.values is None else readonly(np.asarray(matrix.values)[grid])
     removed = tuple(dataclasses.replace(p, id=int(labels[p.id])) if p.id in labels else p
-                    for p in getattr(matrix, "removed_poses", ()))
+                    for p in matrix.removed_poses)
     return dataclasses.replace(matrix, poses=poses, cells=pytypes.MappingProxyType(cells),
                                min_mu=readonly(np.asarray(matrix.min_mu)[grid]), values=values,
                                removed_poses=removed)

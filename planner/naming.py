@@ -194,7 +194,7 @@ def describe_pose(pose, number, units: str = "mm") -> str:
     +0.000); tips over at 12.30°; 11 % of drops; COG height 0.664 mm'
     """
     n = pose.normal
-    name = f" {pose.name}" if getattr(pose, "name", "") else ""
+    name = f" {pose.name}" if pose.name else ""
     chance = "" if pose.probability is None else f"; {100 * pose.probability:.2g} % of drops"
     return (f"pose {number}{name}: resting on the face with outward normal "
             f"({n[0]:+.3f}, {n[1]:+.3f}, {n[2]:+.3f}); tips over at "

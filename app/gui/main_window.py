@@ -588,8 +588,8 @@ class MainWindow(QMainWindow):
         self.model.set_criterion(matrix.criterion_info)
         self.model.set_matrix(matrix, labels)
         self.grid.set_part_poses(matrix.part, matrix.poses)
-        self.grid.set_removed(matrix.poses, getattr(matrix, "removed_poses", ()),
-                              getattr(matrix.options, "min_tip_angle", None))
+        self.grid.set_removed(matrix.poses, matrix.removed_poses,
+                              matrix.options.min_tip_angle)
         self.matrix = matrix
         self._matrix_revision = revision
         self.progress.hide()

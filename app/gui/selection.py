@@ -98,7 +98,7 @@ class Selection(QObject):
         if target is None:
             return
         self.pose = b
-        name = f", {target.name}" if getattr(target, "name", "") else ""
+        name = f", {target.name}" if target.name else ""
         self.viewport.set_caption(f"pose {b}: set down after the pivot from pose {a}{name} "
                                   f"(Play replays it)")
         with QSignalBlocker(self.strip):
@@ -117,5 +117,5 @@ class Selection(QObject):
 
 def _said(number, pose) -> str:
     """``4 on the +X side``: a pose's number and, where it has one, its name."""
-    name = getattr(pose, "name", "")
+    name = pose.name
     return f"{number} {name}" if name else f"{number}"

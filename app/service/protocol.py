@@ -94,8 +94,7 @@ class MatrixData:
     def of(cls, matrix) -> "MatrixData":
         return cls(matrix.part.key, tuple(matrix.poses), matrix.options, dict(matrix.cells),
                    float(matrix.seconds), getattr(matrix, "marginal", None),
-                   getattr(matrix, "criterion_info", None),
-                   tuple(getattr(matrix, "removed_poses", ())))
+                   matrix.criterion_info, tuple(matrix.removed_poses))
 
     def matrix(self, part):
         import planner

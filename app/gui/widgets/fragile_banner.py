@@ -69,8 +69,8 @@ class FragileBanner(QFrame):
         """Show or hide the bar for the planned ``poses`` and the ``removed`` ones."""
         if removed and min_tip_angle is not None:
             n = len(removed)
-            tips = [math.degrees(p.tip_angle) for p in removed if hasattr(p, "tip_angle")]
-            span = (f", tip angles {min(tips):.2f}°–{max(tips):.2f}°" if tips else "")
+            tips = [math.degrees(p.tip_angle) for p in removed]
+            span = f", tip angles {min(tips):.2f}°–{max(tips):.2f}°"
             text = (f"{n} practically unstable pose{'s' if n != 1 else ''} left out of "
                     f"planning (min tip angle {min_tip_angle:g}°{span}); the grid shows "
                     f"the {len(poses)} others.")

@@ -81,7 +81,7 @@ class Builder:
         self.picture_poses = 0
         self.date = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z").strip()
         self.dec = decimals(self.part.scale)
-        self.u = getattr(self.part, "units", "mm")  # every length is printed with it
+        self.u = self.part.units  # every length is printed with it
         self.summary = summarize(matrix, mu)
         self._renderer = renderer
         self._own_renderer = False
@@ -319,7 +319,7 @@ class Builder:
     # -- pictures -------------------------------------------------------------
     def _removed_rows(self) -> list:
         """The title block's row for the poses the tip-angle filter left out, if any."""
-        removed = getattr(self.matrix, "removed_poses", ())
+        removed = self.matrix.removed_poses
         if not removed:
             return []
         low, high = (f"{x:.2f}{self.f.deg}" for x in (
