@@ -16,6 +16,8 @@ __all__ = [
     "DEFAULT_MU",
     "CancelToken",
     "Cancelled",
+    "CaptureGrasp",
+    "CapturingCell",
     "Cell",
     "Grasp",
     "GripperOptions",
@@ -169,7 +171,12 @@ class Pose:
     area: float
     marginal: bool = False
     probability: float | None = None
+    """Quasi-static estimate of how often a dropped part lands here: the area of
+    the pose's gradient-flow basin / 4 pi (:func:`planner.capture.basin_probabilities`)."""
     name: str = ""
+    probability_solid_angle: float | None = None
+    """The simpler estimate: hull faces' solid angles seen from the COG, each
+    unstable face's share given to the pose its steepest descent reaches."""
 
     def as_dict(self) -> dict:
         out = {"id": self.id, **({"name": self.name} if self.name else {}),
@@ -273,11 +280,72 @@ class Cell:
         return out
 
 
+@dataclass(frozen=True)
+class CaptureGrasp:
+    """A capturing pivot grasp (paper, Sec. 6) for a cell s -> f, file frame.
+
+    After the swing the part hangs with gravity along ``q`` (unit, part frame),
+    a configuration inside the capture region C(f), so once set down it settles
+    on f by itself. The axis is ``axis`` = s x q / |s x q| through
+    ``com - lam * q``; ``p1`` is touched by the finger from +inf along the axis,
+    ``p2`` by the one from -inf; ``faces`` are their merged-face ids; ``mu`` the
+    friction this grasp needs (the contract's ``mu_required``).
+    """
+
+    q: np.ndarray
+    axis: np.ndarray
+    lam: float
+    p1: np.ndarray
+    p2: np.ndarray
+    faces: tuple[int, int]
+    mu: float
+
+    @property
+    def opening(self) -> float:
+        return float(np.linalg.norm(self.p1 - self.p2))
+
+    def as_dict(self) -> dict:
+        return {"q": _floats(self.q), "axis": _floats(self.axis), "lambda": float(self.lam),
+                "p1": _floats(self.p1), "p2": _floats(self.p2),
+                "faces": [int(self.faces[0]), int(self.faces[1])],
+                "mu_required": float(self.mu), "opening": self.opening}
+
+
+@dataclass(frozen=True)
+class CapturingCell:
+    """The best capturing pivot grasp from pose ``source`` to pose ``target`` (ids).
+
+    ``min_mu`` is the infimum of the friction over all capturing grasps of the
+    cell (None: no capturing grasp is accessible), complete up to the planner's
+    angular resolution; ``grasp`` the recommended one, inside C(f) by the
+    planner's margin, which may need slightly more (its own ``mu``).
+    """
+
+    source: int
+    target: int
+    min_mu: float | None = None
+    grasp: CaptureGrasp | None = None
+
+    @property
+    def accessible(self) -> bool:
+        return self.min_mu is not None
+
+    def feasible(self, mu: float | None) -> bool:
+        """``mu=None`` means infinite friction."""
+        return self.min_mu is not None and (mu is None or self.min_mu <= mu)
+
+    def as_dict(self, mu: float | None) -> dict:
+        """The contract's ``capturing_cells`` entry."""
+        return {"from": self.source, "to": self.target, "accessible": self.accessible,
+                "min_mu": self.min_mu, "feasible": self.feasible(mu),
+                "grasp": self.grasp.as_dict() if self.grasp else None}
+
+
 def _floats(values) -> list:
     """A vector as a list of Python floats."""
     return np.asarray(values, dtype=float).tolist()
 
 
-for _cls in (Pose, Grasp, Cell):
+for _cls in (Pose, Grasp, Cell, CaptureGrasp, CapturingCell):
     _cls.__setstate__ = _setstate_readonly
 del _cls
