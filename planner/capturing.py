@@ -37,9 +37,11 @@ class CapturingMatrix:
         return self.cells[(source, target)]
 
     def min_mu(self) -> np.ndarray:
-        """``(m, m)`` least friction per cell in pose order, NaN where none (and on the diagonal)."""
+        """``(m, m)`` least friction per cell in pose order, as the exact matrix's
+        ``min_mu``: ``inf`` where no capturing grasp exists, ``nan`` on the diagonal."""
         ids = [p.id for p in self.poses]
-        out = np.full((len(ids), len(ids)), np.nan)
+        out = np.full((len(ids), len(ids)), np.inf)
+        np.fill_diagonal(out, np.nan)
         for i, s in enumerate(ids):
             for j, t in enumerate(ids):
                 c = self.cells.get((s, t))
