@@ -1,22 +1,75 @@
 """Capturing pivot grasps (paper, Sec. 6): the part need only swing into C(f).
 
-The interface below is shared by the CLI, the report, the feeding plans and the
-window; its body is being written (issue #10).
+A capturing grasp for s -> f is a configuration q after the swing, inside the
+capture region C(f) and not parallel to s, and a height lambda > 0: the axis is
+a = s x q / |s x q| through ``com - lambda q``. The axis is horizontal in pose
+s, so it is written with two angles in s's table plane (e1, e2)::
+
+    a(theta) = cos(theta) e1 + sin(theta) e2              theta in [0, 2 pi)
+    q(theta, psi) = cos(psi) s + sin(psi) (a x s)          psi in (0, pi)
+
+(s x q = sin(psi) a: the axis is a itself). For one (theta, psi) the grasp
+half-plane is that of an exact pivot with q in place of f, and
+:func:`planner.pivot._solve` gives every lambda interval with its face pair,
+exactly, with the gripper limits applied. The friction a face pair (i, j)
+needs, max(tan angle(n_i, a), tan angle(n_j, -a)), depends on theta alone.
+
+Method
+------
+1. Sampling. For every source pose s, (theta, psi) on a grid of step at most
+   ``resolution`` in both angles; each q is labelled with one exact descent
+   (:func:`planner.capture.settle`) and its potential, and the rows with q in
+   some C(f), f != s, are solved. Exact pivots (q = f) are rows too, so a
+   capturing cell never needs more friction than its exact cell. A *family* is
+   (s, f, face pair); its admissible set is the (theta, psi) with q in C(f)
+   and the pair on the ray over a lambda interval of positive length. Any
+   closed ``resolution`` x ``resolution`` square of (theta, psi) holds a grid
+   point, so every family whose admissible set contains such a square is
+   found (the completeness guarantee).
+2. Refinement. Over theta the pair's friction has sublevel sets that are arcs
+   (each contact's angle is unimodal in theta), so its least value theta* is
+   where one normal's horizontal projection lies along the axis (Eq. 6) or
+   where both contacts need the same (Eq. 7), and it decreases monotonically
+   from any admissible theta toward theta* along the shorter arc. If the family
+   is admissible at theta*, that is its optimum; otherwise the optimum over
+   its theta-component lies on the admissible set's boundary toward theta*
+   (contacts reaching an edge or a vertex, q reaching C(f)'s arcs or its
+   cusps, a gripper limit: Sec. 6.2's boundary cases all are such boundaries).
+   It is found by bisection in theta between the admissible sample and
+   theta* to ``_THETA_TOL``, each step searching psi by a small fan of rays
+   around the last admissible psi (each ray exact in lambda). Families are
+   refined best lower bound (their friction at theta*) first, and a cell
+   stops once no family's lower bound beats its best.
+3. The recommended grasp. ``min_mu`` is refined with q merely in C(f) (the
+   infimum over the open region); the grasp is the best family refined again
+   with q inside C(f) by ``margin`` radians: u(q) < level - R * margin with
+   R the largest distance of a hull vertex from the COG (|grad u| <= R), so
+   the whole cap of that radius around q is in C(f), cusps at saddles
+   included. Its lambda is the middle of its interval, as for exact pivots.
 """
 from __future__ import annotations
 
 import math
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
+from .caching import CACHE
 from .part import Part
-from .types import CancelToken, CapturingCell, GripperOptions, Pose
+from .types import Cancelled, CancelToken, CaptureGrasp, CapturingCell, GripperOptions, Pose, readonly
 
 __all__ = ["DEFAULT_MARGIN", "DEFAULT_RESOLUTION", "CapturingMatrix", "capturing_cells"]
 
 DEFAULT_RESOLUTION = math.pi / 120  # radians: see capturing_cells
 DEFAULT_MARGIN = 1e-3  # radians: the recommended grasp's q lies this far inside C(f)
+
+PARALLEL = 1e-9  # |s x q| below this: q is parallel to s (contract)
+_THETA_TOL = 1e-9  # radians: refinement bisects theta to this
+_FAN = 3  # psi rays on either side of the last admissible psi, per bisection step
+_WAVE = 4  # families refined per cell together
+_BATCH_ROWS = 1024
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,11 +106,386 @@ class CapturingMatrix:
 def capturing_cells(part: Part, options: GripperOptions | None = None, *,
                     poses: tuple[Pose, ...] | None = None,
                     resolution: float = DEFAULT_RESOLUTION, margin: float = DEFAULT_MARGIN,
-                    cancel: CancelToken | None = None, on_row=None) -> CapturingMatrix:
+                    cancel: CancelToken | None = None, on_row=None,
+                    workers: int = 2) -> CapturingMatrix:
     """Capturing cells between ``poses`` (default: the planned poses for ``options``).
 
     Capture regions are those of all stable poses of the part. ``on_row(source_id,
-    cells)`` is called as each source pose's row is done (the window streams them);
-    ``cancel.is_set()`` is polled between batches (raises :class:`planner.types.Cancelled`).
+    cells)`` is called as each source pose's row is done (the window streams them),
+    on the calling thread, in pose order; ``cancel.is_set()`` is polled between
+    batches (raises :class:`planner.types.Cancelled`). Rows are solved on
+    ``workers`` threads.
+
+    Complete up to ``resolution`` (radians): every family (source, target, face
+    pair) whose admissible set of axis angle theta and swing angle psi contains a
+    ``resolution`` x ``resolution`` square is found, then refined to the face
+    pair's optimum (module docstring). ``margin`` (radians): the recommended
+    grasp's q lies that far inside C(f); it may need more friction than
+    ``min_mu`` (its own ``mu``).
     """
-    raise NotImplementedError("capturing pivot grasps: issue #10, in progress")
+    from .pivot import prepare
+    from .transitions import planned_poses
+
+    if not (math.isfinite(resolution) and 0 < resolution <= math.pi / 4):
+        raise ValueError(f"resolution must be in (0, pi/4] radians, got {resolution!r}")
+    if not (math.isfinite(margin) and margin >= 0):
+        raise ValueError(f"margin must be a non-negative number of radians, got {margin!r}")
+    options = GripperOptions() if options is None else options
+    limits = options.limits
+    if poses is None:
+        poses = planned_poses(part, options)[0]
+    poses = tuple(poses)
+    key = ("capturing", part.key, tuple((p.id, p.normal.tobytes(), p.distance) for p in poses),
+           limits, float(resolution), float(margin))
+    known = CACHE.get(key)
+    if known is not None:
+        if on_row is not None:
+            for src in poses:
+                on_row(src.id, [known.cells[(src.id, d.id)] for d in poses if d is not src])
+        return known
+    prepare(part, workers)
+    ctx = _Context(part, poses, limits, resolution, margin, cancel)
+    cells: dict = {}
+
+    def row(src):
+        ctx.check()
+        return src, _row(ctx, src)
+
+    def done(src, row_cells):
+        for c in row_cells:
+            cells[(c.source, c.target)] = c
+        if on_row is not None:
+            on_row(src.id, row_cells)
+        ctx.check()
+
+    if workers <= 1 or len(poses) < 2:
+        for src in poses:
+            done(*row(src))
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(row, src) for src in poses]
+            try:
+                for fut in futures:
+                    done(*fut.result())
+            except BaseException:
+                ctx.stop.set()
+                for fut in futures:
+                    fut.cancel()
+                raise
+    matrix = CapturingMatrix(poses, cells, float(resolution), float(margin))
+    CACHE.put(key, matrix)
+    return matrix
+
+
+# --------------------------------------------------------------------------- internals
+
+class _Context:
+    """What every row needs: geometry, regions, limits, and the cancel token."""
+
+    def __init__(self, part, poses, limits, resolution, margin, cancel):
+        from .capture import _landscape, capture_regions
+        from .pivot import geometry
+
+        self.part = part
+        self.geo = geometry(part)
+        self.poses = poses
+        self.limits = limits
+        self.margin = margin
+        self.cancel = cancel
+        self.stop = threading.Event()
+        self.land = _landscape(part, None)  # regions of all stable poses
+        regions = capture_regions(part)
+        self.level = {r.pose: (math.inf if r.level is None else float(r.level)) for r in regions}
+        self.level_of = np.full(max(self.level) + 1, -math.inf)
+        for pose, level in self.level.items():
+            self.level_of[pose] = level
+        rel = np.asarray(part.vertices) - part.com
+        self.R = float(np.linalg.norm(rel, axis=1).max())
+        self.n_theta = int(math.ceil(2 * math.pi / resolution))
+        self.n_psi = int(math.ceil(math.pi / resolution))
+        self.batch = int(np.clip(40_000_000 // max(part.n_triangles, 1), 16, _BATCH_ROWS))
+
+    def check(self):
+        if self.stop.is_set() or (self.cancel is not None and self.cancel.is_set()):
+            self.stop.set()
+            raise Cancelled()
+
+    def label(self, q):
+        """Per q: the pose whose C(f) holds it (-1: none), and its slack ``level - u``."""
+        u = self.land.potential(q)
+        dest = self.land.settle(q)
+        slack = self.level_of[np.clip(dest, 0, len(self.level_of) - 1)] - u
+        slack[dest < 0] = -math.inf
+        return np.where(slack > 0, dest, -1), slack
+
+    def solve(self, s, q, a, height):
+        """_solve in batches; ``cancel`` polled between them."""
+        from .pivot import _solve
+
+        out = []
+        for k in range(0, len(q), self.batch):
+            self.check()
+            sl = slice(k, k + self.batch)
+            n = len(q[sl])
+            out += _solve(self.geo, np.broadcast_to(s, (n, 3)).copy(), q[sl], a[sl],
+                          np.full(n, height), self.limits)
+        return out
+
+
+def _frame(s):
+    e1 = np.cross(s, [1.0, 0.0, 0.0] if abs(s[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(s, e1)
+
+
+def _rays(s, e1, e2, theta, psi):
+    """(n, 3) axes a and configurations q for angles theta, psi (n,)."""
+    a = np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2
+    b = np.cross(a, s)
+    q = np.cos(psi)[:, None] * s + np.sin(psi)[:, None] * b
+    return a, q
+
+
+def _friction(n1, n2, a):
+    """Friction a face pair needs with axis a: (n,) for (n, 3) normals and axes."""
+    from .friction import required_mu
+
+    c1 = np.einsum("ij,ij->i", n1, a)
+    c2 = -np.einsum("ij,ij->i", n2, a)
+    s1 = np.linalg.norm(np.cross(n1, a), axis=1)
+    s2 = np.linalg.norm(np.cross(n2, a), axis=1)
+    return np.maximum(required_mu(c1, s1), required_mu(c2, s2))
+
+
+def _optimum(n1, n2, s, e1, e2):
+    """Per face pair the axis angle theta* of least friction over the whole table
+    plane (Eqs. 6-7) and that friction, the family's lower bound: (n,), (n,)."""
+    def angle(v):
+        return np.arctan2(v @ e2, v @ e1)
+
+    cands = [angle(n1), angle(-n2)]            # Eq. 6: a along a projected normal
+    w = np.cross(s, n1 + n2)                   # Eq. 7: both contacts alike
+    cands += [angle(w), angle(-w)]
+    cands = np.stack(cands, 1)                 # (n, 4)
+    best_t = np.zeros(len(n1))
+    best_mu = np.full(len(n1), np.inf)
+    for k in range(cands.shape[1]):
+        t = cands[:, k]
+        a = np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2
+        mu = _friction(n1, n2, a)
+        take = mu < best_mu
+        best_t[take], best_mu[take] = t[take], mu[take]
+    return best_t, best_mu
+
+
+class _Family:
+    __slots__ = ("target", "f1", "f2", "mu", "theta", "psi", "mu_m", "theta_m", "psi_m",
+                 "lb", "theta_star")
+
+    def __init__(self, target, f1, f2):
+        self.target, self.f1, self.f2 = target, f1, f2
+        self.mu = self.mu_m = math.inf
+        self.theta = self.psi = self.theta_m = self.psi_m = None
+
+
+def _row(ctx: _Context, src: Pose) -> list:
+    """The capturing cells of one source pose."""
+    from .pivot import grasp_axes
+
+    part, geo = ctx.part, ctx.geo
+    s = np.asarray(src.normal, float)
+    e1, e2 = _frame(s)
+    targets = {p.id: p for p in ctx.poses if p.id != src.id}
+    # The grid: theta over the whole circle, psi strictly between s and -s.
+    theta = 2 * math.pi * np.arange(ctx.n_theta) / ctx.n_theta
+    psi = math.pi * np.arange(1, ctx.n_psi) / ctx.n_psi
+    T, P = (x.ravel() for x in np.meshgrid(theta, psi, indexing="ij"))
+    a, q = _rays(s, e1, e2, T, P)
+    dest, slack = ctx.label(q)
+    keep = np.isin(dest, list(targets)) & (np.sin(P) >= PARALLEL)
+    T, P, a, q, dest, slack = T[keep], P[keep], a[keep], q[keep], dest[keep], slack[keep]
+    # Exact pivots as seeds: q = f, the exact planner's own axis.
+    seeds = [p for p in targets.values()]
+    if seeds:
+        f = np.array([p.normal for p in seeds], float)
+        fa, par = grasp_axes(part, np.repeat(s[None], len(f), 0), f)
+        ok = ~par & (np.linalg.norm(np.cross(s, f), axis=1) >= PARALLEL)
+        f, fa = f[ok], fa[ok]
+        ids = np.array([p.id for p in seeds])[ok]
+        f_slack = np.array([ctx.level[int(i)] for i in ids]) - ctx.land.potential(f) \
+            if len(f) else np.zeros(0)
+        ft = np.arctan2(fa @ e2, fa @ e1) % (2 * math.pi)
+        fp = np.arccos(np.clip(f @ s, -1.0, 1.0))
+        T, P = np.r_[T, ft], np.r_[P, fp]
+        a, q = np.r_[a, fa], np.r_[q, f]
+        dest, slack = np.r_[dest, ids], np.r_[slack, f_slack]
+    results = ctx.solve(s, q, a, src.distance)
+    need = ctx.R * ctx.margin
+    families: dict = {}
+    for k, (intervals, _) in enumerate(results):
+        if not intervals:
+            continue
+        t = int(dest[k])
+        deep = slack[k] > need
+        for iv in intervals:
+            fam = families.get((t, iv.face_p1, iv.face_p2))
+            if fam is None:
+                fam = families[(t, iv.face_p1, iv.face_p2)] = _Family(t, iv.face_p1, iv.face_p2)
+            if iv.mu < fam.mu:
+                fam.mu, fam.theta, fam.psi = iv.mu, T[k], P[k]
+            if deep and iv.mu < fam.mu_m:
+                fam.mu_m, fam.theta_m, fam.psi_m = iv.mu, T[k], P[k]
+    fams = list(families.values())
+    if fams:
+        normals = np.asarray(part.face_normals, float)
+        n1 = normals[[f.f1 for f in fams]]
+        n2 = normals[[f.f2 for f in fams]]
+        ts, lbs = _optimum(n1, n2, s, e1, e2)
+        for fam, t_star, lb in zip(fams, ts, lbs):
+            fam.theta_star, fam.lb = float(t_star), float(lb)
+    by_target: dict = {}
+    for fam in fams:
+        by_target.setdefault(fam.target, []).append(fam)
+    # min_mu: families refined with margin 0, best lower bound first.
+    best = {t: min(f.mu for f in fs) for t, fs in by_target.items()}
+    refined = {t: {} for t in by_target}  # id(fam) -> refined mu
+    queue = {t: sorted(fs, key=lambda f: f.lb) for t, fs in by_target.items()}
+    while True:
+        wave = []
+        for t, fs in queue.items():
+            take = []
+            while fs and len(take) < _WAVE:
+                fam = fs.pop(0)
+                if fam.lb < best[t] - _mu_tie(best[t]):
+                    take.append(fam)
+                else:
+                    fs.clear()
+            wave += take
+        if not wave:
+            break
+        out = _refine(ctx, s, e1, e2, src.distance, wave, margin=False)
+        for fam, (mu, _, _) in zip(wave, out):
+            refined[fam.target][id(fam)] = mu
+            best[fam.target] = min(best[fam.target], mu)
+    # The recommended grasp: the family of min_mu (else the best one with a margin
+    # sample) refined with the margin, its own run's middle.
+    cells = []
+    for t in targets:
+        fs = by_target.get(t)
+        if not fs:
+            cells.append(CapturingCell(src.id, t))
+            continue
+        mu_of = {id(f): refined[t].get(id(f), f.mu) for f in fs}
+        min_mu = best[t]
+        grasp = None
+        deep = sorted((f for f in fs if f.theta_m is not None),
+                      key=lambda f: (mu_of[id(f)], f.mu_m))
+        for fam in deep[:2]:
+            _, th, ps = _refine(ctx, s, e1, e2, src.distance, [fam], margin=True)[0]
+            grasp = _grasp(ctx, src, s, e1, e2, fam, th, ps)
+            if grasp is None:  # (cannot happen: the sample itself is admissible)
+                grasp = _grasp(ctx, src, s, e1, e2, fam, fam.theta_m, fam.psi_m)
+            if grasp is not None:
+                break
+        if grasp is not None:
+            min_mu = min(min_mu, grasp.mu)
+        cells.append(CapturingCell(src.id, t, float(min_mu), grasp))
+    return cells
+
+
+def _mu_tie(mu):
+    return 1e-12 * max(1.0, abs(mu))
+
+
+def _refine(ctx, s, e1, e2, height, fams, *, margin):
+    """Bisect each family's theta from its best sample toward theta* (module docstring).
+
+    Returns per family ``(mu, theta, psi)`` of the best admissible ray found (the
+    sample's when nothing better is)."""
+    need = ctx.R * ctx.margin if margin else 0.0
+    wide = need if margin else 0.0  # lambda: the run's middle that far from its ends
+    lo_t = np.array([f.theta_m if margin else f.theta for f in fams], float)
+    lo_p = np.array([f.psi_m if margin else f.psi for f in fams], float)
+    star = np.array([f.theta_star for f in fams], float)
+    d = (star - lo_t + math.pi) % (2 * math.pi) - math.pi  # shorter arc toward theta*
+    hi_t = lo_t + d
+    normals = np.asarray(ctx.part.face_normals, float)
+    n1 = normals[[f.f1 for f in fams]]
+    n2 = normals[[f.f2 for f in fams]]
+    target = np.array([f.target for f in fams])
+    pairs = [(f.f1, f.f2) for f in fams]
+    active = np.abs(d) > _THETA_TOL
+    first = True
+    offsets = np.arange(-_FAN, _FAN + 1) / _FAN
+    while active.any():
+        idx = np.flatnonzero(active)
+        # First try theta* itself, then halve.
+        test = hi_t[idx] if first else 0.5 * (lo_t[idx] + hi_t[idx])
+        width = 2.0 * np.abs(test - lo_t[idx]) + 1e-12
+        fan_t = np.repeat(test, len(offsets))
+        fan_p = (lo_p[idx][:, None] + width[:, None] * offsets[None]).ravel()
+        fan_p = np.clip(fan_p, 1e-7, math.pi - 1e-7)
+        owner = np.repeat(np.arange(len(idx)), len(offsets))
+        a, q = _rays(s, e1, e2, fan_t, fan_p)
+        dest, slack = ctx.label(q)
+        inside = (dest == target[idx][owner]) & (slack > need)
+        ok = np.zeros(len(owner), bool)
+        rows = np.flatnonzero(inside)
+        if len(rows):
+            res = ctx.solve(s, q[rows], a[rows], height)
+            for r, (intervals, _) in zip(rows, res):
+                want = pairs[idx[owner[r]]]
+                ok[r] = any((iv.face_p1, iv.face_p2) == want and iv.hi - iv.lo > wide
+                            for iv in intervals)
+        ok = ok.reshape(len(idx), len(offsets))
+        good = ok.any(axis=1)
+        # the admissible psi closest to the last one
+        dist = np.where(ok, np.abs(offsets)[None], np.inf)
+        pick = dist.argmin(axis=1)
+        new_p = fan_p.reshape(len(idx), len(offsets))[np.arange(len(idx)), pick]
+        g, b = idx[good], idx[~good]
+        lo_t[g], lo_p[g] = test[good], new_p[good]
+        if first:
+            active[g] = False  # admissible at the optimum itself
+        else:
+            hi_t[b] = test[~good]
+        first = False
+        active &= np.abs(hi_t - lo_t) > _THETA_TOL
+    a = np.cos(lo_t)[:, None] * e1 + np.sin(lo_t)[:, None] * e2
+    mu = _friction(n1, n2, a)
+    base = np.array([f.mu_m if margin else f.mu for f in fams])
+    mu = np.minimum(mu, base)
+    return [(float(m), float(t), float(p)) for m, t, p in zip(mu, lo_t % (2 * math.pi), lo_p)]
+
+
+def _grasp(ctx, src, s, e1, e2, fam, theta, psi):
+    """The recommended grasp on the ray (theta, psi): the middle of the family's
+    widest run there (None if the family is not on the ray)."""
+    a, q = _rays(s, e1, e2, np.array([theta]), np.array([psi]))
+    intervals, _ = ctx.solve(s, q, a, src.distance)[0]
+    runs = [iv for iv in intervals if (iv.face_p1, iv.face_p2) == (fam.f1, fam.f2)]
+    if not runs:
+        return None
+    run = max(runs, key=lambda iv: iv.hi - iv.lo)
+    lam = 0.5 * (run.lo + run.hi)
+    p1, p2 = _contacts(ctx.geo, q[0], a[0], lam)
+    com = ctx.part.com
+    return CaptureGrasp(q=readonly(q[0]), axis=readonly(a[0]), lam=float(lam),
+                        p1=readonly(p1 + com), p2=readonly(p2 + com),
+                        faces=(int(run.face_p1), int(run.face_p2)), mu=float(run.mu))
+
+
+def _contacts(geo, q, a, lam):
+    """The fingers' first hits on the axis line ``-lam q + t a`` (COG frame): the
+    cross-section's segments at height ``lam``, the largest and the smallest t."""
+    from .pivot import _segments
+
+    b = np.cross(a, q)[None]
+    rows, tri = geo.index.query(b, q[None], 2 * geo.eps)
+    seg = _segments(geo, rows, tri, a[None], q[None], b)
+    t, lo_hi = seg["t"], seg["lam"]
+    live = (lo_hi[:, 0] <= lam) & (lo_hi[:, 1] >= lam) & (lo_hi[:, 1] > lo_hi[:, 0])
+    t, lo_hi = t[live], lo_hi[live]
+    r = (lam - lo_hi[:, 0]) / (lo_hi[:, 1] - lo_hi[:, 0])
+    at = t[:, 0] + r * (t[:, 1] - t[:, 0])
+    return at.max() * a - lam * q, at.min() * a - lam * q

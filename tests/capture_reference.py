@@ -401,6 +401,8 @@ class CaptureRegions:
         out = self._member(f, q, neighbours)
         if refine and not out.all():
             q = np.atleast_2d(_unit(q))
+            miss = np.flatnonzero(~out)
+            out[miss] = self._member_by_descent(f, q[miss], neighbours)
             rng = np.random.default_rng(0)
             for i in np.flatnonzero(~out):
                 if self.potential(q[i])[0] >= self.levels[f]:
@@ -413,6 +415,45 @@ class CaptureRegions:
                     arcs = arc_max(self.verts, np.repeat(q[i][None], ok.sum(), 0), ring[ok])
                     out[i] = bool((arcs < self.levels[f]).any())
         return out
+
+    def _member_by_descent(self, f, q, neighbours, steps=60):
+        """q joined to a certified point by a chain of descent steps whose arcs stay
+        strictly below the level (exact :func:`arc_max` per step): a point just inside
+        the boundary (near a saddle's cusp too) walks inward until it certifies."""
+        level = self.levels[f]
+        x = np.atleast_2d(q).copy()
+        alive = self.potential(x) < level
+        ok = np.zeros(len(x), bool)
+        for _ in range(steps):
+            idx = np.flatnonzero(alive & ~ok)
+            if not len(idx):
+                break
+            ok[idx] = self._member(f, x[idx], neighbours)
+            idx = idx[~ok[idx]]
+            if not len(idx):
+                break
+            xs = x[idx]
+            vals = xs @ self.verts.T
+            u = vals.max(axis=1)
+            k = min(3, len(self.verts))
+            top = np.argsort(-vals, axis=1)[:, :k]
+            tv = np.take_along_axis(vals, top, axis=1)
+            slack = level - u
+            active = tv >= (u - 0.5 * slack)[:, None]
+            chosen = np.where(active, top, top[:, :1])
+            v = self.verts[chosen]
+            grad = v - np.einsum("nkj,nj->nk", v, xs)[:, :, None] * xs[:, None, :]
+            if k < 3:
+                grad = np.concatenate([grad, grad[:, :1].repeat(3 - k, axis=1)], axis=1)
+            d = _min_norm3(grad)
+            dn = np.linalg.norm(d, axis=1)
+            moving = dn > 1e-12 * self.R
+            h = np.clip(4 * slack / self.R, 1e-6, 0.02)
+            y = _unit(xs - (h / np.where(moving, dn, 1.0))[:, None] * d)
+            below = moving & (arc_max(self.verts, xs, y) < level)
+            x[idx[below]] = y[below]
+            alive[idx[~below]] = False                       # stuck: not certified
+        return ok
 
     def _member(self, f, q, neighbours):
         q = np.atleast_2d(_unit(q))
