@@ -58,7 +58,15 @@ import numpy as np
 
 from .caching import CACHE
 from .part import Part
-from .types import Cancelled, CancelToken, CaptureGrasp, CapturingCell, GripperOptions, Pose, readonly
+from .types import (
+    Cancelled,
+    CancelToken,
+    CaptureGrasp,
+    CapturingCell,
+    GripperOptions,
+    Pose,
+    readonly,
+)
 
 __all__ = ["DEFAULT_MARGIN", "DEFAULT_RESOLUTION", "CapturingMatrix", "capturing_cells"]
 
@@ -70,6 +78,7 @@ _THETA_TOL = 1e-9  # radians: refinement bisects theta to this
 _FAN = 3  # psi rays on either side of the last admissible psi, per bisection step
 _WAVE = 4  # families refined per cell together
 _BATCH_ROWS = 1024
+_LEVELS = 4  # grids of steps 8, 4, 2, 1 x the resolution
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,8 +210,11 @@ class _Context:
             self.level_of[pose] = level
         rel = np.asarray(part.vertices) - part.com
         self.R = float(np.linalg.norm(rel, axis=1).max())
-        self.n_theta = int(math.ceil(2 * math.pi / resolution))
-        self.n_psi = int(math.ceil(math.pi / resolution))
+        # Coarse to fine over _LEVELS grids, the finest of step <= resolution.
+        self.levels = _LEVELS
+        unit = 2 ** (_LEVELS - 1)
+        self.n_theta = unit * math.ceil(2 * math.pi / resolution / unit)
+        self.n_psi = unit * math.ceil(math.pi / resolution / unit)
         self.batch = int(np.clip(40_000_000 // max(part.n_triangles, 1), 16, _BATCH_ROWS))
 
     def check(self):
@@ -279,94 +291,134 @@ def _optimum(n1, n2, s, e1, e2):
 
 
 class _Family:
-    __slots__ = ("target", "f1", "f2", "mu", "theta", "psi", "mu_m", "theta_m", "psi_m",
-                 "lb", "theta_star")
+    """(source, target, face pair): its best sample (with and without the margin),
+    its lower bound ``lb`` at ``theta_star``, and its refined friction ``value``."""
+
+    __slots__ = ("f1", "f2", "lb", "mu", "mu_m", "psi", "psi_m", "refined", "target",
+                 "theta", "theta_m", "theta_star", "value")
 
     def __init__(self, target, f1, f2):
         self.target, self.f1, self.f2 = target, f1, f2
-        self.mu = self.mu_m = math.inf
+        self.mu = self.mu_m = self.value = math.inf
         self.theta = self.psi = self.theta_m = self.psi_m = None
+        self.refined = False
+
+    @property
+    def best(self) -> float:
+        return min(self.mu, self.value)
+
+
+def _grid_levels(n_theta, n_psi, levels):
+    """Index pairs (i, l) of the (theta, psi) grid, coarse to fine: level k holds the
+    points on the grid of step 2**k not on any coarser one; all levels together are
+    the whole grid (theta i * 2 pi / n_theta, psi l * pi / n_psi, 0 < l < n_psi)."""
+    i, l = np.meshgrid(np.arange(n_theta), np.arange(1, n_psi), indexing="ij")
+    i, l = i.ravel(), l.ravel()
+    coarsest = np.zeros(len(i), int)
+    for k in range(1, levels):
+        on = (i % 2 ** k == 0) & (l % 2 ** k == 0)
+        coarsest[on] = k
+    return [(i[coarsest == k], l[coarsest == k]) for k in range(levels - 1, -1, -1)]
 
 
 def _row(ctx: _Context, src: Pose) -> list:
     """The capturing cells of one source pose."""
     from .pivot import grasp_axes
 
-    part, geo = ctx.part, ctx.geo
+    part = ctx.part
     s = np.asarray(src.normal, float)
     e1, e2 = _frame(s)
     targets = {p.id: p for p in ctx.poses if p.id != src.id}
-    # The grid: theta over the whole circle, psi strictly between s and -s.
-    theta = 2 * math.pi * np.arange(ctx.n_theta) / ctx.n_theta
-    psi = math.pi * np.arange(1, ctx.n_psi) / ctx.n_psi
-    T, P = (x.ravel() for x in np.meshgrid(theta, psi, indexing="ij"))
-    a, q = _rays(s, e1, e2, T, P)
-    dest, slack = ctx.label(q)
-    keep = np.isin(dest, list(targets)) & (np.sin(P) >= PARALLEL)
-    T, P, a, q, dest, slack = T[keep], P[keep], a[keep], q[keep], dest[keep], slack[keep]
-    # Exact pivots as seeds: q = f, the exact planner's own axis.
-    seeds = [p for p in targets.values()]
-    if seeds:
-        f = np.array([p.normal for p in seeds], float)
-        fa, par = grasp_axes(part, np.repeat(s[None], len(f), 0), f)
-        ok = ~par & (np.linalg.norm(np.cross(s, f), axis=1) >= PARALLEL)
-        f, fa = f[ok], fa[ok]
-        ids = np.array([p.id for p in seeds])[ok]
-        f_slack = np.array([ctx.level[int(i)] for i in ids]) - ctx.land.potential(f) \
-            if len(f) else np.zeros(0)
-        ft = np.arctan2(fa @ e2, fa @ e1) % (2 * math.pi)
-        fp = np.arccos(np.clip(f @ s, -1.0, 1.0))
-        T, P = np.r_[T, ft], np.r_[P, fp]
-        a, q = np.r_[a, fa], np.r_[q, f]
-        dest, slack = np.r_[dest, ids], np.r_[slack, f_slack]
-    results = ctx.solve(s, q, a, src.distance)
+    target_ids = np.array(list(targets), int)
+    normals = np.asarray(part.face_normals, float)
     need = ctx.R * ctx.margin
     families: dict = {}
-    for k, (intervals, _) in enumerate(results):
-        if not intervals:
-            continue
-        t = int(dest[k])
-        deep = slack[k] > need
-        for iv in intervals:
-            fam = families.get((t, iv.face_p1, iv.face_p2))
-            if fam is None:
-                fam = families[(t, iv.face_p1, iv.face_p2)] = _Family(t, iv.face_p1, iv.face_p2)
-            if iv.mu < fam.mu:
-                fam.mu, fam.theta, fam.psi = iv.mu, T[k], P[k]
-            if deep and iv.mu < fam.mu_m:
-                fam.mu_m, fam.theta_m, fam.psi_m = iv.mu, T[k], P[k]
-    fams = list(families.values())
-    if fams:
-        normals = np.asarray(part.face_normals, float)
-        n1 = normals[[f.f1 for f in fams]]
-        n2 = normals[[f.f2 for f in fams]]
-        ts, lbs = _optimum(n1, n2, s, e1, e2)
-        for fam, t_star, lb in zip(fams, ts, lbs):
-            fam.theta_star, fam.lb = float(t_star), float(lb)
-    by_target: dict = {}
-    for fam in fams:
-        by_target.setdefault(fam.target, []).append(fam)
-    # min_mu: families refined with margin 0, best lower bound first.
-    best = {t: min(f.mu for f in fs) for t, fs in by_target.items()}
-    refined = {t: {} for t in by_target}  # id(fam) -> refined mu
-    queue = {t: sorted(fs, key=lambda f: f.lb) for t, fs in by_target.items()}
-    while True:
-        wave = []
-        for t, fs in queue.items():
-            take = []
-            while fs and len(take) < _WAVE:
-                fam = fs.pop(0)
-                if fam.lb < best[t] - _mu_tie(best[t]):
-                    take.append(fam)
-                else:
-                    fs.clear()
-            wave += take
-        if not wave:
+    best = {t: math.inf for t in targets}  # per target: least friction known
+    done = {t: False for t in targets}
+
+    def add(T, P, a, q, dest, slack):
+        """Solve rows, merge their runs into the families; return the new families."""
+        results = ctx.solve(s, q, a, src.distance)
+        fresh = []
+        for k, (intervals, _) in enumerate(results):
+            t = int(dest[k])
+            deep = slack[k] > need
+            for iv in intervals:
+                fam = families.get((t, iv.face_p1, iv.face_p2))
+                if fam is None:
+                    fam = families[(t, iv.face_p1, iv.face_p2)] = _Family(
+                        t, iv.face_p1, iv.face_p2)
+                    fresh.append(fam)
+                if iv.mu < fam.mu:
+                    fam.mu, fam.theta, fam.psi = iv.mu, T[k], P[k]
+                    fam.refined = False  # a better start: refine again
+                if deep and iv.mu < fam.mu_m:
+                    fam.mu_m, fam.theta_m, fam.psi_m = iv.mu, T[k], P[k]
+        if fresh:
+            ts, lbs = _optimum(normals[[f.f1 for f in fresh]], normals[[f.f2 for f in fresh]],
+                               s, e1, e2)
+            for fam, t_star, lb in zip(fresh, ts, lbs):
+                fam.theta_star, fam.lb = float(t_star), float(lb)
+
+    def refine_all():
+        """Families refined with margin 0 (min_mu), best lower bound first per target,
+        until no unrefined family's lower bound beats its target's best."""
+        for fam in families.values():
+            best[fam.target] = min(best[fam.target], fam.best)
+        queue: dict = {}
+        for fam in sorted((f for f in families.values() if not f.refined), key=lambda f: f.lb):
+            queue.setdefault(fam.target, []).append(fam)
+        while True:
+            wave = []
+            for t, fs in queue.items():
+                take = []
+                while fs and len(take) < _WAVE:
+                    fam = fs.pop(0)
+                    if fam.lb < best[t] - _mu_tie(best[t]):
+                        take.append(fam)
+                    else:
+                        fs.clear()
+                wave += take
+            if not wave:
+                return
+            out = _refine(ctx, s, e1, e2, src.distance, wave, margin=False)
+            for fam, (mu, _, _) in zip(wave, out):
+                fam.refined, fam.value = True, min(fam.value, mu)
+                best[fam.target] = min(best[fam.target], fam.value)
+
+    # Exact pivots as seeds: q = f, the exact planner's own axis.
+    f = np.array([p.normal for p in targets.values()], float).reshape(-1, 3)
+    fa, par = grasp_axes(part, np.repeat(s[None], len(f), 0), f)
+    ok = ~par & (np.linalg.norm(np.cross(s, f), axis=1) >= PARALLEL)
+    if ok.any():
+        f, fa, ids = f[ok], fa[ok], target_ids[ok]
+        f_slack = ctx.level_of[ids] - ctx.land.potential(f)
+        add(np.arctan2(fa @ e2, fa @ e1) % (2 * math.pi), np.arccos(np.clip(f @ s, -1, 1)),
+            fa, f, ids, f_slack)
+        refine_all()
+    floor = part.tol.angle
+    for t in targets:
+        done[t] = best[t] <= floor
+    # The grid, coarse to fine; a target whose friction is already zero within the
+    # planner's angle tolerance needs no more samples (nothing can beat it).
+    for i, l in _grid_levels(ctx.n_theta, ctx.n_psi, ctx.levels):
+        ctx.check()
+        open_ids = [t for t in targets if not done[t]]
+        if not open_ids:
             break
-        out = _refine(ctx, s, e1, e2, src.distance, wave, margin=False)
-        for fam, (mu, _, _) in zip(wave, out):
-            refined[fam.target][id(fam)] = mu
-            best[fam.target] = min(best[fam.target], mu)
+        T = 2 * math.pi * i / ctx.n_theta
+        P = math.pi * l / ctx.n_psi
+        a, q = _rays(s, e1, e2, T, P)
+        dest, slack = ctx.label(q)
+        keep = np.isin(dest, open_ids) & (np.sin(P) >= PARALLEL)
+        if keep.any():
+            add(T[keep], P[keep], a[keep], q[keep], dest[keep], slack[keep])
+            refine_all()
+        for t in targets:
+            done[t] = best[t] <= floor
+    by_target: dict = {}
+    for fam in families.values():
+        by_target.setdefault(fam.target, []).append(fam)
     # The recommended grasp: the family of min_mu (else the best one with a margin
     # sample) refined with the margin, its own run's middle.
     cells = []
@@ -375,18 +427,23 @@ def _row(ctx: _Context, src: Pose) -> list:
         if not fs:
             cells.append(CapturingCell(src.id, t))
             continue
-        mu_of = {id(f): refined[t].get(id(f), f.mu) for f in fs}
+        mu_of = {id(f): f.best for f in fs}
         min_mu = best[t]
         grasp = None
         deep = sorted((f for f in fs if f.theta_m is not None),
                       key=lambda f: (mu_of[id(f)], f.mu_m))
-        for fam in deep[:2]:
+        for fam in deep[:3]:
             _, th, ps = _refine(ctx, s, e1, e2, src.distance, [fam], margin=True)[0]
             grasp = _grasp(ctx, src, s, e1, e2, fam, th, ps)
             if grasp is None:  # (cannot happen: the sample itself is admissible)
                 grasp = _grasp(ctx, src, s, e1, e2, fam, fam.theta_m, fam.psi_m)
             if grasp is not None:
                 break
+        if grasp is None:
+            # No sample as deep as the margin (a region thinner than it): the best
+            # family's own best sample, inside C(f) but by less.
+            fam = min(fs, key=lambda f: f.mu)
+            grasp = _grasp(ctx, src, s, e1, e2, fam, fam.theta, fam.psi)
         if grasp is not None:
             min_mu = min(min_mu, grasp.mu)
         cells.append(CapturingCell(src.id, t, float(min_mu), grasp))
