@@ -194,6 +194,7 @@ class _Context:
     def __init__(self, part, poses, limits, resolution, margin, cancel):
         from .capture import _landscape, capture_regions
         from .pivot import geometry
+        from .poses import stable_poses
 
         self.part = part
         self.geo = geometry(part)
@@ -210,6 +211,12 @@ class _Context:
             self.level_of[pose] = level
         rel = np.asarray(part.vertices) - part.com
         self.R = float(np.linalg.norm(rel, axis=1).max())
+        # The margin as a slack of u (|grad u| <= R); a region shallower than twice
+        # that (level - u(f) < 2 R margin: no q lies that deep) asks for half its depth.
+        normal = {p.id: np.asarray(p.normal, float) for p in stable_poses(part)}
+        self.need = {pose: min(self.R * margin,
+                               0.5 * (level - float(self.land.potential(normal[pose][None])[0])))
+                     for pose, level in self.level.items()}
         # Coarse to fine over _LEVELS grids, the finest of step <= resolution.
         self.levels = _LEVELS
         unit = 2 ** (_LEVELS - 1)
@@ -294,14 +301,15 @@ class _Family:
     """(source, target, face pair): its best sample (with and without the margin),
     its lower bound ``lb`` at ``theta_star``, and its refined friction ``value``."""
 
-    __slots__ = ("f1", "f2", "lb", "mu", "mu_m", "psi", "psi_m", "refined", "target",
-                 "theta", "theta_m", "theta_star", "value")
+    __slots__ = ("deepest", "f1", "f2", "lb", "mu", "mu_m", "psi", "psi_m", "refined",
+                 "target", "theta", "theta_m", "theta_star", "value")
 
     def __init__(self, target, f1, f2):
         self.target, self.f1, self.f2 = target, f1, f2
         self.mu = self.mu_m = self.value = math.inf
         self.theta = self.psi = self.theta_m = self.psi_m = None
         self.refined = False
+        self.deepest = (-math.inf, None, None)  # (slack, theta, psi): its deepest sample
 
     @property
     def best(self) -> float:
@@ -331,7 +339,6 @@ def _row(ctx: _Context, src: Pose) -> list:
     targets = {p.id: p for p in ctx.poses if p.id != src.id}
     target_ids = np.array(list(targets), int)
     normals = np.asarray(part.face_normals, float)
-    need = ctx.R * ctx.margin
     families: dict = {}
     best = {t: math.inf for t in targets}  # per target: least friction known
     done = {t: False for t in targets}
@@ -342,7 +349,7 @@ def _row(ctx: _Context, src: Pose) -> list:
         fresh = []
         for k, (intervals, _) in enumerate(results):
             t = int(dest[k])
-            deep = slack[k] > need
+            deep = slack[k] > ctx.need[t]
             for iv in intervals:
                 fam = families.get((t, iv.face_p1, iv.face_p2))
                 if fam is None:
@@ -354,6 +361,8 @@ def _row(ctx: _Context, src: Pose) -> list:
                     fam.refined = False  # a better start: refine again
                 if deep and iv.mu < fam.mu_m:
                     fam.mu_m, fam.theta_m, fam.psi_m = iv.mu, T[k], P[k]
+                if slack[k] > fam.deepest[0]:
+                    fam.deepest = (slack[k], T[k], P[k])
         if fresh:
             ts, lbs = _optimum(normals[[f.f1 for f in fresh]], normals[[f.f2 for f in fresh]],
                                s, e1, e2)
@@ -397,8 +406,15 @@ def _row(ctx: _Context, src: Pose) -> list:
             fa, f, ids, f_slack)
         refine_all()
     floor = part.tol.angle
+
+    def finished(t):
+        # zero friction, and a family that gets there has a sample as deep as the
+        # margin (for the recommended grasp)
+        return best[t] <= floor and any(f.best <= floor and f.theta_m is not None
+                                        for f in families.values() if f.target == t)
+
     for t in targets:
-        done[t] = best[t] <= floor
+        done[t] = finished(t)
     # The grid, coarse to fine; a target whose friction is already zero within the
     # planner's angle tolerance needs no more samples (nothing can beat it).
     for i, l in _grid_levels(ctx.n_theta, ctx.n_psi, ctx.levels):
@@ -415,37 +431,41 @@ def _row(ctx: _Context, src: Pose) -> list:
             add(T[keep], P[keep], a[keep], q[keep], dest[keep], slack[keep])
             refine_all()
         for t in targets:
-            done[t] = best[t] <= floor
+            done[t] = finished(t)
     by_target: dict = {}
     for fam in families.values():
         by_target.setdefault(fam.target, []).append(fam)
-    # The recommended grasp: the family of min_mu (else the best one with a margin
-    # sample) refined with the margin, its own run's middle.
+    # The recommended grasp: per target the best family with a sample as deep as the
+    # margin, refined with the margin (all targets together), then its run's middle.
+    choice, grasps = {}, {}
+    for t, fs in by_target.items():
+        deep = sorted((f for f in fs if f.theta_m is not None), key=lambda f: (f.best, f.mu_m))
+        choice[t] = deep[:3]
+    for rank in range(3):
+        wave = [(t, fams[rank]) for t, fams in choice.items()
+                if t not in grasps and len(fams) > rank]
+        if not wave:
+            break
+        out = _refine(ctx, s, e1, e2, src.distance, [f for _, f in wave], margin=True)
+        for (t, fam), (_, th, ps) in zip(wave, out):
+            g = _grasp(ctx, src, s, e1, e2, fam, th, ps)
+            if g is None:  # (cannot happen: the sample itself is admissible)
+                g = _grasp(ctx, src, s, e1, e2, fam, fam.theta_m, fam.psi_m)
+            if g is not None:
+                grasps[t] = g
     cells = []
     for t in targets:
         fs = by_target.get(t)
         if not fs:
             cells.append(CapturingCell(src.id, t))
             continue
-        mu_of = {id(f): f.best for f in fs}
-        min_mu = best[t]
-        grasp = None
-        deep = sorted((f for f in fs if f.theta_m is not None),
-                      key=lambda f: (mu_of[id(f)], f.mu_m))
-        for fam in deep[:3]:
-            _, th, ps = _refine(ctx, s, e1, e2, src.distance, [fam], margin=True)[0]
-            grasp = _grasp(ctx, src, s, e1, e2, fam, th, ps)
-            if grasp is None:  # (cannot happen: the sample itself is admissible)
-                grasp = _grasp(ctx, src, s, e1, e2, fam, fam.theta_m, fam.psi_m)
-            if grasp is not None:
-                break
+        grasp = grasps.get(t)
         if grasp is None:
-            # No sample as deep as the margin (a region thinner than it): the best
-            # family's own best sample, inside C(f) but by less.
-            fam = min(fs, key=lambda f: f.mu)
-            grasp = _grasp(ctx, src, s, e1, e2, fam, fam.theta, fam.psi)
-        if grasp is not None:
-            min_mu = min(min_mu, grasp.mu)
+            # No sample as deep as the margin (a region thinner than it): the
+            # deepest sample, inside C(f) but by less.
+            fam = max(fs, key=lambda f: f.deepest[0])
+            grasp = _grasp(ctx, src, s, e1, e2, fam, *fam.deepest[1:])
+        min_mu = best[t] if grasp is None else min(best[t], grasp.mu)
         cells.append(CapturingCell(src.id, t, float(min_mu), grasp))
     return cells
 
@@ -459,8 +479,9 @@ def _refine(ctx, s, e1, e2, height, fams, *, margin):
 
     Returns per family ``(mu, theta, psi)`` of the best admissible ray found (the
     sample's when nothing better is)."""
-    need = ctx.R * ctx.margin if margin else 0.0
-    wide = need if margin else 0.0  # lambda: the run's middle that far from its ends
+    need = np.array([ctx.need[f.target] if margin else 0.0 for f in fams])
+    # lambda: the run's middle at least this far from its ends
+    wide = ctx.R * ctx.margin if margin else 0.0
     lo_t = np.array([f.theta_m if margin else f.theta for f in fams], float)
     lo_p = np.array([f.psi_m if margin else f.psi for f in fams], float)
     star = np.array([f.theta_star for f in fams], float)
@@ -485,7 +506,7 @@ def _refine(ctx, s, e1, e2, height, fams, *, margin):
         owner = np.repeat(np.arange(len(idx)), len(offsets))
         a, q = _rays(s, e1, e2, fan_t, fan_p)
         dest, slack = ctx.label(q)
-        inside = (dest == target[idx][owner]) & (slack > need)
+        inside = (dest == target[idx][owner]) & (slack > need[idx][owner])
         ok = np.zeros(len(owner), bool)
         rows = np.flatnonzero(inside)
         if len(rows):

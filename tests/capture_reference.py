@@ -424,6 +424,7 @@ class CaptureRegions:
         x = np.atleast_2d(q).copy()
         alive = self.potential(x) < level
         ok = np.zeros(len(x), bool)
+        shrink = np.ones(len(x))                             # halved after a failed step
         for _ in range(steps):
             idx = np.flatnonzero(alive & ~ok)
             if not len(idx):
@@ -448,11 +449,13 @@ class CaptureRegions:
             d = _min_norm3(grad)
             dn = np.linalg.norm(d, axis=1)
             moving = dn > 1e-12 * self.R
-            h = np.clip(4 * slack / self.R, 1e-6, 0.02)
+            h = np.clip(4 * slack / self.R, 1e-7, 0.02) * shrink[idx]
             y = _unit(xs - (h / np.where(moving, dn, 1.0))[:, None] * d)
             below = moving & (arc_max(self.verts, xs, y) < level)
             x[idx[below]] = y[below]
-            alive[idx[~below]] = False                       # stuck: not certified
+            shrink[idx[below]] = 1.0
+            shrink[idx[~below]] *= 0.25
+            alive[idx[~moving | (shrink[idx] < 1e-4)]] = False   # stuck: not certified
         return ok
 
     def _member(self, f, q, neighbours):

@@ -209,9 +209,13 @@ def test_gripper_limits_are_respected():
                     others = [k for k in range(3) if k != on]
                     assert (c[others] <= half[others] - options.edge_margin + tol).all()
         assert feasible >= 6, options
-    # a jaw narrower than the box's smallest width holds nothing
-    none = capturing_cells(part, GripperOptions(max_opening=0.9))
-    assert not any(c.accessible for c in none.cells.values())
+    # A jaw narrower than the box's smallest width only holds chords across a corner:
+    # two perpendicular faces, whose angles to the axis add up to at least 90 degrees,
+    # so the friction is at least tan 45 = 1.
+    narrow = capturing_cells(part, GripperOptions(max_opening=0.9))
+    held = [c for c in narrow.cells.values() if c.accessible]
+    assert held
+    assert all(c.min_mu >= 1 - 1e-6 and c.grasp.opening <= 0.9 + 1e-6 for c in held)
 
 
 def test_rows_stream_and_cancel():
