@@ -78,9 +78,45 @@ def _measure(spec: dict) -> dict:
     out.update(poses=len(poses), cells=n_cells, poses_s=statistics.median(poses_s),
                prep_s=statistics.median(prep_s), matrix_s=statistics.median(matrix_s))
     out["cells_per_s"] = n_cells / out["matrix_s"] if out["matrix_s"] > 0 else float("inf")
+    if spec.get("capturing"):
+        out.update(_capturing(part, spec, forget))
     out["peak_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     if spec.get("reference") and n_cells:
         out.update(_reference_ratio(part, poses, matrix, spec["reference"]))
+    return out
+
+
+def _capturing(part, spec, forget) -> dict:
+    """Issue #10: capturing cells at the default resolution (capture regions
+    included, poses and faces known), and the brute-force sampler of
+    tests/capture_reference.py at the same axis-direction step (pi / n_phi), timed
+    on a few source poses and extrapolated to all."""
+    import math
+
+    from planner import stable_poses
+    from planner.capturing import DEFAULT_RESOLUTION, capturing_cells
+    from planner.pivot import prepare
+
+    times = []
+    for _ in range(spec.get("repeat", 3)):
+        forget()
+        prepare(part)
+        t0 = time.perf_counter()
+        capturing_cells(part)
+        times.append(time.perf_counter() - t0)
+    out = {"capturing_s": statistics.median(times)}
+    if spec.get("reference"):
+        from tests import capture_reference as cr
+
+        m = len(stable_poses(part))
+        sources = list(range(0, m, max(1, m // 2)))[:2]
+        pairs = [(i, j) for i in sources for j in range(m) if j != i]
+        t0 = time.perf_counter()
+        cr.capturing_cells(part, n_phi=round(math.pi / DEFAULT_RESOLUTION), pairs=pairs)
+        ref_s = (time.perf_counter() - t0) * m / len(sources)
+        out.update(capturing_reference_s=ref_s,
+                   capturing_speedup=ref_s / out["capturing_s"] if out["capturing_s"] else
+                   float("inf"))
     return out
 
 
@@ -117,7 +153,8 @@ def _specs(args) -> list[dict]:
     specs = []
     bundled = sorted((RESOURCES / "parts").glob("*.[sS][tT][lL]"))
     for path in bundled:
-        specs.append({"name": path.name, "kind": "file", "path": str(path), "reference": 400})
+        specs.append({"name": path.name, "kind": "file", "path": str(path), "reference": 400,
+                      "capturing": path.name == "featuretype.STL"})
     counter = TEST_PARTS / "counter.unitsmm.STL"
     if counter.exists():
         specs.append({"name": counter.name, "kind": "file", "path": str(counter),
@@ -131,8 +168,26 @@ def _specs(args) -> list[dict]:
         if n <= args.max_triangles:
             specs.append({"name": f"plate {n // 1000}k", "kind": "plate", "triangles": n,
                           "reference": 400 if n <= 100_000 else None,
-                          "repeat": 3 if n <= 100_000 else 1})
+                          "repeat": 3 if n <= 100_000 else 1, "capturing": n == 20_000})
+    # Issue #10: a part whose capturing cells need friction (a subdivided star prism,
+    # 32k triangles): the grid is sampled to the full resolution there.
+    specs.append({"name": "star prism 32k", "kind": "star", "reference": 400,
+                  "capturing": True})
     return specs
+
+
+def _star_prism_32k():
+    """tests.generated's star prism subdivided to 32,768 triangles, rotated far from
+    the origin and rounded to float32."""
+    import trimesh
+
+    from tests import generated
+
+    v, t = generated.star_prism(np.random.default_rng(2))
+    while len(t) < 20_000:
+        v, t = trimesh.remesh.subdivide(v, t)
+    return generated.float32_noise(generated.rotated((v, t), np.random.default_rng(12),
+                                                     shift=30.0))
 
 
 def run_bench(args) -> int:
@@ -148,14 +203,16 @@ def run_bench(args) -> int:
           "each part in a fresh process")
     header = (f"{'part':24s} {'tris':>8s} {'poses':>5s} {'cells':>5s} {'load s':>7s} "
               f"{'poses s':>8s} {'prep s':>7s} {'matrix s':>8s} {'cells/s':>8s} {'us/cell':>8s} "
-              f"{'peak MB':>8s} {'ref s':>8s} {'speedup':>8s} {'capture s':>9s}")
+              f"{'peak MB':>8s} {'ref s':>8s} {'speedup':>8s} {'capture s':>9s}"
+              f" {'capt. cells s':>13s} {'sampler s':>9s} {'speedup':>8s}")
     print(header)
     rows = []
     scratch = tempfile.TemporaryDirectory(prefix="pivotfeed-bench-")
     for spec in specs:
-        if spec["kind"] in ("plate", "gear"):
+        if spec["kind"] in ("plate", "gear", "star"):
             # Generated here, so the child's peak memory is the planner's alone.
-            v, t = plate_with_holes(spec["triangles"]) if spec["kind"] == "plate" else spur_gear()
+            v, t = (plate_with_holes(spec["triangles"]) if spec["kind"] == "plate" else
+                    _star_prism_32k() if spec["kind"] == "star" else spur_gear())
             spec["path"] = os.path.join(scratch.name, f"{spec['kind']}-{len(t)}.npz")
             spec["triangles"] = len(t)
             np.savez(spec["path"], vertices=v, triangles=t)
@@ -174,7 +231,7 @@ def run_bench(args) -> int:
         print(f"{r['name']:24s} {r['triangles']:8d} {r['poses']:5d} {r['cells']:5d} "
               f"{r['load_s']:7.3f} {r['poses_s']:8.4f} {r['prep_s']:7.3f} {r['matrix_s']:8.3f} "
               f"{r['cells_per_s']:8.0f} {us:8.1f} {r['peak_mb']:8.0f} {ref} {spd} "
-              f"{r.get('capture_s', float('nan')):9.3f}", flush=True)
+              f"{r.get('capture_s', float('nan')):9.3f}{_capturing_columns(r)}", flush=True)
     plates = [r for r in rows if r["name"].startswith("plate ") and r["cells"]]
     if len(plates) >= 2:
         n = np.array([r["triangles"] for r in plates], float)
@@ -183,3 +240,12 @@ def run_bench(args) -> int:
         print(f"cost per cell grows as n^{slope:.2f} over {int(n[0])}..{int(n[-1])} triangles "
               "(n log n would be ~n^1.05; a pass over every triangle, n^1.0)")
     return 0
+
+
+def _capturing_columns(r: dict) -> str:
+    """Issue #10's capturing-cells columns (blank where not measured)."""
+    if "capturing_s" not in r:
+        return ""
+    ref = r.get("capturing_reference_s")
+    return (f" {r['capturing_s']:13.2f} " + (f"{ref:9.1f} {r['capturing_speedup']:7.1f}x"
+                                              if ref is not None else f"{'-':>9s} {'-':>8s}"))
