@@ -25,7 +25,13 @@ Method
    and the pair on the ray over a lambda interval of positive length. Any
    closed ``resolution`` x ``resolution`` square of (theta, psi) holds a grid
    point, so every family whose admissible set contains such a square is
-   found (the completeness guarantee).
+   found (the completeness guarantee). The grid is visited coarse to fine
+   (steps 8, 4, 2, 1 x the resolution, each level the points not on a coarser
+   one), the families refined after each level; a target whose least friction
+   is already within the part's angle tolerance of zero (``tol.angle``: face
+   normals are known no better), with a family there that has a sample as deep
+   as the margin, takes no further samples: nothing could beat it. So the
+   guarantee holds for every cell whose ``min_mu`` is above that tolerance.
 2. Refinement. Over theta the pair's friction has sublevel sets that are arcs
    (each contact's angle is unimodal in theta), so its least value theta* is
    where one normal's horizontal projection lies along the axis (Eq. 6) or
@@ -209,6 +215,8 @@ class _Context:
         self.level_of = np.full(max(self.level) + 1, -math.inf)
         for pose, level in self.level.items():
             self.level_of[pose] = level
+        self.normal = {p.id: p.normal for p in stable_poses(part)}
+        self._caps(regions)
         rel = np.asarray(part.vertices) - part.com
         self.R = float(np.linalg.norm(rel, axis=1).max())
         # The margin as a slack of u (|grad u| <= R); a region shallower than twice
@@ -229,13 +237,56 @@ class _Context:
             self.stop.set()
             raise Cancelled()
 
-    def label(self, q):
-        """Per q: the pose whose C(f) holds it (-1: none), and its slack ``level - u``."""
+    def label(self, q, targets=None):
+        """Per q: the pose whose C(f) holds it (-1: none), and its slack ``level - u``.
+
+        With ``targets`` (pose ids) only those regions are looked for: a q outside
+        each one's bounding cap (:meth:`_caps`) or above its level takes no descent."""
         u = self.land.potential(q)
-        dest = self.land.settle(q)
+        dest = np.full(len(q), -1)
+        todo = np.arange(len(q))
+        if targets is not None:
+            t = np.asarray(list(targets), int)
+            near = (q @ self.cap_normal[t].T > self.cap_cos[t]) & (u[:, None] < self.level_of[t])
+            todo = np.flatnonzero(near.any(axis=1))
+        if len(todo):
+            dest[todo] = self.land.settle(q[todo])
         slack = self.level_of[np.clip(dest, 0, len(self.level_of) - 1)] - u
         slack[dest < 0] = -math.inf
         return np.where(slack > 0, dest, -1), slack
+
+    def _caps(self, regions):
+        """Per stable pose f a cap {q : q . f > cos rho} holding C(f): rho the largest
+        angle from f of C(f)'s exact boundary arcs (sampled, plus half a sample step).
+        Outside that cap lies no boundary point, so the rest of the sphere, connected,
+        is all in C(f) or all out; it is out when -f is not in C(f)."""
+        n = len(self.level_of)
+        self.cap_normal = np.zeros((n, 3))
+        self.cap_cos = np.full(n, -2.0)  # no cap
+        for r in regions:
+            f = np.asarray(self.normal[r.pose], float)
+            self.cap_normal[r.pose] = f
+            if r.level is None or not r.arcs or r.contains(-f[None])[0]:
+                continue
+            k = 65
+            pts = np.concatenate([arc.points(k) for arc in r.arcs])
+            step = max(abs(arc.sweep) * math.sin(arc.radius) for arc in r.arcs) / (k - 1)
+            rho = float(np.arccos(np.clip(pts @ f, -1.0, 1.0)).max()) + step + 1e-9
+            if rho < math.pi:
+                self.cap_cos[r.pose] = math.cos(rho)
+
+    def inside(self, q, target, need, anchor):
+        """Per q (n, 3): in C(target) with slack ``level - u > need``. ``anchor``
+        (n, 3) are known members of C(target): where u stays below the level along
+        the arc from the anchor (its exact maximum, :func:`_arc_max`), q is in the
+        same component of the sublevel set; only the others take a descent."""
+        level = self.level_of[target]
+        ok = level - self.land.potential(q) > need
+        joined = ok & (_arc_max(self.land.V, anchor, q) < level)
+        rest = np.flatnonzero(ok & ~joined)
+        if len(rest):
+            joined[rest] = self.land.settle(q[rest]) == target[rest]
+        return joined
 
     def solve(self, s, q, a, height):
         """_solve in batches; ``cancel`` polled between them."""
@@ -249,6 +300,21 @@ class _Context:
             out += _solve(self.geo, np.broadcast_to(s, (n, 3)).copy(), q[sl], a[sl],
                           np.full(n, height), self.limits)
         return out
+
+
+def _arc_max(vertices, q1, q2):
+    """(n,) exact maximum of u(q) = max_v v . q on the shorter great-circle arcs from
+    q1 to q2 (n, 3): per vertex v . q(t) = A cos t + B sin t peaks at atan2(B, A)
+    when that lies on the arc, else at an end. Antipodal ends (no shorter arc): inf."""
+    c = np.clip(np.einsum("ij,ij->i", q1, q2), -1.0, 1.0)
+    w = q2 - c[:, None] * q1
+    wn = np.linalg.norm(w, axis=1)
+    w = w / np.where(wn > 0, wn, 1.0)[:, None]
+    A, B = q1 @ vertices.T, w @ vertices.T
+    t = np.arctan2(B, A)
+    on = (t >= 0) & (t <= np.arccos(c)[:, None])
+    out = np.where(on, np.hypot(A, B), np.maximum(A, q2 @ vertices.T)).max(axis=1)
+    return np.where(c > -1 + 1e-12, out, np.inf)
 
 
 def _frame(s):
@@ -425,7 +491,7 @@ def _row(ctx: _Context, src: Pose) -> list:
         T = 2 * math.pi * i / ctx.n_theta
         P = math.pi * l / ctx.n_psi
         a, q = _rays(s, e1, e2, T, P)
-        dest, slack = ctx.label(q)
+        dest, slack = ctx.label(q, open_ids)
         keep = np.isin(dest, open_ids) & (np.sin(P) >= PARALLEL)
         if keep.any():
             add(T[keep], P[keep], a[keep], q[keep], dest[keep], slack[keep])
@@ -505,8 +571,8 @@ def _refine(ctx, s, e1, e2, height, fams, *, margin):
         fan_p = np.clip(fan_p, 1e-7, math.pi - 1e-7)
         owner = np.repeat(np.arange(len(idx)), len(offsets))
         a, q = _rays(s, e1, e2, fan_t, fan_p)
-        dest, slack = ctx.label(q)
-        inside = (dest == target[idx][owner]) & (slack > need[idx][owner])
+        _, anchor = _rays(s, e1, e2, lo_t[idx], lo_p[idx])
+        inside = ctx.inside(q, target[idx][owner], need[idx][owner], anchor[owner])
         ok = np.zeros(len(owner), bool)
         rows = np.flatnonzero(inside)
         if len(rows):
