@@ -513,12 +513,19 @@ def _row(ctx: _Context, src: Pose) -> list:
         if not wave:
             break
         out = _refine(ctx, s, e1, e2, src.distance, [f for _, f in wave], margin=True)
-        for (t, fam), (_, th, ps) in zip(wave, out):
-            g = _grasp(ctx, src, s, e1, e2, fam, th, ps)
-            if g is None:  # (cannot happen: the sample itself is admissible)
-                g = _grasp(ctx, src, s, e1, e2, fam, fam.theta_m, fam.psi_m)
+        found = _grasps(ctx, src, s, e1, e2, [(f, th, ps) for (_, f), (_, th, ps)
+                                              in zip(wave, out)])
+        for (t, _), g in zip(wave, found):
             if g is not None:
                 grasps[t] = g
+    # No sample as deep as the margin (a region thinner than it): the deepest
+    # sample, inside C(f) but by less.
+    thin = [(t, max(fs, key=lambda f: f.deepest[0])) for t, fs in by_target.items()
+            if t not in grasps]
+    for (t, _), g in zip(thin, _grasps(ctx, src, s, e1, e2,
+                                       [(f, *f.deepest[1:]) for _, f in thin])):
+        if g is not None:
+            grasps[t] = g
     cells = []
     for t in targets:
         fs = by_target.get(t)
@@ -526,11 +533,6 @@ def _row(ctx: _Context, src: Pose) -> list:
             cells.append(CapturingCell(src.id, t))
             continue
         grasp = grasps.get(t)
-        if grasp is None:
-            # No sample as deep as the margin (a region thinner than it): the
-            # deepest sample, inside C(f) but by less.
-            fam = max(fs, key=lambda f: f.deepest[0])
-            grasp = _grasp(ctx, src, s, e1, e2, fam, *fam.deepest[1:])
         min_mu = best[t] if grasp is None else min(best[t], grasp.mu)
         cells.append(CapturingCell(src.id, t, float(min_mu), grasp))
     return cells
@@ -602,34 +604,53 @@ def _refine(ctx, s, e1, e2, height, fams, *, margin):
     return [(float(m), float(t), float(p)) for m, t, p in zip(mu, lo_t % (2 * math.pi), lo_p)]
 
 
-def _grasp(ctx, src, s, e1, e2, fam, theta, psi):
-    """The recommended grasp on the ray (theta, psi): the middle of the family's
-    widest run there (None if the family is not on the ray)."""
-    a, q = _rays(s, e1, e2, np.array([theta]), np.array([psi]))
-    intervals, _ = ctx.solve(s, q, a, src.distance)[0]
-    runs = [iv for iv in intervals if (iv.face_p1, iv.face_p2) == (fam.f1, fam.f2)]
-    if not runs:
-        return None
-    run = max(runs, key=lambda iv: iv.hi - iv.lo)
-    lam = 0.5 * (run.lo + run.hi)
-    p1, p2 = _contacts(ctx.geo, q[0], a[0], lam)
+def _grasps(ctx, src, s, e1, e2, items):
+    """The recommended grasps on rays ``items`` [(family, theta, psi)], solved
+    together: the middle of the family's widest run on each ray (None where the
+    family is not on it)."""
+    if not items:
+        return []
+    theta = np.array([t for _, t, _ in items], float)
+    psi = np.array([p for _, _, p in items], float)
+    a, q = _rays(s, e1, e2, theta, psi)
+    solved = ctx.solve(s, q, a, src.distance)
+    runs, rows = [], []
+    for k, ((fam, _, _), (intervals, _)) in enumerate(zip(items, solved)):
+        mine = [iv for iv in intervals if (iv.face_p1, iv.face_p2) == (fam.f1, fam.f2)]
+        if mine:
+            runs.append(max(mine, key=lambda iv: iv.hi - iv.lo))
+            rows.append(k)
+    out = [None] * len(items)
+    if not rows:
+        return out
+    rows = np.array(rows)
+    lam = np.array([0.5 * (run.lo + run.hi) for run in runs])
+    p1, p2 = _contacts(ctx.geo, q[rows], a[rows], lam)
     com = ctx.part.com
-    return CaptureGrasp(q=readonly(q[0]), axis=readonly(a[0]), lam=float(lam),
-                        p1=readonly(p1 + com), p2=readonly(p2 + com),
-                        faces=(int(run.face_p1), int(run.face_p2)), mu=float(run.mu))
+    for k, run, lk, c1, c2 in zip(rows, runs, lam, p1, p2):
+        out[k] = CaptureGrasp(q=readonly(q[k]), axis=readonly(a[k]), lam=float(lk),
+                              p1=readonly(c1 + com), p2=readonly(c2 + com),
+                              faces=(int(run.face_p1), int(run.face_p2)), mu=float(run.mu))
+    return out
 
 
 def _contacts(geo, q, a, lam):
-    """The fingers' first hits on the axis line ``-lam q + t a`` (COG frame): the
-    cross-section's segments at height ``lam``, the largest and the smallest t."""
+    """The fingers' first hits on the axis lines ``-lam q + t a`` (COG frame; rows of
+    q, a (n, 3), lam (n,)): the cross-section's segments at height ``lam``, the
+    largest and the smallest t. Returns two (n, 3) arrays."""
     from .pivot import _segments
 
-    b = np.cross(a, q)[None]
-    rows, tri = geo.index.query(b, q[None], 2 * geo.eps)
-    seg = _segments(geo, rows, tri, a[None], q[None], b)
-    t, lo_hi = seg["t"], seg["lam"]
-    live = (lo_hi[:, 0] <= lam) & (lo_hi[:, 1] >= lam) & (lo_hi[:, 1] > lo_hi[:, 0])
-    t, lo_hi = t[live], lo_hi[live]
-    r = (lam - lo_hi[:, 0]) / (lo_hi[:, 1] - lo_hi[:, 0])
+    b = np.cross(a, q)
+    rows, tri = geo.index.query(b, q, 2 * geo.eps)
+    seg = _segments(geo, rows, tri, a, q, b)
+    cell, t, lo_hi = seg["cell"], seg["t"], seg["lam"]
+    at_lam = lam[cell]
+    live = (lo_hi[:, 0] <= at_lam) & (lo_hi[:, 1] >= at_lam) & (lo_hi[:, 1] > lo_hi[:, 0])
+    cell, t, lo_hi, at_lam = cell[live], t[live], lo_hi[live], at_lam[live]
+    r = (at_lam - lo_hi[:, 0]) / (lo_hi[:, 1] - lo_hi[:, 0])
     at = t[:, 0] + r * (t[:, 1] - t[:, 0])
-    return at.max() * a - lam * q, at.min() * a - lam * q
+    top = np.full(len(q), -np.inf)
+    bottom = np.full(len(q), np.inf)
+    np.maximum.at(top, cell, at)
+    np.minimum.at(bottom, cell, at)
+    return (top[:, None] * a - lam[:, None] * q, bottom[:, None] * a - lam[:, None] * q)
