@@ -253,3 +253,20 @@ def test_bad_arguments_are_refused():
         capturing_cells(part, resolution=0.0)
     with pytest.raises(ValueError, match="margin"):
         capturing_cells(part, margin=-1.0)
+
+
+def test_sample_part_against_exact_pivots():
+    """featuretype.STL (the bundled sample): no cell needs more than its exact pivot,
+    every recommended grasp verifies, and capturing pivots make cells feasible that
+    exact pivots cannot (its three anti-parallel pairs have no exact axis at all)."""
+    part = load_part(Path(__file__).resolve().parents[2] / "resources" / "parts"
+                     / "featuretype.STL")
+    poses = stable_poses(part)
+    cap = capturing_cells(part)
+    ex, cm = _check_against_exact(part, cap)
+    assert np.nansum((cm <= 0.3) & ~(ex <= 0.3)) >= 4
+    for (s, f), cell in cap.cells.items():
+        if cell.grasp is not None:
+            i = next(k for k, p in enumerate(poses) if p.id == s)
+            j = next(k for k, p in enumerate(poses) if p.id == f)
+            assert not cr.check_capturing_grasp(part, i, j, _as_ref(cell.grasp)), (s, f)
