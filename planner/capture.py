@@ -61,9 +61,11 @@ __all__ = [
     "potential",
     "saddles",
     "settle",
+    "settle_path",
 ]
 
 _PUSH = 1e-7  # radians: a start just off an unstable face, toward its roll-off vertex
+PATH_STEP = np.pi / 90  # radians (2 degrees): settle_path's default spacing, smooth to animate
 
 
 @dataclass(frozen=True)
@@ -134,6 +136,21 @@ def potential(part: Part, q) -> np.ndarray:
 def settle(part: Part, q, poses: tuple[Pose, ...] | None = None) -> np.ndarray:
     """``(n,)`` int: the pose id steepest descent of u takes each ``q`` (n, 3) to."""
     return _landscape(part, poses).settle(_unit(np.atleast_2d(np.asarray(q, float))))
+
+
+def settle_path(part: Part, q, poses: tuple[Pose, ...] | None = None, *,
+                step: float = PATH_STEP) -> np.ndarray:
+    """The quasi-static settling roll from the configuration ``q`` (3,): ``(k, 3)``.
+
+    Unit vectors (part frame) from ``q`` to the normal of the pose :func:`settle`
+    gives, along the same exact flow: great circles away from a vertex's direction
+    within its cell, along an edge's arc where the part rolls on that edge, and
+    over an edge or off a vertex from an unstable face. Each piece is sampled at
+    most ``step`` radians apart (fine enough to animate); u never increases along
+    it except on the tolerance's width off an unlisted near-minimum face.
+    """
+    q = _unit(np.asarray(q, float).reshape(3))
+    return readonly(_landscape(part, poses).path(q, float(step)))
 
 
 def basin_probabilities(part: Part, poses: tuple[Pose, ...] | None = None, *,
@@ -318,6 +335,7 @@ class _Landscape:
                 push_q.append(_unit(normals[f] + _PUSH * direction))
                 push_face.append(f)
         self.face_next = nxt
+        self.push_from = dict(zip(push_face, push_q))
         self.face_dest = None
         if push_q:
             reached = self._flow(np.array(push_q))
@@ -351,6 +369,42 @@ class _Landscape:
     def settle(self, q):
         return self.face_pose[self.face_dest[self._flow(q)]]
 
+    def _step(self, c, x):
+        """One piece of the flow in the cells ``c`` (m,) from ``x`` (m, 3): along the
+        great circle ``cos(s) a + sin(s) b`` away from the vertex direction ``a``, from
+        ``s = t0`` to ``t`` where it leaves the cell over the edge to neighbour slot ``j``.
+        Returns ``(a, b, t0, t, j)``."""
+        a = self.Vhat[c]
+        b = x - np.einsum("ij,ij->i", x, a)[:, None] * a
+        bn = np.linalg.norm(b, axis=1)
+        at_top = bn < 1e-12   # at the vertex's direction: any way down
+        if np.any(at_top):
+            alt = np.cross(a[at_top], [0.5773502691896258, 0.5773502691896258,
+                                       0.5773502691896258])
+            alt[np.linalg.norm(alt, axis=1) < 1e-6] = np.cross(
+                a[at_top][np.linalg.norm(alt, axis=1) < 1e-6], [1.0, 0.0, 0.0])
+            b[at_top] = alt
+            bn = np.linalg.norm(b, axis=1)
+        b /= bn[:, None]
+        t0 = np.arctan2(np.einsum("ij,ij->i", x, b), np.einsum("ij,ij->i", x, a))
+        d = self.d[c]                                          # (m, D, 3)
+        A = np.einsum("ikj,ij->ik", d, a)
+        B = np.einsum("ikj,ij->ik", d, b)
+        phi = np.arctan2(B, A)
+        dt = np.mod(phi + np.pi / 2 - t0[:, None], 2 * np.pi)
+        dt = np.where(dt > 1.5 * np.pi, 0.0, np.where(dt > np.pi, np.inf, dt))
+        dt = np.where(self.valid[c] & (np.hypot(A, B) > 1e-15 * self.Vn[c, None]), dt, np.inf)
+        j = np.argmin(dt, axis=1)
+        t = t0 + dt[np.arange(len(c)), j]
+        return a, b, t0, t, j
+
+    def _slide_end(self, c, j, x):
+        """Which end (0: n1, 1: n2) of the attractive arcs ``(c, j)`` the flow from
+        ``x`` on them runs to, and the angle of ``x`` along them."""
+        ang = np.arctan2(np.einsum("ij,ij->i", x, self.e2[c, j]),
+                         np.einsum("ij,ij->i", x, self.e1[c, j]))
+        return (ang >= self.sp[c, j]).astype(np.int64), ang
+
     def _flow(self, q):
         """Merged face label each q's descent first reaches (exactly, cell by cell)."""
         q = np.array(q, float)
@@ -362,36 +416,13 @@ class _Landscape:
             if not len(active):
                 break
             c, x = cell[active], q[active]
-            a = self.Vhat[c]
-            b = x - np.einsum("ij,ij->i", x, a)[:, None] * a
-            bn = np.linalg.norm(b, axis=1)
-            at_top = bn < 1e-12   # at the vertex's direction: any way down
-            if np.any(at_top):
-                alt = np.cross(a[at_top], [0.5773502691896258, 0.5773502691896258,
-                                           0.5773502691896258])
-                alt[np.linalg.norm(alt, axis=1) < 1e-6] = np.cross(
-                    a[at_top][np.linalg.norm(alt, axis=1) < 1e-6], [1.0, 0.0, 0.0])
-                b[at_top] = alt
-                bn = np.linalg.norm(b, axis=1)
-            b /= bn[:, None]
-            t0 = np.arctan2(np.einsum("ij,ij->i", x, b), np.einsum("ij,ij->i", x, a))
-            d = self.d[c]                                          # (m, D, 3)
-            A = np.einsum("ikj,ij->ik", d, a)
-            B = np.einsum("ikj,ij->ik", d, b)
-            phi = np.arctan2(B, A)
-            dt = np.mod(phi + np.pi / 2 - t0[:, None], 2 * np.pi)
-            dt = np.where(dt > 1.5 * np.pi, 0.0, np.where(dt > np.pi, np.inf, dt))
-            dt = np.where(self.valid[c] & (np.hypot(A, B) > 1e-15 * self.Vn[c, None]), dt, np.inf)
-            j = np.argmin(dt, axis=1)
-            t = t0 + dt[np.arange(len(c)), j]
+            a, b, _, t, j = self._step(c, x)
             x = np.cos(t)[:, None] * a + np.sin(t)[:, None] * b
             slide = self.attractive[c, j]
             # Attractive: along the arc, away from the foot's direction, to a face.
             if np.any(slide):
-                cs, js, xs = c[slide], j[slide], x[slide]
-                ang = np.arctan2(np.einsum("ij,ij->i", xs, self.e2[cs, js]),
-                                 np.einsum("ij,ij->i", xs, self.e1[cs, js]))
-                side = (ang >= self.sp[cs, js]).astype(np.int64)
+                cs, js = c[slide], j[slide]
+                side, _ = self._slide_end(cs, js, x[slide])
                 out[active[slide]] = self.end_label[cs, js, side]
             # Otherwise over the edge into the neighbour's cell.
             go = ~slide
@@ -401,6 +432,63 @@ class _Landscape:
         if len(active):  # cannot happen (u falls at every step); the face below, to be safe
             out[active] = np.argmax(q[active] @ self.face_normals.T, axis=1)
         return out
+
+    def path(self, q, step):
+        """``(k, 3)``: the configurations the flow from the unit vector ``q`` passes,
+        great-circle pieces sampled at most ``step`` apart, ending at its pose's normal
+        (or the face it stops on where that is no listed pose)."""
+        q = np.asarray(q, float)
+        pts = [q[None]]
+
+        def great(a, b, s0, s1):
+            k = max(1, int(np.ceil(abs(s1 - s0) / step)))
+            s = np.linspace(s0, s1, k + 1)[1:]
+            pts.append(np.cos(s)[:, None] * a + np.sin(s)[:, None] * b)
+
+        def towards(x, y):
+            """x to y along the shorter great circle."""
+            w = y - (x @ y) * x
+            wn = np.linalg.norm(w)
+            if wn < 1e-15:
+                pts.append(y[None])
+                return
+            great(x, w / wn, 0.0, float(np.arctan2(wn, x @ y)))
+            pts[-1][-1] = y
+
+        x = q
+        c = int(np.argmax(self.V @ x))
+        label = -1
+        for _ in range(4 * len(self.V) + 8):
+            a, b, t0, t, j = self._step(np.array([c]), x[None])
+            a, b, t0, t, j = a[0], b[0], float(t0[0]), float(t[0]), int(j[0])
+            great(a, b, t0, t)
+            x = pts[-1][-1]
+            if self.attractive[c, j]:
+                side, ang = self._slide_end(np.array([c]), np.array([j]), x[None])
+                side, ang = int(side[0]), float(ang[0])
+                e1, e2 = self.e1[c, j], self.e2[c, j]
+                great(e1, e2, ang, 0.0 if side == 0 else float(self.S[c, j]))
+                label = int(self.end_label[c, j, side])
+                towards(pts[-1][-1], self.face_normals[label])
+                break
+            c = int(self.nbr[c, j])
+        else:
+            label = int(np.argmax(self.face_normals @ x))
+            towards(x, self.face_normals[label])
+        # From a face that is no pose: over its edge onto the next face, or off its
+        # vertex (the same rules as the flow's ``face_next``).
+        for _ in range(len(self.face_normals) + 1):
+            if self.pose_of[label] >= 0:
+                break
+            if label in self.push_from:
+                pts.append(self.path(self.push_from[label], step))   # goes on to the end
+                break
+            nxt = int(self.face_next[label])
+            if nxt == label:
+                break
+            towards(pts[-1][-1], self.face_normals[nxt])
+            label = nxt
+        return np.concatenate(pts)
 
     # ----------------------------------------------------------------- regions
 
