@@ -43,7 +43,9 @@ Public API
 """
 from __future__ import annotations
 
+import bisect
 import itertools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -108,12 +110,19 @@ class CaptureRegion:
     arcs: tuple[Arc, ...]
     _land: _Landscape = field(repr=False, compare=False, default=None)
 
-    def contains(self, q) -> np.ndarray:
-        """``(n,)`` bool: whether each configuration ``q`` (n, 3) lies in C(f)."""
+    def contains(self, q, margin: float = 0.0) -> np.ndarray:
+        """``(n,)`` bool: whether each configuration ``q`` (n, 3) lies in C(f).
+
+        With ``margin`` (radians) > 0: inside by that margin in height, u(q) <
+        level - R * margin with R the hull's radius about the COG (a tilt by
+        ``margin`` changes u by at most R * margin, so such a q stays in C(f)
+        under any error of up to ``margin``). A height, not an angle from the
+        boundary, so that the region's cusp at its saddle keeps a neighbourhood.
+        """
         q = _unit(np.atleast_2d(np.asarray(q, float)))
         if self.level is None:
             return np.ones(len(q), bool)
-        below = self._land.potential(q) < self.level
+        below = self._land.potential(q) < self.level - self._land.radius * float(margin)
         out = np.zeros(len(q), bool)
         out[below] = self._land.settle(q[below]) == self.pose
         return out
@@ -154,16 +163,27 @@ def settle_path(part: Part, q, poses: tuple[Pose, ...] | None = None, *,
 
 
 def basin_probabilities(part: Part, poses: tuple[Pose, ...] | None = None, *,
-                        n_samples: int = 2 ** 16) -> dict[int, float]:
+                        method: str = "exact", n_samples: int = 2 ** 16) -> dict[int, float]:
     """The gradient-flow basin of each pose, as a share of the sphere: ``{pose id: p}``.
 
-    They sum to 1. Integrated on a Fibonacci lattice of ``n_samples`` points
-    (see the module docstring for the accuracy).
+    They sum to 1 (the poses given count as the only minima; a face that is
+    none of them hands its share on as the flow leaves it). ``method="exact"``
+    integrates the basins' areas cell by cell (to float precision; see
+    :meth:`_Landscape._basins`), falling back to the lattice where the hull
+    could not be rebuilt from its planes; ``"lattice"`` counts :func:`settle`
+    on a Fibonacci lattice of ``n_samples`` points (error about the basin
+    boundary's length times the spacing squared: ~1e-4 at 2**16).
     """
+    if method not in ("exact", "lattice"):
+        raise ValueError(f"method must be 'exact' or 'lattice', not {method!r}")
     land = _landscape(part, poses)
-    key = ("capture-basins", part.key, land.ids, n_samples)
+    key = ("capture-basins", part.key, land.ids, method, n_samples)
 
     def compute():
+        if method == "exact":
+            areas = land.basin_areas()
+            if areas is not None:
+                return {i: a / (4 * np.pi) for i, a in areas.items()}
         dest = land.settle(fibonacci_sphere(n_samples))
         return {int(i): float(np.count_nonzero(dest == i)) / n_samples for i in land.ids}
 
@@ -214,6 +234,8 @@ class _Landscape:
         from .poses import _across, _hull
 
         hull_vertices, tri, tri_n, tri_area = _hull(part)
+        self._basin_cache = None    # (areas, cell_poses), on first use
+        self._cell_low = None       # per cell, the lowest u on it (its lowest corner)
         self.ids = tuple(p.id for p in poses)
         self.com = np.asarray(part.com, float)
         tri = np.asarray(tri, np.int64)
@@ -229,12 +251,14 @@ class _Landscape:
         offsets = (np.bincount(labels, weights=corner.sum(1), minlength=k)
                    / (3 * np.bincount(labels, minlength=k)).clip(1))
         cleaned = _clean_polytope(normals, offsets, 10 * part.tol.planar * part.scale)
+        self.cleaned = cleaned is not None
         if cleaned is not None:
             V, tri, labels = cleaned
         self.V = V
         nv = len(V)
         self.Vn = np.linalg.norm(V, axis=1)
         self.Vhat = V / self.Vn[:, None].clip(1e-300)
+        self.radius = float(self.Vn.max())
         # Which merged face is which pose: the same normal (poses are built from these).
         pose_of = np.full(k, -1, np.int64)
         for p in poses:
@@ -297,6 +321,7 @@ class _Landscape:
                              np.einsum("ikj,ikj->ik", self.foot, n1p))
         self.end_label = np.stack([l1, l2], axis=-1)
         self.labels = labels
+        self.vm, self.wm = vm, wm
 
         # Where each merged face sends the part: itself for a pose; otherwise
         # over the boundary edge or vertex nearest the COG's foot on its plane.
@@ -344,7 +369,19 @@ class _Landscape:
         for _ in range(int(np.ceil(np.log2(k + 1))) + 2):
             dest = dest[dest]
         self.face_dest = dest
-        self.face_pose = np.where(pose_of[dest] >= 0, pose_of[dest], -1)
+        face_pose = np.where(pose_of[dest] >= 0, pose_of[dest], -1)
+        # Where the flow stalls on a face that is no listed pose (on a broken
+        # mesh a roll-off that comes back: float noise between the pose test's
+        # margins and this hull), the solid-angle estimate's roll decides, so
+        # that the listed poses' basins still partition the sphere.
+        from .poses import hull_faces
+
+        rolls = np.asarray(hull_faces(part)["rolls_to"])
+        if len(rolls) == k:
+            stuck = face_pose[dest] < 0
+            fallback = np.where(rolls >= 0, pose_of[np.maximum(rolls, 0)], -1)
+            face_pose[dest[stuck]] = fallback[stuck]
+        self.face_pose = face_pose
 
         # Edge saddles: attractive edges whose foot direction lies inside the arc.
         sv, sk = np.nonzero(self.attractive & (np.arange(nv)[:, None] < w)
@@ -490,6 +527,164 @@ class _Landscape:
             label = nxt
         return np.concatenate(pts)
 
+    # ----------------------------------------------------------------- basins
+
+    def basin_areas(self) -> dict[int, float] | None:
+        """The exact area (sr) of every pose's basin (see :meth:`_basins`), or None."""
+        return self._basins()[0]
+
+    def cell_poses(self) -> list[set] | None:
+        """Per hull vertex, the poses whose basins meet its cell (None: unknown)."""
+        return self._basins()[1]
+
+    def _basins(self):
+        """``(areas, cell_poses)``: the exact area (sr) of every pose's gradient-flow basin, or None where the
+        cells do not tile the sphere (then the caller falls back to the lattice).
+
+        Within the cell of vertex v the flow runs along great circles away from
+        v's direction a, so where a point goes depends only on its ray from a (the
+        angle psi about a) and the cell splits into sectors. The cell's edges are
+        *far* (the flow leaves over them: v . (v - w) > 0) or *near* (it enters);
+        along a far edge the destination is piecewise constant: an attractive
+        edge (the part rolls on it) sends each side of its saddle to one end's
+        face, a crossing edge v -> w hands on the labels of w's near edge there.
+        A crossing goes from the longer vertex to the shorter (|w|^2 <= v . w <
+        |v|^2), so the cells are labelled in order of |v|. Each cell's area per
+        label is then a sum of spherical triangles (a, x, y): plus those on its
+        far edge pieces, minus those on its near edge pieces (a lies outside the
+        cell then; the sectors are the differences of the two).
+        """
+        if self._basin_cache is None:
+            self._basin_cache = self._compute_basins()
+        return self._basin_cache
+
+    def _compute_basins(self):
+        if not self.cleaned:
+            return None, None
+        # Plain Python floats in the loop: it handles a few numbers per edge, where
+        # numpy's per-call overhead would be most of the time.
+        nv = len(self.V)
+        pose_of_label = self.face_pose[self.face_dest]
+        N = [tuple(x) for x in self.face_normals.tolist()]
+        A = [tuple(x) for x in self.Vhat.tolist()]
+        use = self.valid & (self.end_label[..., 0] != self.end_label[..., 1])
+        kind = np.where(self.vm <= 0, 0, np.where(self.wm > 0, 1, 2))   # near, valley, crossing
+        qs = (np.cos(self.sp)[..., None] * self.e1 + np.sin(self.sp)[..., None] * self.e2)
+        vs, ks = np.nonzero(use)
+        edges = [[] for _ in range(nv)]
+        sp, S = self.sp[vs, ks], self.S[vs, ks]
+        for v, w, i1, i2, c, s0, s1, sp_, S_, x in zip(
+                vs.tolist(), self.nbr[vs, ks].tolist(), self.end_label[vs, ks, 0].tolist(),
+                self.end_label[vs, ks, 1].tolist(), kind[vs, ks].tolist(),
+                pose_of_label[self.end_label[vs, ks, 0]].tolist(),
+                pose_of_label[self.end_label[vs, ks, 1]].tolist(),
+                sp.tolist(), S.tolist(), qs[vs, ks].tolist()):
+            if c == 0:
+                edges[v].append((0, w, N[i1], N[i2]))
+            elif c == 1:   # attractive: each side of the saddle to its end's pose
+                if 0 < sp_ < S_:
+                    x = tuple(x)
+                    edges[v].append((1, ((N[i1], x, s0), (x, N[i2], s1))))
+                else:          # the saddle off the arc: all of it to one end
+                    edges[v].append((1, ((N[i1], N[i2], s1 if sp_ <= 0 else s0),)))
+            else:
+                edges[v].append((2, w))
+
+        def dot(x, y):
+            return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+
+        def cross(x, y):
+            return (x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2],
+                    x[0] * y[1] - x[1] * y[0])
+
+        def unit(x):
+            n = math.sqrt(dot(x, x))
+            return (x[0] / n, x[1] / n, x[2] / n)
+
+        ta, tb, tc, signs, labels = [], [], [], [], []
+        cell_poses = [set() for _ in range(nv)]
+        near_store: dict[tuple[int, int], list] = {}
+        for v in np.argsort(self.Vn, kind="stable").tolist():
+            a = A[v]
+            far, near = [], []
+            for e in edges[v]:
+                if e[0] == 0:
+                    near.append(e[1:])
+                elif e[0] == 1:
+                    far += e[1]
+                else:
+                    got = near_store.pop((e[1], v), None)
+                    if got is None:
+                        return None, None
+                    far += got
+            for x, y, lab in far:
+                ta.append(a)
+                tb.append(x)
+                tc.append(y)
+                signs.append(1.0)
+                labels.append(lab)
+                cell_poses[v].add(lab)
+            if not near:
+                continue
+            # psi about a, from the direction of the cell's middle (a lies
+            # outside the cell: the cell spans less than pi in psi).
+            src = [(x, y) for x, y, _ in far] or [(x, y) for _, x, y in near]
+            mid = (sum(x[0] + y[0] for x, y in src), sum(x[1] + y[1] for x, y in src),
+                   sum(x[2] + y[2] for x, y in src))
+            h = dot(mid, a)
+            ex = unit((mid[0] - h * a[0], mid[1] - h * a[1], mid[2] - h * a[2]))
+            ey = cross(a, ex)
+            lo = sorted((min(math.atan2(dot(x, ey), dot(x, ex)),
+                             math.atan2(dot(y, ey), dot(y, ex))), lab) for x, y, lab in far)
+            starts = [p for p, _ in lo]
+            labs = [lab for _, lab in lo]
+            cuts = starts[1:]
+            for w, n1, n2 in near:
+                p1 = math.atan2(dot(n1, ey), dot(n1, ex))
+                p2 = math.atan2(dot(n2, ey), dot(n2, ex))
+                if p1 > p2:
+                    p1, p2, n1, n2 = p2, p1, n2, n1
+                inner = cuts[bisect.bisect_right(cuts, p1):bisect.bisect_left(cuts, p2)]
+                pts = [n1]
+                if inner:
+                    plane = cross(n1, n2)
+                    for c in inner:
+                        d = (math.cos(c) * ex[0] + math.sin(c) * ey[0],
+                             math.cos(c) * ex[1] + math.sin(c) * ey[1],
+                             math.cos(c) * ex[2] + math.sin(c) * ey[2])
+                        x = unit(cross(plane, cross(a, d)))
+                        pts.append(x if dot(x, d) > 0 else (-x[0], -x[1], -x[2]))
+                pts.append(n2)
+                bounds = [p1, *inner, p2]
+                pieces = []
+                for j in range(len(pts) - 1):
+                    m = 0.5 * (bounds[j] + bounds[j + 1])
+                    lab = labs[max(0, bisect.bisect_right(starts, m) - 1)]
+                    ta.append(a)
+                    tb.append(pts[j])
+                    tc.append(pts[j + 1])
+                    signs.append(-1.0)
+                    labels.append(lab)
+                    pieces.append((pts[j], pts[j + 1], lab))
+                near_store[(v, w)] = pieces
+        if not ta:
+            return None, None
+        x, y, z = np.array(ta), np.array(tb), np.array(tc)
+        num = np.abs(np.einsum("ij,ij->i", x, np.cross(y, z)))
+        den = 1.0 + np.einsum("ij,ij->i", x, y) + np.einsum("ij,ij->i", y, z) \
+            + np.einsum("ij,ij->i", z, x)
+        signed = 2.0 * np.arctan2(num, den) * np.asarray(signs)
+        # The cells tile the sphere: to float precision on a clean hull; a few
+        # 1e-6 sr off where the rebuilt hull merged noise-close corners (its
+        # tiny cells' corners are planes' normals, not quite their triangles').
+        total = float(signed.sum())
+        if abs(total - 4 * np.pi) > 1e-5 * 4 * np.pi:
+            return None, None
+        labels = np.asarray(labels)
+        areas = {i: max(0.0, float(signed[labels == i].sum())) * 4 * np.pi / total
+                 for i in self.ids}
+        return areas, cell_poses
+
     # ----------------------------------------------------------------- regions
 
     def regions(self) -> list[CaptureRegion]:
@@ -516,68 +711,97 @@ class _Landscape:
                     level[i], saddle[i] = float(u), readonly(q)
             parent[rb] = ra
             members[ra] += members.pop(rb)
+        # Every region's candidate boundary pieces first, then one flow for all
+        # their midpoints: a piece borders C(f) where the flow from it (it runs
+        # straight down, away from the vertex's direction, below the level at
+        # once) reaches f. No probe off the arc: a region of any width is found.
+        # Only cells the pose's basin meets can hold C(f)'s boundary (C(f) lies
+        # in the basin).
+        cell_poses = self.cell_poses()
+        todo = []
+        for i in ids:
+            if level[i] is not None:
+                cells = None if cell_poses is None else np.array(
+                    [i in labs for labs in cell_poses])
+                todo += [(i, piece) for piece in self._circle_pieces(level[i], cells)]
+        mids = np.array([piece[-1] for _, piece in todo]).reshape(-1, 3)
+        dest = self.settle(mids) if len(mids) else np.zeros(0, np.int64)
+        arcs = {i: [] for i in ids}
+        for (i, piece), d in zip(todo, dest):
+            if d == i:
+                arcs[i].append(piece[0])
         out = []
         for i in ids:
             if level[i] is None:
                 out.append(CaptureRegion(i, None, None, 4 * np.pi, (), self))
                 continue
             region = CaptureRegion(i, level[i], saddle[i], 0.0, (), self)
-            arcs = self._arcs(region)
-            area = self._area(arcs, region)
-            out.append(CaptureRegion(i, level[i], saddle[i], area, tuple(arcs), self))
+            area = self._area(arcs[i], region)
+            out.append(CaptureRegion(i, level[i], saddle[i], area, tuple(arcs[i]), self))
         return out
 
-    def _arcs(self, region):
-        """The arcs of C(f)'s boundary: each circle {v . q = level} inside v's cell."""
-        L = region.level
-        arcs = []
-        for v in np.flatnonzero(self.Vn > L * (1 + 1e-12)):
-            c = self.Vhat[v]
-            cosr = L / self.Vn[v]
-            r = np.sqrt(max(0.0, 1 - cosr * cosr))
-            i = _unit(np.cross(c, [1.0, 0.0, 0.0] if abs(c[0]) < 0.9 else [0.0, 1.0, 0.0]))
-            j = np.cross(c, i)
+    def _circle_pieces(self, L, cells=None):
+        """``[(Arc, midpoint)]``: the pieces of the circles {v . q = L} inside v's cell,
+        split where the level set crosses itself (at saddles of this level)."""
+        out = []
+        # The circle meets v's cell only where the cell dips below L: at a corner
+        # (u over a cell is lowest at one of its corners, the faces' normals).
+        if self._cell_low is None:
+            self._cell_low = np.where(
+                self.valid, np.einsum("ij,ikj->ik", self.V,
+                                      self.face_normals[self.end_label[..., 0]]),
+                np.inf).min(axis=1)
+        candidates = (self.Vn > L * (1 + 1e-12)) & (self._cell_low < L * (1 + 1e-9))
+        if cells is not None:
+            candidates &= cells
+        at = np.abs(self.saddle_u - L) <= 1e-9 * L
+        vs = np.flatnonzero(candidates)
+        cs = self.Vhat[vs]
+        cosrs = L / self.Vn[vs]
+        rs = np.sqrt(np.clip(1 - cosrs * cosrs, 0.0, None))
+        ref = np.where((np.abs(cs[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+        iis = _unit(np.cross(cs, ref))
+        jjs = np.cross(cs, iis)
+        d = self.d[vs]                                               # (m, D, 3)
+        Cs = np.einsum("ikj,ij->ik", d, cosrs[:, None] * cs)
+        Rcs = rs[:, None] * np.einsum("ikj,ij->ik", d, iis)
+        Rss = rs[:, None] * np.einsum("ikj,ij->ik", d, jjs)
+        Rs_ = np.hypot(Rcs, Rss)
+        valid = self.valid[vs]
+        # A constraint the whole circle breaks: it misses the cell.
+        keep = ~np.any(valid & (Cs <= -Rs_), axis=1)
+        for n in np.flatnonzero(keep):
+            v, c, cosr, r, i, j = vs[n], cs[n], cosrs[n], rs[n], iis[n], jjs[n]
             k = cosr * c
-            pieces = [(0.0, 2 * np.pi)]
-            for slot in np.flatnonzero(self.valid[v]):
-                d = self.d[v, slot]
-                C, Rc, Rs = d @ k, r * (d @ i), r * (d @ j)
-                R = np.hypot(Rc, Rs)
-                if C >= R:
-                    continue
-                if C <= -R:
-                    pieces = []
+            cut = valid[n] & (Cs[n] < Rs_[n])
+            C, R, Rc, Rs = Cs[n, cut], Rs_[n, cut], Rcs[n, cut], Rss[n, cut]
+            parts = [(0.0, 2 * np.pi)]
+            for psi, alpha in zip(np.arctan2(Rs, Rc), np.arccos(np.clip(-C / R, -1.0, 1.0))):
+                parts = _intersect(parts, psi - alpha, 2 * alpha)
+                if not parts:
                     break
-                psi, alpha = np.arctan2(Rs, Rc), np.arccos(-C / R)
-                pieces = _intersect(pieces, psi - alpha, 2 * alpha)
-                if not pieces:
-                    break
-            pieces = _join(pieces)
-            full = pieces == [(0.0, 2 * np.pi)]
+            parts = _join(parts)
+            full = parts == [(0.0, 2 * np.pi)]
             # The boundary changes sides only where the level set crosses
             # itself: at saddles of exactly this level on the circle.
-            at = np.abs(self.saddle_u - L) <= 1e-9 * L
             on = at & (np.abs(self.saddle_q @ c - cosr) <= 1e-9)
             cuts = np.sort(np.mod(np.arctan2(self.saddle_q[on] @ j, self.saddle_q[on] @ i),
                                   2 * np.pi))
-            pieces = _split(pieces, cuts)
+            parts = _split(parts, cuts)
             if len(cuts):
                 full = False
-            for lo, length in pieces:
+            for lo, length in parts:
                 if length < 1e-12:
                     continue
                 mid = lo + length / 2
                 qm = k + r * (np.cos(mid) * i + np.sin(mid) * j)
-                inward = _unit(qm * (c @ qm) - c)        # away from c, down the slope
-                probe = _unit(qm + 1e-7 * inward)
-                if not region.contains(probe[None])[0]:
-                    continue
                 # Region outside the cap: left of the arc when theta decreases.
                 start = k + r * (np.cos(lo + length) * i + np.sin(lo + length) * j)
                 end = start.copy() if full else k + r * (np.cos(lo) * i + np.sin(lo) * j)
-                arcs.append(Arc(readonly(self.V[v] + self.com), readonly(c), float(np.arccos(cosr)),
-                                readonly(start), readonly(end), float(length)))
-        return arcs
+                out.append((Arc(readonly(self.V[v] + self.com), readonly(c),
+                                float(np.arccos(cosr)), readonly(start), readonly(end),
+                                float(length)), qm))
+        return out
 
     def _area(self, arcs, region):
         """Area to the left of the closed arcs: the boundary integral of (1 - cos theta) dphi
@@ -585,16 +809,24 @@ class _Landscape:
         if not arcs:
             return 0.0
         nodes, weights = np.polynomial.legendre.leggauss(24)
-        pts, ders, ws = [], [], []
-        for arc in arcs:
-            pieces = max(1, int(np.ceil(arc.sweep / 0.25)))
-            for p in range(pieces):
-                s = (nodes + 1) / 2 * (1 / pieces) + p / pieces
-                x, dx = _arc_points(arc, s, derivative=True)
-                pts.append(x)
-                ders.append(dx)
-                ws.append(weights / 2 / pieces)
-        pts, ders, ws = np.concatenate(pts), np.concatenate(ders), np.concatenate(ws)
+        # All arcs at once: each in pieces of at most 0.25 rad, 24 nodes a piece.
+        sweep = np.array([arc.sweep for arc in arcs])
+        n_pieces = np.maximum(1, np.ceil(sweep / 0.25).astype(np.int64))
+        arc_of = np.repeat(np.arange(len(arcs)), n_pieces)
+        piece = np.arange(len(arc_of)) - np.repeat(np.cumsum(n_pieces) - n_pieces, n_pieces)
+        frac = ((nodes[None, :] + 1) / 2 + piece[:, None]) / n_pieces[arc_of, None]
+        ws = (weights[None, :] / 2 / n_pieces[arc_of, None]).reshape(-1)
+        c = np.array([arc.centre for arc in arcs])[arc_of]
+        radius = np.array([arc.radius for arc in arcs])[arc_of]
+        k = np.cos(radius)[:, None] * c
+        i = _unit(np.array([arc.start for arc in arcs])[arc_of] - k)
+        j = np.cross(c, i)
+        th = -sweep[arc_of, None] * frac                              # (p, 24)
+        r = np.sin(radius)[:, None, None]
+        cos, sin = np.cos(th)[..., None], np.sin(th)[..., None]
+        pts = (k[:, None] + r * (cos * i[:, None] + sin * j[:, None])).reshape(-1, 3)
+        ders = (-sweep[arc_of, None, None] * r
+                * (-sin * i[:, None] + cos * j[:, None])).reshape(-1, 3)
         for v in np.argsort(-self.Vn)[:8]:
             pole = self.Vhat[v]
             if (pts @ -pole).max() < 1 - 0.05:
@@ -607,6 +839,12 @@ class _Landscape:
         if area < 0 and region.contains(pole[None])[0]:   # the pole inside after all
             area += 4 * np.pi
         return min(max(area, 0.0), 4 * np.pi)
+
+
+def _cross(a, b):
+    """a x b of two 3-vectors (np.cross costs 40 us a call)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
 
 
 def _arc_points(arc: Arc, s, derivative=False):
@@ -708,6 +946,11 @@ def _clean_polytope(normals, offsets, eps):
     out = np.einsum("ij,ij->i", np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]),
                     hull.equations[:, :3]) < 0
     tri[out] = tri[out][:, ::-1]
-    residual = np.abs(np.einsum("tij,kj->tik", vertices[tri], normals) - offsets).max(axis=1)
-    labels = np.argmin(residual, axis=1)
+    # Each triangle lies on one of the planes, the one of the nearest normals its
+    # corners fit best (a few candidates: all k planes cost t * k).
+    near = cKDTree(normals).query(hull.equations[:, :3], k=min(8, len(normals)))[1]
+    near = near.reshape(len(tri), -1)
+    residual = np.abs(np.einsum("tij,tkj->tik", vertices[tri], normals[near])
+                      - offsets[near][:, None, :]).max(axis=1)
+    labels = near[np.arange(len(tri)), np.argmin(residual, axis=1)]
     return vertices, tri, labels

@@ -1,6 +1,8 @@
 """Stable resting poses: the faces of the convex hull the COG projects into."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from .caching import CACHE
@@ -8,7 +10,7 @@ from .hull import close_t_junctions, convex_hull, merge_faces
 from .part import Part
 from .types import Pose, readonly
 
-__all__ = ["stable_poses", "marginal_poses", "hull_faces"]
+__all__ = ["hull_faces", "marginal_poses", "stable_poses"]
 
 
 def hull_faces(part: Part) -> dict:
@@ -17,6 +19,8 @@ def hull_faces(part: Part) -> dict:
     Returns
     -------
     dict with
+      rolls_to : (k,) the stable face the solid-angle estimate's roll from each
+        face ends on (-1: none)
       normals : (k, 3) outward unit normals (area weighted over the merged triangles)
       distance : (k,) COG height above the table when resting on the face
       margin : (k,) signed distance of the COG's projection from the face's
@@ -78,7 +82,8 @@ def _hull_faces(part: Part) -> dict:
     np.minimum.at(margin, g, edge_margin)
     _outline_margins(margin, vertices, faces, labels, normals, planar)
     stable = (margin > planar) & (distance > planar)
-    # Quasi-static pose statistics (Goldberg, Mirtich et al. 1999): a part
+    # The solid-angle estimate of the quasi-static pose statistics
+    # (Goldberg, Mirtich et al. 1999; Pose.probability_solid_angle): a part
     # dropped with a random orientation first lands on the hull face its
     # gravity ray from the COG meets (probability: the face's solid angle / 4
     # pi), then rolls, without inertia, over the edge the COG's projection is
@@ -105,9 +110,22 @@ def _hull_faces(part: Part) -> dict:
     # float: with no stable face (a COG outside the hull) bincount of nothing is int.
     probability = np.bincount(dest[stable[dest]], weights=omega[stable[dest]],
                               minlength=k).astype(float) / (4 * np.pi)
+    rolls_to = np.where(stable[dest], dest, -1)
+    # The same with the marginal faces as minima too: the share that reaches each
+    # marginal face (what a marginal pose is given; the stable shares sum to 1).
+    sink = stable | (np.abs(margin) <= planar)
+    roll[g[unstable_edges]] = np.where(sink[g[unstable_edges]], g[unstable_edges],
+                                       rev_face[unstable_edges])
+    roll[sink] = np.flatnonzero(sink)
+    dest = roll.copy()
+    for _ in range(int(np.ceil(np.log2(k + 1))) + 1):
+        dest = dest[dest]
+    reach = np.bincount(dest[sink[dest]], weights=omega[sink[dest]],
+                        minlength=k).astype(float) / (4 * np.pi)
     return {"normals": readonly(normals), "distance": readonly(distance),
             "margin": readonly(margin), "area": readonly(area), "planar": planar,
-            "probability": readonly(probability)}
+            "probability": readonly(probability), "reach": readonly(reach),
+            "rolls_to": readonly(rolls_to)}
 
 
 def _outline_margins(margin, vertices, faces, labels, normals, planar):
@@ -174,16 +192,41 @@ def _poses(part: Part, marginal: bool) -> tuple[Pose, ...]:
         chosen = np.flatnonzero((margin > planar) & (distance > planar))
     # Lowest COG first (usually the most stable), ties by normal, all rounded
     # at the tolerance so that float noise cannot reorder them.
-    q = lambda x: np.round(x / planar).astype(np.int64)  # noqa: E731
+    q = lambda x: np.round(x / planar).astype(np.int64)
     qn = np.round(normals[chosen] / 1e-9).astype(np.int64)
     order = np.lexsort((-qn[:, 0], -qn[:, 1], -qn[:, 2], q(distance[chosen])))
     chosen = chosen[order]
-    return tuple(
+    solid = faces["reach"] if marginal else faces["probability"]
+    poses = tuple(
         Pose(id=i + 1, normal=readonly(normals[j]), distance=float(distance[j]),
              tip_angle=float(np.arctan2(max(margin[j], 0.0), distance[j])),
              area=float(faces["area"][j]), marginal=marginal,
-             probability=None if marginal else float(faces["probability"][j]))
+             probability_solid_angle=float(solid[j]))
         for i, j in enumerate(chosen))
+    return _with_basins(part, poses, marginal)
+
+
+def _with_basins(part: Part, poses: tuple[Pose, ...], marginal: bool) -> tuple[Pose, ...]:
+    """``poses`` with ``probability`` set: their gradient-flow basins' shares
+    (:func:`planner.capture.basin_probabilities`). A marginal pose gets the share
+    that reaches it with the marginal faces as minima beside the stable ones
+    (the stable poses' own shares, without them, sum to 1)."""
+    from .capture import basin_probabilities
+
+    if not poses:
+        return poses
+    if marginal:
+        stable = stable_poses(part)
+        offset = len(stable) + 1
+        minima = stable + tuple(replace(p, id=offset + p.id) for p in poses)
+    else:
+        offset, minima = 0, poses
+    try:
+        share = basin_probabilities(part, minima)
+    except ValueError:
+        # No closed hull to flow on (degenerate input): the solid angles' estimate.
+        return tuple(replace(p, probability=p.probability_solid_angle) for p in poses)
+    return tuple(replace(p, probability=float(share[offset + p.id])) for p in poses)
 
 
 def stable_poses(part: Part) -> tuple[Pose, ...]:
