@@ -237,6 +237,7 @@ class _Landscape:
         self._basin_cache = None    # (areas, cell_poses), on first use
         self._cell_low = None       # per cell, the lowest u on it (its lowest corner)
         self.ids = tuple(p.id for p in poses)
+        self.pose_normal = {p.id: _unit(np.asarray(p.normal, float)) for p in poses}
         self.com = np.asarray(part.com, float)
         tri = np.asarray(tri, np.int64)
         tri_n = _unit(np.asarray(tri_n, float))
@@ -827,10 +828,14 @@ class _Landscape:
         pts = (k[:, None] + r * (cos * i[:, None] + sin * j[:, None])).reshape(-1, 3)
         ders = (-sweep[arc_of, None, None] * r
                 * (-sin * i[:, None] + cos * j[:, None])).reshape(-1, 3)
-        for v in np.argsort(-self.Vn)[:8]:
-            pole = self.Vhat[v]
-            if (pts @ -pole).max() < 1 - 0.05:
-                break
+        # About the pose's normal where its antipode is far from the boundary: it
+        # lies inside, and a tiny region's area comes without cancellation.
+        pole = self.pose_normal[region.pose]
+        if (pts @ -pole).max() > 1 - 0.05 or region.contains(-pole[None])[0]:
+            for v in np.argsort(-self.Vn)[:8]:
+                pole = self.Vhat[v]
+                if (pts @ -pole).max() < 1 - 0.05:
+                    break
         ex = _unit(np.cross(pole, [1.0, 0.0, 0.0] if abs(pole[0]) < 0.9 else [0.0, 1.0, 0.0]))
         ey = np.cross(pole, ex)
         x, y, z = pts @ ex, pts @ ey, pts @ pole

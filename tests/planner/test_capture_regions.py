@@ -38,11 +38,18 @@ from tests import generated
 from tests.conftest import sample_part_path
 
 BAND = 1.0
-LATTICE_ERROR = 2e-3   # basin shares integrated on the default lattice (module docstring)
+# The brute force's resolution: starts within a few 2e-3 rad steps of a basin
+# boundary may go either way (a boundary length of ~2 pi times that, over 4 pi).
+DESCENT_SLACK = 2e-3
 REAL_PARTS = ["featuretype.STL", "angle_block.STL", "idler_riser.STL", "plate_holes.STL",
               "octagonal_pocket.stl", "1002_tray_bottom.STL", "round.stl", "7_8ths_cube.stl",
               "origin_inside.STL"]
-DESCENT_PARTS = ["featuretype.STL", "angle_block.STL", "7_8ths_cube.stl", "plate_holes.STL"]
+DESCENT_PARTS = ["featuretype.STL", "angle_block.STL", "7_8ths_cube.stl", "plate_holes.STL",
+                 "idler_riser.STL", "octagonal_pocket.stl", "1002_tray_bottom.STL",
+                 "origin_inside.STL"]
+# (round.stl's 38 rim poses lie between saddles so shallow that the brute force's
+# budget of 4 rad does not bring most starts within 0.01 rad of a pose normal; its
+# basins are checked against the lattice in test_basin_probabilities.)
 GENERATED = generated.generated_parts({"star_prism": 1, "convex": 2, "l_bracket": 1,
                                        "u_shape": 1, "stepped_shaft": 1})
 
@@ -141,7 +148,7 @@ def _check_against_descent(part, n=1500, seed=5):
     for pid, p in probs.items():
         share = np.mean(brute == pid)
         sigma = np.sqrt(max(p * (1 - p), 1 / n) / n)
-        assert abs(share - p) < 4.5 * sigma + LATTICE_ERROR, (pid, share, p)
+        assert abs(share - p) < 4.5 * sigma + DESCENT_SLACK, (pid, share, p)
     # Each start settled differently lies at a basin boundary: a little way round
     # it, the exact flow reaches the brute force's pose too.
     odd = np.flatnonzero(brute != exact)
@@ -197,7 +204,7 @@ def _check_regions(part, n=120_000):
         mask &= deep
         assert r.area == pytest.approx((mask.sum() + band) / n * 4 * np.pi,
                                        abs=max(0.02 * r.area, 30 * spacing ** 2) + 1e-9)
-        assert r.area <= 4 * np.pi * probs[r.pose] + 4 * np.pi * LATTICE_ERROR
+        assert r.area <= 4 * np.pi * probs[r.pose] * (1 + 1e-9) + 1e-9   # C(f) in the basin
         for arc in r.arcs:
             a = arc.points(9)
             assert np.allclose(potential(part, a), r.level, atol=1e-9 * scale)
@@ -246,7 +253,7 @@ def test_cube_six_equal_basins_and_regions():
     part = _box(1, 1, 1)
     probs = basin_probabilities(part)
     assert len(probs) == 6
-    assert all(p == pytest.approx(1 / 6, abs=LATTICE_ERROR / 4) for p in probs.values())
+    assert all(p == pytest.approx(1 / 6, abs=1e-12) for p in probs.values())
     regions = capture_regions(part)
     assert {round(r.level, 9) for r in regions} == {round(np.sqrt(2), 9)}
     areas = [r.area for r in regions]
@@ -265,7 +272,7 @@ def test_cuboid_basins_match_closed_form(dims):
     rot = generated.random_rotation(np.random.default_rng(len(dims) + int(10 * sum(dims))))
     for pose in stable_poses(part):
         axis = int(np.argmax(np.abs(rot.T @ pose.normal)))
-        assert probs[pose.id] == pytest.approx(expect[axis], abs=LATTICE_ERROR / 2), (
+        assert probs[pose.id] == pytest.approx(expect[axis], abs=1e-9), (
             pose.id, axis)
 
 
@@ -284,20 +291,32 @@ def test_binom3_basins_solid_angles_and_rolls():
     small = [p for p in poses if p.normal[0] > 0.8]
     large = [p for p in poses if p.normal[0] < 0]
     assert len(small) == 2 and len(large) == 2
+    for p in poses:
+        assert p.probability == probs[p.id]
     for p in small:
-        assert probs[p.id] == pytest.approx(0.130, abs=1.5e-3)
-        assert p.probability == pytest.approx(0.135, abs=1.5e-3)
+        assert p.probability == pytest.approx(0.130, abs=1e-3)
+        assert p.probability_solid_angle == pytest.approx(0.135, abs=1e-3)
     for p in large:
-        assert probs[p.id] == pytest.approx(0.370, abs=1.5e-3)
-        assert p.probability == pytest.approx(0.365, abs=1.5e-3)
-    # 329 measured rolls: 74 on the small pair, 255 on the large one.
+        assert p.probability == pytest.approx(0.370, abs=1e-3)
+        assert p.probability_solid_angle == pytest.approx(0.365, abs=1e-3)
+    # 329 measured rolls: 74 on the small pair, 255 on the large one. The pair's
+    # share has a sampling error sigma = sqrt(p (1 - p) / 329) = 0.023: the basins'
+    # 0.261 lies within 2 sigma of the measured 0.225 and closer than the solid
+    # angles' 0.270 (which cannot be told apart from it by 329 rolls at 2 sigma:
+    # that the basins are closer is what the data say, not a significant test).
+    measured = 74 / 329
+    sigma = np.sqrt(measured * (1 - measured) / 329)
+    basin_pair = sum(p.probability for p in small)
+    solid_pair = sum(p.probability_solid_angle for p in small)
+    assert abs(basin_pair - measured) < 2 * sigma
+    assert abs(basin_pair - measured) < abs(solid_pair - measured)
     rolls = np.array([74, 255])
 
     def chi2(p_small):
         expect = 329 * np.array([2 * p_small, 1 - 2 * p_small])
         return float(np.sum((rolls - expect) ** 2 / expect))
 
-    assert chi2(probs[small[0].id]) < chi2(small[0].probability)
+    assert chi2(small[0].probability) < chi2(small[0].probability_solid_angle)
     _check_against_descent(part)
     _check_regions(part)
 
@@ -320,7 +339,7 @@ def test_rotated_and_jittered_parts_give_the_same_values():
     reg_b = {r.pose: r for r in capture_regions(moved)}
     scale = base.scale
     for i, j in match.items():
-        assert prob_a[i] == pytest.approx(prob_b[j], abs=LATTICE_ERROR)
+        assert prob_a[i] == pytest.approx(prob_b[j], abs=1e-5)   # float32 noise
         assert reg_a[i].level == pytest.approx(reg_b[j].level, abs=1e-5 * scale)
         assert reg_a[i].area == pytest.approx(reg_b[j].area, abs=1e-4 + 1e-3 * reg_a[i].area)
     q = _random_unit(rng, 500)
