@@ -342,29 +342,29 @@ class _Landscape:
         gap = np.linalg.norm(foot - near, axis=1)
         inward = np.cross(normals[g], seg)
         inside = np.einsum("ij,ij->i", foot - P, inward) > 0
-        push_q, push_face = [], []
-        for f in range(k):
-            if pose_of[f] >= 0:
-                continue
-            sel = np.flatnonzero(g == f)
-            if not len(sel):
-                continue
-            if np.all(inside[sel]):  # a minimum that is not a listed pose: off its nearest edge
-                j = sel[np.argmin(gap[sel])]
-                nxt[f] = bnd_rev[boundary][j]
-                continue
-            j = sel[np.argmin(np.where(inside[sel], np.inf, gap[sel]))]
-            if 1e-9 < tt[j] < 1 - 1e-9:
-                nxt[f] = bnd_rev[boundary][j]   # rolls over that edge onto its neighbour
-            else:
-                direction = _unit(foot[j] - near[j])
-                push_q.append(_unit(normals[f] + _PUSH * direction))
-                push_face.append(f)
+        # Per face, its boundary edge the COG's foot is nearest to beyond (or, for
+        # a minimum that is not a listed pose, nearest to at all): one sort.
+        across = bnd_rev[boundary]
+        all_inside = np.bincount(g, weights=~inside, minlength=k) == 0
+        key = np.where(all_inside[g] | ~inside, gap, np.inf)
+        order = np.lexsort((key, g))
+        first = order[np.r_[True, g[order[1:]] != g[order[:-1]]]]
+        faces_, js = g[first], first
+        keep = pose_of[faces_] < 0
+        faces_, js = faces_[keep], js[keep]
+        over = all_inside[faces_] | ((tt[js] > 1e-9) & (tt[js] < 1 - 1e-9))
+        nxt[faces_[over]] = across[js[over]]   # rolls over that edge onto its neighbour
+        push_face = faces_[~over].tolist()     # off a vertex: a push toward the foot
+        jp = js[~over]
+        push_q = list(_unit(normals[faces_[~over]]
+                            + _PUSH * _unit(foot[jp] - near[jp])))
+        # The push starts in the cell of that vertex (no search over all of them).
+        push_cell = np.where(tt[jp] >= 0.5, e_to[boundary][jp], e_from[boundary][jp])
         self.face_next = nxt
         self.push_from = dict(zip(push_face, push_q))
         self.face_dest = None
         if push_q:
-            reached = self._flow(np.array(push_q))
+            reached = self._flow(np.array(push_q), push_cell)
             nxt[np.array(push_face)] = reached
         dest = nxt.copy()
         for _ in range(int(np.ceil(np.log2(k + 1))) + 2):
@@ -443,12 +443,15 @@ class _Landscape:
                          np.einsum("ij,ij->i", x, self.e1[c, j]))
         return (ang >= self.sp[c, j]).astype(np.int64), ang
 
-    def _flow(self, q):
-        """Merged face label each q's descent first reaches (exactly, cell by cell)."""
+    def _flow(self, q, cell=None):
+        """Merged face label each q's descent first reaches (exactly, cell by cell),
+        from the vertex cells ``cell`` (default: found)."""
         q = np.array(q, float)
         n = len(q)
         out = np.full(n, -1, np.int64)
-        cell = np.argmax(q @ self.V.T, axis=1)
+        if cell is None:
+            cell = np.argmax(q @ self.V.T, axis=1)
+        cell = np.array(cell, np.int64)
         active = np.arange(n)
         for _ in range(4 * len(self.V) + 8):
             if not len(active):
@@ -637,8 +640,13 @@ class _Landscape:
             ey = cross(a, ex)
             lo = sorted((min(math.atan2(dot(x, ey), dot(x, ex)),
                              math.atan2(dot(y, ey), dot(y, ex))), lab) for x, y, lab in far)
-            starts = [p for p, _ in lo]
-            labs = [lab for _, lab in lo]
+            # Only where the label changes does a near edge need a cut (on a
+            # smooth hull most of a cell goes one way: the cuts would multiply).
+            starts, labs = [lo[0][0]], [lo[0][1]]
+            for p, lab in lo[1:]:
+                if lab != labs[-1]:
+                    starts.append(p)
+                    labs.append(lab)
             cuts = starts[1:]
             for w, n1, n2 in near:
                 p1 = math.atan2(dot(n1, ey), dot(n1, ex))

@@ -182,6 +182,7 @@ class Pose:
         out = {"id": self.id, **({"name": self.name} if self.name else {}),
                "normal": _floats(self.normal),
                "distance": float(self.distance), "probability": self.probability,
+               "probability_solid_angle": self.probability_solid_angle,
                "tip_angle_deg": math.degrees(self.tip_angle), "area": float(self.area)}
         if self.marginal:
             out["marginal"] = True
