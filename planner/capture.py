@@ -22,13 +22,21 @@ Public API
     boundary (closed form), across an edge into the next cell, or along an
     attractive edge arc (a valley the part rolls along on that edge) to a face
     normal, and from an unstable face on as the part rolls off it.
+:func:`settle_path`
+    The same flow as a path (k, 3) from q to its pose's normal, to animate.
 :func:`basin_probabilities`
-    The areas of the gradient-flow basins / 4 pi (they partition the sphere).
-    Integrated by :func:`settle` on a spherical Fibonacci lattice of
-    ``n_samples`` points (equal-area, quasi-random): the error of an area
-    fraction is about the basin boundary's length times the lattice spacing
-    squared, well under 1e-3 at the default 2**16 points (tested against a
-    closed form and brute-force descent).
+    The areas of the gradient-flow basins / 4 pi (they partition the sphere),
+    exact: in a vertex cell the flow runs along great circles away from the
+    vertex's direction, so a cell splits into sectors about that direction, each
+    labelled by where its far edge sends the flow (an edge valley's two sides, or
+    the labels of the cell it crosses into; the flow only ever crosses from a
+    longer vertex's cell into a shorter one's, so one pass in order of |v|
+    labels all); the
+    sectors' areas are sums of spherical triangles. Float precision on clean
+    hulls (a cuboid's closed form to 1e-15), within 1e-5 relative where the
+    rebuilt hull merged noise-close corners; the lattice (``method="lattice"``,
+    counting :func:`settle` on a Fibonacci lattice) is kept as a check and as
+    the fallback where the hull cannot be rebuilt from its planes.
 :func:`capture_regions`
     For every stable pose f its capture region C(f) (Eq. 4): the component of
     {u < level} containing f, ``level`` the lowest saddle value at which that
@@ -36,10 +44,12 @@ Public API
     saddles in increasing order). Its boundary is returned exactly as circular
     arcs of the circles {(v - com) . q = level}, each arc the part of such a
     circle inside v's cell that borders C(f); its area is the boundary integral
-    of the arcs (Gauss-Legendre on each smooth arc: exact to ~1e-12 sr); its
-    membership test is exact: ``u(q) < level`` and ``settle(q) == f`` (descent
-    never climbs, so it stays in q's sublevel component, whose only minimum is
-    f).
+    of the arcs (Gauss-Legendre on each smooth arc, about the pose's normal:
+    exact to ~1e-12 of the area, so a region a hair wide keeps its arcs and its
+    tiny area); its membership test is exact: ``u(q) < level`` and ``settle(q)
+    == f`` (descent never climbs, so it stays in q's sublevel component, whose
+    only minimum is f); with a margin m, ``u(q) < level - R m`` (R the hull's
+    radius), which every tilt of q by up to m keeps.
 """
 from __future__ import annotations
 
