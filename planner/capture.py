@@ -22,13 +22,21 @@ Public API
     boundary (closed form), across an edge into the next cell, or along an
     attractive edge arc (a valley the part rolls along on that edge) to a face
     normal, and from an unstable face on as the part rolls off it.
+:func:`settle_path`
+    The same flow as a path (k, 3) from q to its pose's normal, to animate.
 :func:`basin_probabilities`
-    The areas of the gradient-flow basins / 4 pi (they partition the sphere).
-    Integrated by :func:`settle` on a spherical Fibonacci lattice of
-    ``n_samples`` points (equal-area, quasi-random): the error of an area
-    fraction is about the basin boundary's length times the lattice spacing
-    squared, well under 1e-3 at the default 2**16 points (tested against a
-    closed form and brute-force descent).
+    The areas of the gradient-flow basins / 4 pi (they partition the sphere),
+    exact: in a vertex cell the flow runs along great circles away from the
+    vertex's direction, so a cell splits into sectors about that direction, each
+    labelled by where its far edge sends the flow (an edge valley's two sides, or
+    the labels of the cell it crosses into; the flow only ever crosses from a
+    longer vertex's cell into a shorter one's, so one pass in order of |v|
+    labels all); the
+    sectors' areas are sums of spherical triangles. Float precision on clean
+    hulls (a cuboid's closed form to 1e-15), within 1e-5 relative where the
+    rebuilt hull merged noise-close corners; the lattice (``method="lattice"``,
+    counting :func:`settle` on a Fibonacci lattice) is kept as a check and as
+    the fallback where the hull cannot be rebuilt from its planes.
 :func:`capture_regions`
     For every stable pose f its capture region C(f) (Eq. 4): the component of
     {u < level} containing f, ``level`` the lowest saddle value at which that
@@ -36,14 +44,18 @@ Public API
     saddles in increasing order). Its boundary is returned exactly as circular
     arcs of the circles {(v - com) . q = level}, each arc the part of such a
     circle inside v's cell that borders C(f); its area is the boundary integral
-    of the arcs (Gauss-Legendre on each smooth arc: exact to ~1e-12 sr); its
-    membership test is exact: ``u(q) < level`` and ``settle(q) == f`` (descent
-    never climbs, so it stays in q's sublevel component, whose only minimum is
-    f).
+    of the arcs (Gauss-Legendre on each smooth arc, about the pose's normal:
+    exact to ~1e-12 of the area, so a region a hair wide keeps its arcs and its
+    tiny area); its membership test is exact: ``u(q) < level`` and ``settle(q)
+    == f`` (descent never climbs, so it stays in q's sublevel component, whose
+    only minimum is f); with a margin m, ``u(q) < level - R m`` (R the hull's
+    radius), which every tilt of q by up to m keeps.
 """
 from __future__ import annotations
 
+import bisect
 import itertools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -61,9 +73,11 @@ __all__ = [
     "potential",
     "saddles",
     "settle",
+    "settle_path",
 ]
 
 _PUSH = 1e-7  # radians: a start just off an unstable face, toward its roll-off vertex
+PATH_STEP = np.pi / 90  # radians (2 degrees): settle_path's default spacing, smooth to animate
 
 
 @dataclass(frozen=True)
@@ -106,12 +120,19 @@ class CaptureRegion:
     arcs: tuple[Arc, ...]
     _land: _Landscape = field(repr=False, compare=False, default=None)
 
-    def contains(self, q) -> np.ndarray:
-        """``(n,)`` bool: whether each configuration ``q`` (n, 3) lies in C(f)."""
+    def contains(self, q, margin: float = 0.0) -> np.ndarray:
+        """``(n,)`` bool: whether each configuration ``q`` (n, 3) lies in C(f).
+
+        With ``margin`` (radians) > 0: inside by that margin in height, u(q) <
+        level - R * margin with R the hull's radius about the COG (a tilt by
+        ``margin`` changes u by at most R * margin, so such a q stays in C(f)
+        under any error of up to ``margin``). A height, not an angle from the
+        boundary, so that the region's cusp at its saddle keeps a neighbourhood.
+        """
         q = _unit(np.atleast_2d(np.asarray(q, float)))
         if self.level is None:
             return np.ones(len(q), bool)
-        below = self._land.potential(q) < self.level
+        below = self._land.potential(q) < self.level - self._land.radius * float(margin)
         out = np.zeros(len(q), bool)
         out[below] = self._land.settle(q[below]) == self.pose
         return out
@@ -136,17 +157,43 @@ def settle(part: Part, q, poses: tuple[Pose, ...] | None = None) -> np.ndarray:
     return _landscape(part, poses).settle(_unit(np.atleast_2d(np.asarray(q, float))))
 
 
+def settle_path(part: Part, q, poses: tuple[Pose, ...] | None = None, *,
+                step: float = PATH_STEP) -> np.ndarray:
+    """The quasi-static settling roll from the configuration ``q`` (3,): ``(k, 3)``.
+
+    Unit vectors (part frame) from ``q`` to the normal of the pose :func:`settle`
+    gives, along the same exact flow: great circles away from a vertex's direction
+    within its cell, along an edge's arc where the part rolls on that edge, and
+    over an edge or off a vertex from an unstable face. Each piece is sampled at
+    most ``step`` radians apart (fine enough to animate); u never increases along
+    it except on the tolerance's width off an unlisted near-minimum face.
+    """
+    q = _unit(np.asarray(q, float).reshape(3))
+    return readonly(_landscape(part, poses).path(q, float(step)))
+
+
 def basin_probabilities(part: Part, poses: tuple[Pose, ...] | None = None, *,
-                        n_samples: int = 2 ** 16) -> dict[int, float]:
+                        method: str = "exact", n_samples: int = 2 ** 16) -> dict[int, float]:
     """The gradient-flow basin of each pose, as a share of the sphere: ``{pose id: p}``.
 
-    They sum to 1. Integrated on a Fibonacci lattice of ``n_samples`` points
-    (see the module docstring for the accuracy).
+    They sum to 1 (the poses given count as the only minima; a face that is
+    none of them hands its share on as the flow leaves it). ``method="exact"``
+    integrates the basins' areas cell by cell (to float precision; see
+    :meth:`_Landscape._basins`), falling back to the lattice where the hull
+    could not be rebuilt from its planes; ``"lattice"`` counts :func:`settle`
+    on a Fibonacci lattice of ``n_samples`` points (error about the basin
+    boundary's length times the spacing squared: ~1e-4 at 2**16).
     """
+    if method not in ("exact", "lattice"):
+        raise ValueError(f"method must be 'exact' or 'lattice', not {method!r}")
     land = _landscape(part, poses)
-    key = ("capture-basins", part.key, land.ids, n_samples)
+    key = ("capture-basins", part.key, land.ids, method, n_samples)
 
     def compute():
+        if method == "exact":
+            areas = land.basin_areas()
+            if areas is not None:
+                return {i: a / (4 * np.pi) for i, a in areas.items()}
         dest = land.settle(fibonacci_sphere(n_samples))
         return {int(i): float(np.count_nonzero(dest == i)) / n_samples for i in land.ids}
 
@@ -197,7 +244,10 @@ class _Landscape:
         from .poses import _across, _hull
 
         hull_vertices, tri, tri_n, tri_area = _hull(part)
+        self._basin_cache = None    # (areas, cell_poses), on first use
+        self._cell_low = None       # per cell, the lowest u on it (its lowest corner)
         self.ids = tuple(p.id for p in poses)
+        self.pose_normal = {p.id: _unit(np.asarray(p.normal, float)) for p in poses}
         self.com = np.asarray(part.com, float)
         tri = np.asarray(tri, np.int64)
         tri_n = _unit(np.asarray(tri_n, float))
@@ -212,12 +262,14 @@ class _Landscape:
         offsets = (np.bincount(labels, weights=corner.sum(1), minlength=k)
                    / (3 * np.bincount(labels, minlength=k)).clip(1))
         cleaned = _clean_polytope(normals, offsets, 10 * part.tol.planar * part.scale)
+        self.cleaned = cleaned is not None
         if cleaned is not None:
             V, tri, labels = cleaned
         self.V = V
         nv = len(V)
         self.Vn = np.linalg.norm(V, axis=1)
         self.Vhat = V / self.Vn[:, None].clip(1e-300)
+        self.radius = float(self.Vn.max())
         # Which merged face is which pose: the same normal (poses are built from these).
         pose_of = np.full(k, -1, np.int64)
         for p in poses:
@@ -280,6 +332,7 @@ class _Landscape:
                              np.einsum("ikj,ikj->ik", self.foot, n1p))
         self.end_label = np.stack([l1, l2], axis=-1)
         self.labels = labels
+        self.vm, self.wm = vm, wm
 
         # Where each merged face sends the part: itself for a pose; otherwise
         # over the boundary edge or vertex nearest the COG's foot on its plane.
@@ -299,34 +352,47 @@ class _Landscape:
         gap = np.linalg.norm(foot - near, axis=1)
         inward = np.cross(normals[g], seg)
         inside = np.einsum("ij,ij->i", foot - P, inward) > 0
-        push_q, push_face = [], []
-        for f in range(k):
-            if pose_of[f] >= 0:
-                continue
-            sel = np.flatnonzero(g == f)
-            if not len(sel):
-                continue
-            if np.all(inside[sel]):  # a minimum that is not a listed pose: off its nearest edge
-                j = sel[np.argmin(gap[sel])]
-                nxt[f] = bnd_rev[boundary][j]
-                continue
-            j = sel[np.argmin(np.where(inside[sel], np.inf, gap[sel]))]
-            if 1e-9 < tt[j] < 1 - 1e-9:
-                nxt[f] = bnd_rev[boundary][j]   # rolls over that edge onto its neighbour
-            else:
-                direction = _unit(foot[j] - near[j])
-                push_q.append(_unit(normals[f] + _PUSH * direction))
-                push_face.append(f)
+        # Per face, its boundary edge the COG's foot is nearest to beyond (or, for
+        # a minimum that is not a listed pose, nearest to at all): one sort.
+        across = bnd_rev[boundary]
+        all_inside = np.bincount(g, weights=~inside, minlength=k) == 0
+        key = np.where(all_inside[g] | ~inside, gap, np.inf)
+        order = np.lexsort((key, g))
+        first = order[np.r_[True, g[order[1:]] != g[order[:-1]]]]
+        faces_, js = g[first], first
+        keep = pose_of[faces_] < 0
+        faces_, js = faces_[keep], js[keep]
+        over = all_inside[faces_] | ((tt[js] > 1e-9) & (tt[js] < 1 - 1e-9))
+        nxt[faces_[over]] = across[js[over]]   # rolls over that edge onto its neighbour
+        push_face = faces_[~over].tolist()     # off a vertex: a push toward the foot
+        jp = js[~over]
+        push_q = list(_unit(normals[faces_[~over]]
+                            + _PUSH * _unit(foot[jp] - near[jp])))
+        # The push starts in the cell of that vertex (no search over all of them).
+        push_cell = np.where(tt[jp] >= 0.5, e_to[boundary][jp], e_from[boundary][jp])
         self.face_next = nxt
+        self.push_from = dict(zip(push_face, push_q))
         self.face_dest = None
         if push_q:
-            reached = self._flow(np.array(push_q))
+            reached = self._flow(np.array(push_q), push_cell)
             nxt[np.array(push_face)] = reached
         dest = nxt.copy()
         for _ in range(int(np.ceil(np.log2(k + 1))) + 2):
             dest = dest[dest]
         self.face_dest = dest
-        self.face_pose = np.where(pose_of[dest] >= 0, pose_of[dest], -1)
+        face_pose = np.where(pose_of[dest] >= 0, pose_of[dest], -1)
+        # Where the flow stalls on a face that is no listed pose (on a broken
+        # mesh a roll-off that comes back: float noise between the pose test's
+        # margins and this hull), the solid-angle estimate's roll decides, so
+        # that the listed poses' basins still partition the sphere.
+        from .poses import hull_faces
+
+        rolls = np.asarray(hull_faces(part)["rolls_to"])
+        if len(rolls) == k:
+            stuck = face_pose[dest] < 0
+            fallback = np.where(rolls >= 0, pose_of[np.maximum(rolls, 0)], -1)
+            face_pose[dest[stuck]] = fallback[stuck]
+        self.face_pose = face_pose
 
         # Edge saddles: attractive edges whose foot direction lies inside the arc.
         sv, sk = np.nonzero(self.attractive & (np.arange(nv)[:, None] < w)
@@ -351,47 +417,63 @@ class _Landscape:
     def settle(self, q):
         return self.face_pose[self.face_dest[self._flow(q)]]
 
-    def _flow(self, q):
-        """Merged face label each q's descent first reaches (exactly, cell by cell)."""
+    def _step(self, c, x):
+        """One piece of the flow in the cells ``c`` (m,) from ``x`` (m, 3): along the
+        great circle ``cos(s) a + sin(s) b`` away from the vertex direction ``a``, from
+        ``s = t0`` to ``t`` where it leaves the cell over the edge to neighbour slot ``j``.
+        Returns ``(a, b, t0, t, j)``."""
+        a = self.Vhat[c]
+        b = x - np.einsum("ij,ij->i", x, a)[:, None] * a
+        bn = np.linalg.norm(b, axis=1)
+        at_top = bn < 1e-12   # at the vertex's direction: any way down
+        if np.any(at_top):
+            alt = np.cross(a[at_top], [0.5773502691896258, 0.5773502691896258,
+                                       0.5773502691896258])
+            alt[np.linalg.norm(alt, axis=1) < 1e-6] = np.cross(
+                a[at_top][np.linalg.norm(alt, axis=1) < 1e-6], [1.0, 0.0, 0.0])
+            b[at_top] = alt
+            bn = np.linalg.norm(b, axis=1)
+        b /= bn[:, None]
+        t0 = np.arctan2(np.einsum("ij,ij->i", x, b), np.einsum("ij,ij->i", x, a))
+        d = self.d[c]                                          # (m, D, 3)
+        A = np.einsum("ikj,ij->ik", d, a)
+        B = np.einsum("ikj,ij->ik", d, b)
+        phi = np.arctan2(B, A)
+        dt = np.mod(phi + np.pi / 2 - t0[:, None], 2 * np.pi)
+        dt = np.where(dt > 1.5 * np.pi, 0.0, np.where(dt > np.pi, np.inf, dt))
+        dt = np.where(self.valid[c] & (np.hypot(A, B) > 1e-15 * self.Vn[c, None]), dt, np.inf)
+        j = np.argmin(dt, axis=1)
+        t = t0 + dt[np.arange(len(c)), j]
+        return a, b, t0, t, j
+
+    def _slide_end(self, c, j, x):
+        """Which end (0: n1, 1: n2) of the attractive arcs ``(c, j)`` the flow from
+        ``x`` on them runs to, and the angle of ``x`` along them."""
+        ang = np.arctan2(np.einsum("ij,ij->i", x, self.e2[c, j]),
+                         np.einsum("ij,ij->i", x, self.e1[c, j]))
+        return (ang >= self.sp[c, j]).astype(np.int64), ang
+
+    def _flow(self, q, cell=None):
+        """Merged face label each q's descent first reaches (exactly, cell by cell),
+        from the vertex cells ``cell`` (default: found)."""
         q = np.array(q, float)
         n = len(q)
         out = np.full(n, -1, np.int64)
-        cell = np.argmax(q @ self.V.T, axis=1)
+        if cell is None:
+            cell = np.argmax(q @ self.V.T, axis=1)
+        cell = np.array(cell, np.int64)
         active = np.arange(n)
         for _ in range(4 * len(self.V) + 8):
             if not len(active):
                 break
             c, x = cell[active], q[active]
-            a = self.Vhat[c]
-            b = x - np.einsum("ij,ij->i", x, a)[:, None] * a
-            bn = np.linalg.norm(b, axis=1)
-            at_top = bn < 1e-12   # at the vertex's direction: any way down
-            if np.any(at_top):
-                alt = np.cross(a[at_top], [0.5773502691896258, 0.5773502691896258,
-                                           0.5773502691896258])
-                alt[np.linalg.norm(alt, axis=1) < 1e-6] = np.cross(
-                    a[at_top][np.linalg.norm(alt, axis=1) < 1e-6], [1.0, 0.0, 0.0])
-                b[at_top] = alt
-                bn = np.linalg.norm(b, axis=1)
-            b /= bn[:, None]
-            t0 = np.arctan2(np.einsum("ij,ij->i", x, b), np.einsum("ij,ij->i", x, a))
-            d = self.d[c]                                          # (m, D, 3)
-            A = np.einsum("ikj,ij->ik", d, a)
-            B = np.einsum("ikj,ij->ik", d, b)
-            phi = np.arctan2(B, A)
-            dt = np.mod(phi + np.pi / 2 - t0[:, None], 2 * np.pi)
-            dt = np.where(dt > 1.5 * np.pi, 0.0, np.where(dt > np.pi, np.inf, dt))
-            dt = np.where(self.valid[c] & (np.hypot(A, B) > 1e-15 * self.Vn[c, None]), dt, np.inf)
-            j = np.argmin(dt, axis=1)
-            t = t0 + dt[np.arange(len(c)), j]
+            a, b, _, t, j = self._step(c, x)
             x = np.cos(t)[:, None] * a + np.sin(t)[:, None] * b
             slide = self.attractive[c, j]
             # Attractive: along the arc, away from the foot's direction, to a face.
             if np.any(slide):
-                cs, js, xs = c[slide], j[slide], x[slide]
-                ang = np.arctan2(np.einsum("ij,ij->i", xs, self.e2[cs, js]),
-                                 np.einsum("ij,ij->i", xs, self.e1[cs, js]))
-                side = (ang >= self.sp[cs, js]).astype(np.int64)
+                cs, js = c[slide], j[slide]
+                side, _ = self._slide_end(cs, js, x[slide])
                 out[active[slide]] = self.end_label[cs, js, side]
             # Otherwise over the edge into the neighbour's cell.
             go = ~slide
@@ -401,6 +483,226 @@ class _Landscape:
         if len(active):  # cannot happen (u falls at every step); the face below, to be safe
             out[active] = np.argmax(q[active] @ self.face_normals.T, axis=1)
         return out
+
+    def path(self, q, step):
+        """``(k, 3)``: the configurations the flow from the unit vector ``q`` passes,
+        great-circle pieces sampled at most ``step`` apart, ending at its pose's normal
+        (or the face it stops on where that is no listed pose)."""
+        q = np.asarray(q, float)
+        pts = [q[None]]
+
+        def great(a, b, s0, s1):
+            k = max(1, int(np.ceil(abs(s1 - s0) / step)))
+            s = np.linspace(s0, s1, k + 1)[1:]
+            pts.append(np.cos(s)[:, None] * a + np.sin(s)[:, None] * b)
+
+        def towards(x, y):
+            """x to y along the shorter great circle."""
+            w = y - (x @ y) * x
+            wn = np.linalg.norm(w)
+            if wn < 1e-15:
+                pts.append(y[None])
+                return
+            great(x, w / wn, 0.0, float(np.arctan2(wn, x @ y)))
+            pts[-1][-1] = y
+
+        x = q
+        c = int(np.argmax(self.V @ x))
+        label = -1
+        for _ in range(4 * len(self.V) + 8):
+            a, b, t0, t, j = self._step(np.array([c]), x[None])
+            a, b, t0, t, j = a[0], b[0], float(t0[0]), float(t[0]), int(j[0])
+            great(a, b, t0, t)
+            x = pts[-1][-1]
+            if self.attractive[c, j]:
+                side, ang = self._slide_end(np.array([c]), np.array([j]), x[None])
+                side, ang = int(side[0]), float(ang[0])
+                e1, e2 = self.e1[c, j], self.e2[c, j]
+                great(e1, e2, ang, 0.0 if side == 0 else float(self.S[c, j]))
+                label = int(self.end_label[c, j, side])
+                towards(pts[-1][-1], self.face_normals[label])
+                break
+            c = int(self.nbr[c, j])
+        else:
+            label = int(np.argmax(self.face_normals @ x))
+            towards(x, self.face_normals[label])
+        # From a face that is no pose: over its edge onto the next face, or off its
+        # vertex (the same rules as the flow's ``face_next``).
+        for _ in range(len(self.face_normals) + 1):
+            if self.pose_of[label] >= 0:
+                break
+            if label in self.push_from:
+                pts.append(self.path(self.push_from[label], step))   # goes on to the end
+                break
+            nxt = int(self.face_next[label])
+            if nxt == label:
+                break
+            towards(pts[-1][-1], self.face_normals[nxt])
+            label = nxt
+        return np.concatenate(pts)
+
+    # ----------------------------------------------------------------- basins
+
+    def basin_areas(self) -> dict[int, float] | None:
+        """The exact area (sr) of every pose's basin (see :meth:`_basins`), or None."""
+        return self._basins()[0]
+
+    def cell_poses(self) -> list[set] | None:
+        """Per hull vertex, the poses whose basins meet its cell (None: unknown)."""
+        return self._basins()[1]
+
+    def _basins(self):
+        """``(areas, cell_poses)``: the exact area (sr) of every pose's gradient-flow basin, or None where the
+        cells do not tile the sphere (then the caller falls back to the lattice).
+
+        Within the cell of vertex v the flow runs along great circles away from
+        v's direction a, so where a point goes depends only on its ray from a (the
+        angle psi about a) and the cell splits into sectors. The cell's edges are
+        *far* (the flow leaves over them: v . (v - w) > 0) or *near* (it enters);
+        along a far edge the destination is piecewise constant: an attractive
+        edge (the part rolls on it) sends each side of its saddle to one end's
+        face, a crossing edge v -> w hands on the labels of w's near edge there.
+        A crossing goes from the longer vertex to the shorter (|w|^2 <= v . w <
+        |v|^2), so the cells are labelled in order of |v|. Each cell's area per
+        label is then a sum of spherical triangles (a, x, y): plus those on its
+        far edge pieces, minus those on its near edge pieces (a lies outside the
+        cell then; the sectors are the differences of the two).
+        """
+        if self._basin_cache is None:
+            self._basin_cache = self._compute_basins()
+        return self._basin_cache
+
+    def _compute_basins(self):
+        if not self.cleaned:
+            return None, None
+        # Plain Python floats in the loop: it handles a few numbers per edge, where
+        # numpy's per-call overhead would be most of the time.
+        nv = len(self.V)
+        pose_of_label = self.face_pose[self.face_dest]
+        N = [tuple(x) for x in self.face_normals.tolist()]
+        A = [tuple(x) for x in self.Vhat.tolist()]
+        use = self.valid & (self.end_label[..., 0] != self.end_label[..., 1])
+        kind = np.where(self.vm <= 0, 0, np.where(self.wm > 0, 1, 2))   # near, valley, crossing
+        qs = (np.cos(self.sp)[..., None] * self.e1 + np.sin(self.sp)[..., None] * self.e2)
+        vs, ks = np.nonzero(use)
+        edges = [[] for _ in range(nv)]
+        sp, S = self.sp[vs, ks], self.S[vs, ks]
+        for v, w, i1, i2, c, s0, s1, sp_, S_, x in zip(
+                vs.tolist(), self.nbr[vs, ks].tolist(), self.end_label[vs, ks, 0].tolist(),
+                self.end_label[vs, ks, 1].tolist(), kind[vs, ks].tolist(),
+                pose_of_label[self.end_label[vs, ks, 0]].tolist(),
+                pose_of_label[self.end_label[vs, ks, 1]].tolist(),
+                sp.tolist(), S.tolist(), qs[vs, ks].tolist()):
+            if c == 0:
+                edges[v].append((0, w, N[i1], N[i2]))
+            elif c == 1:   # attractive: each side of the saddle to its end's pose
+                if 0 < sp_ < S_:
+                    x = tuple(x)
+                    edges[v].append((1, ((N[i1], x, s0), (x, N[i2], s1))))
+                else:          # the saddle off the arc: all of it to one end
+                    edges[v].append((1, ((N[i1], N[i2], s1 if sp_ <= 0 else s0),)))
+            else:
+                edges[v].append((2, w))
+
+        def dot(x, y):
+            return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+
+        def cross(x, y):
+            return (x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2],
+                    x[0] * y[1] - x[1] * y[0])
+
+        def unit(x):
+            n = math.sqrt(dot(x, x))
+            return (x[0] / n, x[1] / n, x[2] / n)
+
+        ta, tb, tc, signs, labels = [], [], [], [], []
+        cell_poses = [set() for _ in range(nv)]
+        near_store: dict[tuple[int, int], list] = {}
+        for v in np.argsort(self.Vn, kind="stable").tolist():
+            a = A[v]
+            far, near = [], []
+            for e in edges[v]:
+                if e[0] == 0:
+                    near.append(e[1:])
+                elif e[0] == 1:
+                    far += e[1]
+                else:
+                    got = near_store.pop((e[1], v), None)
+                    if got is None:
+                        return None, None
+                    far += got
+            for x, y, lab in far:
+                ta.append(a)
+                tb.append(x)
+                tc.append(y)
+                signs.append(1.0)
+                labels.append(lab)
+                cell_poses[v].add(lab)
+            if not near:
+                continue
+            # psi about a, from the direction of the cell's middle (a lies
+            # outside the cell: the cell spans less than pi in psi).
+            src = [(x, y) for x, y, _ in far] or [(x, y) for _, x, y in near]
+            mid = (sum(x[0] + y[0] for x, y in src), sum(x[1] + y[1] for x, y in src),
+                   sum(x[2] + y[2] for x, y in src))
+            h = dot(mid, a)
+            ex = unit((mid[0] - h * a[0], mid[1] - h * a[1], mid[2] - h * a[2]))
+            ey = cross(a, ex)
+            lo = sorted((min(math.atan2(dot(x, ey), dot(x, ex)),
+                             math.atan2(dot(y, ey), dot(y, ex))), lab) for x, y, lab in far)
+            # Only where the label changes does a near edge need a cut (on a
+            # smooth hull most of a cell goes one way: the cuts would multiply).
+            starts, labs = [lo[0][0]], [lo[0][1]]
+            for p, lab in lo[1:]:
+                if lab != labs[-1]:
+                    starts.append(p)
+                    labs.append(lab)
+            cuts = starts[1:]
+            for w, n1, n2 in near:
+                p1 = math.atan2(dot(n1, ey), dot(n1, ex))
+                p2 = math.atan2(dot(n2, ey), dot(n2, ex))
+                if p1 > p2:
+                    p1, p2, n1, n2 = p2, p1, n2, n1
+                inner = cuts[bisect.bisect_right(cuts, p1):bisect.bisect_left(cuts, p2)]
+                pts = [n1]
+                if inner:
+                    plane = cross(n1, n2)
+                    for c in inner:
+                        d = (math.cos(c) * ex[0] + math.sin(c) * ey[0],
+                             math.cos(c) * ex[1] + math.sin(c) * ey[1],
+                             math.cos(c) * ex[2] + math.sin(c) * ey[2])
+                        x = unit(cross(plane, cross(a, d)))
+                        pts.append(x if dot(x, d) > 0 else (-x[0], -x[1], -x[2]))
+                pts.append(n2)
+                bounds = [p1, *inner, p2]
+                pieces = []
+                for j in range(len(pts) - 1):
+                    m = 0.5 * (bounds[j] + bounds[j + 1])
+                    lab = labs[max(0, bisect.bisect_right(starts, m) - 1)]
+                    ta.append(a)
+                    tb.append(pts[j])
+                    tc.append(pts[j + 1])
+                    signs.append(-1.0)
+                    labels.append(lab)
+                    pieces.append((pts[j], pts[j + 1], lab))
+                near_store[(v, w)] = pieces
+        if not ta:
+            return None, None
+        x, y, z = np.array(ta), np.array(tb), np.array(tc)
+        num = np.abs(np.einsum("ij,ij->i", x, np.cross(y, z)))
+        den = 1.0 + np.einsum("ij,ij->i", x, y) + np.einsum("ij,ij->i", y, z) \
+            + np.einsum("ij,ij->i", z, x)
+        signed = 2.0 * np.arctan2(num, den) * np.asarray(signs)
+        # The cells tile the sphere: to float precision on a clean hull; a few
+        # 1e-6 sr off where the rebuilt hull merged noise-close corners (its
+        # tiny cells' corners are planes' normals, not quite their triangles').
+        total = float(signed.sum())
+        if abs(total - 4 * np.pi) > 1e-5 * 4 * np.pi:
+            return None, None
+        labels = np.asarray(labels)
+        areas = {i: max(0.0, float(signed[labels == i].sum())) * 4 * np.pi / total
+                 for i in self.ids}
+        return areas, cell_poses
 
     # ----------------------------------------------------------------- regions
 
@@ -428,68 +730,97 @@ class _Landscape:
                     level[i], saddle[i] = float(u), readonly(q)
             parent[rb] = ra
             members[ra] += members.pop(rb)
+        # Every region's candidate boundary pieces first, then one flow for all
+        # their midpoints: a piece borders C(f) where the flow from it (it runs
+        # straight down, away from the vertex's direction, below the level at
+        # once) reaches f. No probe off the arc: a region of any width is found.
+        # Only cells the pose's basin meets can hold C(f)'s boundary (C(f) lies
+        # in the basin).
+        cell_poses = self.cell_poses()
+        todo = []
+        for i in ids:
+            if level[i] is not None:
+                cells = None if cell_poses is None else np.array(
+                    [i in labs for labs in cell_poses])
+                todo += [(i, piece) for piece in self._circle_pieces(level[i], cells)]
+        mids = np.array([piece[-1] for _, piece in todo]).reshape(-1, 3)
+        dest = self.settle(mids) if len(mids) else np.zeros(0, np.int64)
+        arcs = {i: [] for i in ids}
+        for (i, piece), d in zip(todo, dest):
+            if d == i:
+                arcs[i].append(piece[0])
         out = []
         for i in ids:
             if level[i] is None:
                 out.append(CaptureRegion(i, None, None, 4 * np.pi, (), self))
                 continue
             region = CaptureRegion(i, level[i], saddle[i], 0.0, (), self)
-            arcs = self._arcs(region)
-            area = self._area(arcs, region)
-            out.append(CaptureRegion(i, level[i], saddle[i], area, tuple(arcs), self))
+            area = self._area(arcs[i], region)
+            out.append(CaptureRegion(i, level[i], saddle[i], area, tuple(arcs[i]), self))
         return out
 
-    def _arcs(self, region):
-        """The arcs of C(f)'s boundary: each circle {v . q = level} inside v's cell."""
-        L = region.level
-        arcs = []
-        for v in np.flatnonzero(self.Vn > L * (1 + 1e-12)):
-            c = self.Vhat[v]
-            cosr = L / self.Vn[v]
-            r = np.sqrt(max(0.0, 1 - cosr * cosr))
-            i = _unit(np.cross(c, [1.0, 0.0, 0.0] if abs(c[0]) < 0.9 else [0.0, 1.0, 0.0]))
-            j = np.cross(c, i)
+    def _circle_pieces(self, L, cells=None):
+        """``[(Arc, midpoint)]``: the pieces of the circles {v . q = L} inside v's cell,
+        split where the level set crosses itself (at saddles of this level)."""
+        out = []
+        # The circle meets v's cell only where the cell dips below L: at a corner
+        # (u over a cell is lowest at one of its corners, the faces' normals).
+        if self._cell_low is None:
+            self._cell_low = np.where(
+                self.valid, np.einsum("ij,ikj->ik", self.V,
+                                      self.face_normals[self.end_label[..., 0]]),
+                np.inf).min(axis=1)
+        candidates = (self.Vn > L * (1 + 1e-12)) & (self._cell_low < L * (1 + 1e-9))
+        if cells is not None:
+            candidates &= cells
+        at = np.abs(self.saddle_u - L) <= 1e-9 * L
+        vs = np.flatnonzero(candidates)
+        cs = self.Vhat[vs]
+        cosrs = L / self.Vn[vs]
+        rs = np.sqrt(np.clip(1 - cosrs * cosrs, 0.0, None))
+        ref = np.where((np.abs(cs[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+        iis = _unit(np.cross(cs, ref))
+        jjs = np.cross(cs, iis)
+        d = self.d[vs]                                               # (m, D, 3)
+        Cs = np.einsum("ikj,ij->ik", d, cosrs[:, None] * cs)
+        Rcs = rs[:, None] * np.einsum("ikj,ij->ik", d, iis)
+        Rss = rs[:, None] * np.einsum("ikj,ij->ik", d, jjs)
+        Rs_ = np.hypot(Rcs, Rss)
+        valid = self.valid[vs]
+        # A constraint the whole circle breaks: it misses the cell.
+        keep = ~np.any(valid & (Cs <= -Rs_), axis=1)
+        for n in np.flatnonzero(keep):
+            v, c, cosr, r, i, j = vs[n], cs[n], cosrs[n], rs[n], iis[n], jjs[n]
             k = cosr * c
-            pieces = [(0.0, 2 * np.pi)]
-            for slot in np.flatnonzero(self.valid[v]):
-                d = self.d[v, slot]
-                C, Rc, Rs = d @ k, r * (d @ i), r * (d @ j)
-                R = np.hypot(Rc, Rs)
-                if C >= R:
-                    continue
-                if C <= -R:
-                    pieces = []
+            cut = valid[n] & (Cs[n] < Rs_[n])
+            C, R, Rc, Rs = Cs[n, cut], Rs_[n, cut], Rcs[n, cut], Rss[n, cut]
+            parts = [(0.0, 2 * np.pi)]
+            for psi, alpha in zip(np.arctan2(Rs, Rc), np.arccos(np.clip(-C / R, -1.0, 1.0))):
+                parts = _intersect(parts, psi - alpha, 2 * alpha)
+                if not parts:
                     break
-                psi, alpha = np.arctan2(Rs, Rc), np.arccos(-C / R)
-                pieces = _intersect(pieces, psi - alpha, 2 * alpha)
-                if not pieces:
-                    break
-            pieces = _join(pieces)
-            full = pieces == [(0.0, 2 * np.pi)]
+            parts = _join(parts)
+            full = parts == [(0.0, 2 * np.pi)]
             # The boundary changes sides only where the level set crosses
             # itself: at saddles of exactly this level on the circle.
-            at = np.abs(self.saddle_u - L) <= 1e-9 * L
             on = at & (np.abs(self.saddle_q @ c - cosr) <= 1e-9)
             cuts = np.sort(np.mod(np.arctan2(self.saddle_q[on] @ j, self.saddle_q[on] @ i),
                                   2 * np.pi))
-            pieces = _split(pieces, cuts)
+            parts = _split(parts, cuts)
             if len(cuts):
                 full = False
-            for lo, length in pieces:
+            for lo, length in parts:
                 if length < 1e-12:
                     continue
                 mid = lo + length / 2
                 qm = k + r * (np.cos(mid) * i + np.sin(mid) * j)
-                inward = _unit(qm * (c @ qm) - c)        # away from c, down the slope
-                probe = _unit(qm + 1e-7 * inward)
-                if not region.contains(probe[None])[0]:
-                    continue
                 # Region outside the cap: left of the arc when theta decreases.
                 start = k + r * (np.cos(lo + length) * i + np.sin(lo + length) * j)
                 end = start.copy() if full else k + r * (np.cos(lo) * i + np.sin(lo) * j)
-                arcs.append(Arc(readonly(self.V[v] + self.com), readonly(c), float(np.arccos(cosr)),
-                                readonly(start), readonly(end), float(length)))
-        return arcs
+                out.append((Arc(readonly(self.V[v] + self.com), readonly(c),
+                                float(np.arccos(cosr)), readonly(start), readonly(end),
+                                float(length)), qm))
+        return out
 
     def _area(self, arcs, region):
         """Area to the left of the closed arcs: the boundary integral of (1 - cos theta) dphi
@@ -497,20 +828,32 @@ class _Landscape:
         if not arcs:
             return 0.0
         nodes, weights = np.polynomial.legendre.leggauss(24)
-        pts, ders, ws = [], [], []
-        for arc in arcs:
-            pieces = max(1, int(np.ceil(arc.sweep / 0.25)))
-            for p in range(pieces):
-                s = (nodes + 1) / 2 * (1 / pieces) + p / pieces
-                x, dx = _arc_points(arc, s, derivative=True)
-                pts.append(x)
-                ders.append(dx)
-                ws.append(weights / 2 / pieces)
-        pts, ders, ws = np.concatenate(pts), np.concatenate(ders), np.concatenate(ws)
-        for v in np.argsort(-self.Vn)[:8]:
-            pole = self.Vhat[v]
-            if (pts @ -pole).max() < 1 - 0.05:
-                break
+        # All arcs at once: each in pieces of at most 0.25 rad, 24 nodes a piece.
+        sweep = np.array([arc.sweep for arc in arcs])
+        n_pieces = np.maximum(1, np.ceil(sweep / 0.25).astype(np.int64))
+        arc_of = np.repeat(np.arange(len(arcs)), n_pieces)
+        piece = np.arange(len(arc_of)) - np.repeat(np.cumsum(n_pieces) - n_pieces, n_pieces)
+        frac = ((nodes[None, :] + 1) / 2 + piece[:, None]) / n_pieces[arc_of, None]
+        ws = (weights[None, :] / 2 / n_pieces[arc_of, None]).reshape(-1)
+        c = np.array([arc.centre for arc in arcs])[arc_of]
+        radius = np.array([arc.radius for arc in arcs])[arc_of]
+        k = np.cos(radius)[:, None] * c
+        i = _unit(np.array([arc.start for arc in arcs])[arc_of] - k)
+        j = np.cross(c, i)
+        th = -sweep[arc_of, None] * frac                              # (p, 24)
+        r = np.sin(radius)[:, None, None]
+        cos, sin = np.cos(th)[..., None], np.sin(th)[..., None]
+        pts = (k[:, None] + r * (cos * i[:, None] + sin * j[:, None])).reshape(-1, 3)
+        ders = (-sweep[arc_of, None, None] * r
+                * (-sin * i[:, None] + cos * j[:, None])).reshape(-1, 3)
+        # About the pose's normal where its antipode is far from the boundary: it
+        # lies inside, and a tiny region's area comes without cancellation.
+        pole = self.pose_normal[region.pose]
+        if (pts @ -pole).max() > 1 - 0.05 or region.contains(-pole[None])[0]:
+            for v in np.argsort(-self.Vn)[:8]:
+                pole = self.Vhat[v]
+                if (pts @ -pole).max() < 1 - 0.05:
+                    break
         ex = _unit(np.cross(pole, [1.0, 0.0, 0.0] if abs(pole[0]) < 0.9 else [0.0, 1.0, 0.0]))
         ey = np.cross(pole, ex)
         x, y, z = pts @ ex, pts @ ey, pts @ pole
@@ -519,6 +862,12 @@ class _Landscape:
         if area < 0 and region.contains(pole[None])[0]:   # the pole inside after all
             area += 4 * np.pi
         return min(max(area, 0.0), 4 * np.pi)
+
+
+def _cross(a, b):
+    """a x b of two 3-vectors (np.cross costs 40 us a call)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
 
 
 def _arc_points(arc: Arc, s, derivative=False):
@@ -620,6 +969,11 @@ def _clean_polytope(normals, offsets, eps):
     out = np.einsum("ij,ij->i", np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]),
                     hull.equations[:, :3]) < 0
     tri[out] = tri[out][:, ::-1]
-    residual = np.abs(np.einsum("tij,kj->tik", vertices[tri], normals) - offsets).max(axis=1)
-    labels = np.argmin(residual, axis=1)
+    # Each triangle lies on one of the planes, the one of the nearest normals its
+    # corners fit best (a few candidates: all k planes cost t * k).
+    near = cKDTree(normals).query(hull.equations[:, :3], k=min(8, len(normals)))[1]
+    near = near.reshape(len(tri), -1)
+    residual = np.abs(np.einsum("tij,tkj->tik", vertices[tri], normals[near])
+                      - offsets[near][:, None, :]).max(axis=1)
+    labels = near[np.arange(len(tri)), np.argmin(residual, axis=1)]
     return vertices, tri, labels
