@@ -217,6 +217,7 @@ class MainWindow(QMainWindow):
         v.addActions(list(self.viewport.view_actions.values()))  # Front ... Iso, Fit
         v.addAction(self.viewport.perspective_action)
         v.addAction(self.viewport.gizmo_action)
+        v.addAction(self.viewport.sphere_action)
         v.addSeparator()
         for dock in self.docks.values():
             v.addAction(dock.toggleViewAction())

@@ -34,10 +34,13 @@ from types import MappingProxyType
 import numpy as np
 import pyvista as pv
 
+from app.render.capture_view import pose_color  # one colour per pose, in every picture
+
 __all__ = [
     "pose_transform", "part_polydata", "table_polydata", "cog_marker", "cell_overlay",
     "friction_color", "text_color", "FRICTION_LEGEND", "FRICTION_MU_MAX", "NO_GRASP_COLOR",
     "VIRIDIS", "PALETTE", "OVERLAY_LEGEND", "JAW_SIZE", "jaw_boxes", "swing_arrow",
+    "pose_color", "capture_overlay", "capture_swing", "swing_rotation",
 ]
 
 # Matplotlib's viridis sampled at 9 evenly spaced points; linear interpolation
@@ -423,3 +426,76 @@ def swing_arrow(centre, axis, up, swing_deg: float, radius: float,
     points = np.vstack([arc, ring, apex[None], arc[-1][None]])
     lines = np.concatenate([[len(arc)], np.arange(len(arc))])
     return pv.PolyData(points, faces=np.vstack([cone, base]).ravel(), lines=lines)
+
+
+def swing_rotation(axis, angle: float) -> np.ndarray:
+    """``(3, 3)`` rotation by ``angle`` (radians, right hand) about the unit ``axis``."""
+    a = np.asarray(axis, float)
+    a = a / np.linalg.norm(a)
+    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
+
+
+def capture_swing(source, grasp) -> tuple[np.ndarray, float]:
+    """The swing of a capturing grasp, part file frame: ``(axis, angle)``.
+
+    Gravity turns the part about the grasp axis until ``grasp.q`` points down:
+    a rotation ``M`` of the part frame with ``M q = s``, ``M`` =
+    :func:`swing_rotation` ``(axis, angle)``; ``angle`` is ``-angle(s, q)`` about
+    ``grasp.axis`` (= s x q / |s x q|), as :func:`planner.frames.grasp_in_table`
+    signs an exact pivot's swing about s x f.
+    """
+    s = np.asarray(source.normal, float)
+    q = np.asarray(grasp.q, float)
+    a = np.asarray(grasp.axis, float)
+    a = a / np.linalg.norm(a)
+    angle = float(np.arctan2(np.cross(q, s) @ a, q @ s))   # turns q onto s
+    return a, angle
+
+
+def capture_overlay(part, poses, cell) -> dict[str, pv.PolyData]:
+    """Overlays of a capturing cell (``planner.types.CapturingCell``), part file frame.
+
+    Like :func:`cell_overlay` (``"contacts"``, ``"axis"``, ``"jaws"``,
+    ``"swing"``; a capturing grasp has no envelopes or grasp plane), plus
+    ``"ghost"``: the part as it hangs after the swing, gravity along ``grasp.q``,
+    turned about the grasp axis and lifted just clear of the table (with its axis
+    drawn through it), given in the start pose's part frame so that it is placed
+    with :func:`pose_transform` of ``cell.source`` like the rest. Empty for a cell
+    without a grasp.
+    """
+    g = getattr(cell, "grasp", None)
+    if g is None:
+        return {}
+    by_id = _poses_by_id(poses)
+    source = by_id[cell.source]
+    scale = float(part.scale)
+    a, angle = capture_swing(source, g)
+    p1, p2 = np.asarray(g.p1, float), np.asarray(g.p2, float)
+    out = {"contacts": _disks([p1 + 0.002 * scale * a, p2 - 0.002 * scale * a], a,
+                              0.055 * scale)}
+    ext = 0.15 * scale
+    direction = p1 - p2
+    length = float(np.linalg.norm(direction))
+    direction = direction / length if length > 0 else a
+    out["axis"] = _lines(np.array([[p2 - ext * direction, p1 + ext * direction]]))
+    out["jaws"] = jaw_boxes(part, source, g)
+    centre = p1 + (JAW_SIZE["gap"] + JAW_SIZE["thickness"] + 0.05) * scale * a
+    out["swing"] = swing_arrow(centre, a, -np.asarray(source.normal, float),
+                               np.degrees(angle), JAW_SIZE["swing_radius"] * scale)
+    # The hanging part: turned about the axis line through the contacts' midpoint.
+    T0 = pose_transform(part, source)
+    R0 = T0[:3, :3]
+    mid = 0.5 * (p1 + p2)
+    M = swing_rotation(a, angle)
+    verts = (np.asarray(part.vertices, float) - mid) @ M.T + mid
+    world_z = verts @ R0[2] + T0[2, 3]
+    lift = max(0.0, -float(world_z.min())) + 0.03 * scale
+    up_part = R0[2]                           # world +z in the part frame
+    verts = verts + lift * up_part
+    tri = np.asarray(part.triangles, dtype=np.int64)
+    faces = np.hstack([np.full((len(tri), 1), 3, dtype=np.int64), tri]).ravel()
+    out["ghost"] = pv.PolyData(verts, faces)
+    out["ghost_axis"] = _lines(np.array([[p2 - ext * direction, p1 + ext * direction]])
+                               + lift * up_part)
+    return out

@@ -22,13 +22,15 @@ from PySide6.QtCore import QSignalBlocker, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import QHBoxLayout, QStyle, QToolButton, QVBoxLayout, QWidget
 
+from app.gui.widgets.capture_sphere import CaptureSphere, great_circle
 from app.render import scene
 from app.render.scene import PALETTE
 from planner.caching import LRU
 
 __all__ = ["OVERLAY_NAMES", "VIEWS", "Viewport"]
 
-OVERLAY_NAMES = ("plane", "envelope_p1", "envelope_p2", "contacts", "axis", "jaws", "swing")
+OVERLAY_NAMES = ("plane", "envelope_p1", "envelope_p2", "contacts", "axis", "jaws", "swing",
+                 "ghost", "ghost_axis")
 _PART_FRAME = ("part", "edges", "cog", "tool", "file_axes", *OVERLAY_NAMES)
 
 # Standard views in the table frame: (direction from the focal point to the
@@ -66,7 +68,14 @@ _STYLE = {
              "edge_color": PALETTE["edges"], "line_width": 1},
     "swing": {"color": PALETTE["swing"], "line_width": 5, "render_lines_as_tubes": True,
               "lighting": False},
+    # The part as it hangs after a capturing swing: a pale, see-through copy.
+    "ghost": {"color": PALETTE["swing"], "opacity": 0.22, "show_edges": False,
+              "ambient": 0.4, "diffuse": 0.6, "specular": 0.0},
+    "ghost_axis": {"color": PALETTE["axis"], "line_width": 2, "opacity": 0.6},
 }
+# Frames of a capturing grasp's animation (at 30 ms): lift, swing, set down, then
+# the settling roll, its frames by the angle it rolls through.
+_CAPTURE_FRAMES = {"lift": 16, "swing": 28, "down": 16, "roll_per_rad": 30, "roll_max": 48}
 # A selected cell draws the part see-through (as the report's cell pictures do), so
 # both contacts, both envelopes and both jaws show whichever side they are on.
 _SEE_THROUGH = 0.55
@@ -244,6 +253,7 @@ class Viewport(QWidget):
         self._legend = None  # the overlay's vtkLegendBoxActor, made on the first cell
         self._labelled = None  # (part key, placement) the frame labels were made for
         self._anim = None
+        self._capture = None  # (cell, poses, path) of a capturing grasp shown, or None
         self._anim_timer = QTimer(self)
         self._anim_timer.setInterval(30)
         self._anim_timer.timeout.connect(self._on_anim_timer_timeout)
@@ -313,6 +323,15 @@ class Viewport(QWidget):
             "the clickable axes in the upper right corner (a click on an axis end looks "
             "along it); off saves ~6 ms a frame on software GL")
         self.gizmo_action.toggled.connect(self.set_gizmo_visible)
+        self.capture_sphere = CaptureSphere(self.plotter)
+        self.sphere_action = QAction("Capture regions", self)
+        self.sphere_action.setCheckable(True)
+        self.sphere_action.setChecked(True)
+        self.sphere_action.setEnabled(False)
+        self.sphere_action.setToolTip(
+            "the sphere of orientations in the lower left corner: basins in the poses' "
+            "colours, capture regions' boundaries in black, turning with the part")
+        self.sphere_action.toggled.connect(self.set_sphere_visible)
 
     def _add_orientation_aids(self) -> None:
         """The table frame's axis triad (lower left) and the view gizmo (upper right).
@@ -339,6 +358,27 @@ class Viewport(QWidget):
             rep.SetHandleCircumferentialResolution(16)
             rep.SetContainerCircumferentialResolution(16)
             rep.SetShaftResolution(6)
+
+    def set_capture_view(self, view, render: bool = True) -> None:
+        """The capture-region view's data (:func:`app.render.capture_view.capture_view`
+        of the part on screen; None: hide it until the next one)."""
+        self.capture_sphere.set_view(view)
+        self.sphere_action.setEnabled(view is not None)
+        if self._capture is not None and view is not None:
+            self._mark_capture()
+        if render:
+            self._render()
+        else:
+            self._dirty = True
+
+    def set_sphere_visible(self, on: bool) -> None:
+        """The View menu's toggle of the capture-region view."""
+        self.capture_sphere.set_enabled(on)
+        if self.sphere_action.isChecked() != bool(on):
+            blocker = QSignalBlocker(self.sphere_action)
+            self.sphere_action.setChecked(bool(on))
+            del blocker
+        self._render()
 
     def set_gizmo_visible(self, on: bool) -> None:
         if self.view_gizmo is not None:
@@ -371,6 +411,8 @@ class Viewport(QWidget):
             self._set_part_actors(part)
         self._stop_animation()
         self._cell = None
+        self._capture = None
+        self.capture_sphere.set_marks()
         self._clear_overlay()
         self._pose = pose
         self.play_button.setEnabled(False)
@@ -451,6 +493,76 @@ class Viewport(QWidget):
         self.play_button.setEnabled(cell.grasp is not None)
         self._place(self._transform)
         self.plotter.render()
+
+    def show_capturing_grasp(self, part, poses, cell, label: str = "", path=None) -> None:
+        """Part on ``cell.source`` with the capturing grasp of ``cell`` drawn.
+
+        Parameters
+        ----------
+        part : planner.Part
+        poses : sequence of planner.Pose
+            The poses on screen (``cell.source`` and ``cell.target`` among them).
+        cell : planner.types.CapturingCell
+            Its ``grasp`` (a :class:`planner.types.CaptureGrasp`) is drawn as an
+            exact grasp is (jaws, contacts, axis, swing arrow) with a ghost of the
+            part hanging after the swing (gravity along ``grasp.q``); the capture
+            view marks ``q``, the swing's path and the settling roll's.
+        label : str
+            The caption's start (``"pose 2 to pose 5"``); the friction follows.
+        path : (k, 3) float, optional
+            The settling roll from ``q`` (:func:`planner.capture.settle_path`);
+            computed here when not given.
+
+        Play (or :meth:`play`) animates lift, swing, set-down and the settling
+        roll; a new selection stops it.
+        """
+        by_id = {p.id: p for p in poses}
+        self._matrix_poses = tuple(poses)
+        self.show_part(part, by_id[cell.source], render=False)
+        g = cell.grasp
+        if g is not None and path is None:
+            path = settle_path(part, poses, g.q, by_id.get(cell.target))
+        self._capture = (cell, tuple(poses), path)
+        overlay = scene.capture_overlay(part, poses, cell)
+        for name, mesh in overlay.items():
+            if mesh.n_points:
+                self.plotter.add_mesh(mesh, name=name, reset_camera=False, render=False,
+                                      **_STYLE[name])
+        if overlay:
+            self._see_through(True)
+            self._show_capture_legend(part, by_id, cell, overlay)
+        mu = cell.min_mu
+        self._caption = (label + ("   no capturing pivot grasp" if mu is None
+                                  else f"   capturing: μ ≥ {mu:.2f}")).strip()
+        self.set_caption(self._caption, render=False)
+        self._mark_capture()
+        self.play_button.setEnabled(g is not None)
+        self._place(self._transform)
+        self.plotter.render()
+
+    def _mark_capture(self) -> None:
+        cell, poses, path = self._capture
+        g = cell.grasp
+        if g is None:
+            self.capture_sphere.set_marks()
+            return
+        source = next(p for p in poses if p.id == cell.source)
+        self.capture_sphere.set_marks(q=g.q, swing=great_circle(source.normal, g.q),
+                                      path=path)
+
+    def _show_capture_legend(self, part, by_id, cell, overlay) -> None:
+        _, angle = scene.capture_swing(by_id[cell.source], cell.grasp)
+        entries = []
+        for name, label, _ in scene.OVERLAY_LEGEND:
+            if name not in overlay or not overlay[name].n_points:
+                continue
+            if name == "swing":
+                label = f"swing {abs(np.degrees(angle)):.0f}\u00b0 about the axis"
+            elif name == "jaws":
+                label = f"jaws (opening {cell.grasp.opening:.3g} {part.units})"
+            entries.append((_legend_symbol(name), label))
+        entries.append((_legend_symbol("swing"), "after the swing (ghost), then it rolls"))
+        self._fill_legend(entries)
 
     _handle = None
     _tool_center = None
@@ -570,6 +682,9 @@ class Viewport(QWidget):
             elif name == "jaws":
                 label = f"jaws (opening {cell.grasp.opening:.3g} {part.units})"
             entries.append((_legend_symbol(name), label))
+        self._fill_legend(entries)
+
+    def _fill_legend(self, entries) -> None:
         legend = self._legend
         if legend is None:
             from vtkmodules.vtkRenderingAnnotation import vtkLegendBoxActor
@@ -688,6 +803,7 @@ class Viewport(QWidget):
 
     def close_plotter(self) -> None:
         self._stop_animation()
+        self.capture_sphere.close()
         if self._handle is not None:
             self._handle.Off()
             self._handle = None
@@ -700,7 +816,11 @@ class Viewport(QWidget):
 
     # -- animation ----------------------------------------------------------
     def play(self) -> None:
-        """Lift, pivot about the grasp axis, set down into the target pose."""
+        """Lift, pivot about the grasp axis, set down into the target pose (a
+        capturing grasp: and then the settling roll onto the target)."""
+        if self._capture is not None:
+            self._play_capture()
+            return
         cell, part = self._cell, self._part
         if cell is None or cell.grasp is None:
             return
@@ -733,10 +853,45 @@ class Viewport(QWidget):
                 actor.SetVisibility(False)
         self._anim_timer.start()
 
+    def _play_capture(self) -> None:
+        cell, poses, path = self._capture
+        if cell.grasp is None or self._part is None:
+            return
+        by_id = {p.id: p for p in poses}
+        frames, phases = capture_frames(self._part, by_id[cell.source], cell.grasp, path)
+        self._anim = dict(frames=frames, phases=phases, step=0, n=len(frames) - 1)
+        self.play_button.setEnabled(False)
+        self.set_caption(self._caption, render=False)
+        self._labelled = None
+        for name in ("swing", "frame_labels", "ghost", "ghost_axis"):
+            actor = self.plotter.renderer.actors.get(name)
+            if actor is not None:
+                actor.SetVisibility(False)
+        self._anim_timer.start()
+
+    def _capture_step(self, a) -> None:
+        k = a["step"]
+        self._place(a["frames"][k])
+        if k == a["phases"]["released"]:
+            # Set down: the jaws let go, the part rolls on by itself.
+            for name in ("jaws", "contacts", "axis"):
+                actor = self.plotter.renderer.actors.get(name)
+                if actor is not None:
+                    actor.SetVisibility(False)
+        self.plotter.render()
+        a["step"] += 1
+        if a["step"] > a["n"]:
+            self._stop_animation()
+            self.play_button.setEnabled(True)
+            self.animation_finished.emit()
+
     def _on_anim_timer_timeout(self) -> None:
         a = self._anim
         if a is None:
             self._anim_timer.stop()
+            return
+        if "frames" in a:
+            self._capture_step(a)
             return
         t = a["step"] / a["n"]
         third = 1.0 / 3.0
@@ -771,6 +926,7 @@ class Viewport(QWidget):
             actor = actors.get(name)
             if actor is not None:
                 actor.user_matrix = self._transform
+        self.capture_sphere.set_rotation(self._transform[:3, :3])
         if self._tool_center is not None and self._anim is None:
             self._update_handle()
         elif self._handle is not None:
@@ -779,3 +935,108 @@ class Viewport(QWidget):
     def _clear_overlay(self) -> None:
         for name in (*OVERLAY_NAMES, "mu_text", "legend"):
             self.plotter.remove_actor(name, render=False)
+
+
+def settle_path(part, poses, q, target=None) -> np.ndarray:
+    """``(k, 3)`` the settling roll from ``q``: :func:`planner.capture.settle_path`,
+    or while that is not in the planner, the great circle from ``q`` to the normal
+    of the pose ``q`` settles on (``target``'s when it is not known)."""
+    from planner import capture
+
+    q = np.asarray(q, float)
+    exact = getattr(capture, "settle_path", None)  # helper "basins" adds it (#10)
+    if exact is not None:
+        return np.asarray(exact(part, q, tuple(poses)), float).reshape(-1, 3)
+    dest = int(capture.settle(part, q[None], tuple(poses))[0])
+    pose = next((p for p in poses if p.id == dest), target)
+    if pose is None:
+        return q[None]
+    return great_circle(q, pose.normal, 32)
+
+
+def _rotation_onto(v, w) -> np.ndarray:
+    """The least rotation (3, 3) taking unit vector ``v`` onto unit vector ``w``."""
+    axis = np.cross(v, w)
+    s = float(np.linalg.norm(axis))
+    c = float(np.clip(v @ w, -1.0, 1.0))
+    if s < 1e-12:
+        return np.eye(3)   # never antipodal here: path steps are small
+    return _rotation(axis / s, float(np.arctan2(s, c)))
+
+
+def capture_frames(part, source, grasp, path, *, lift: float | None = None):
+    """The frames (4x4 part file -> world) of a capturing grasp's animation.
+
+    Lift by ``lift`` (0.35 of the part's size), swing about the grasp axis until
+    ``grasp.q`` points down (:func:`app.render.scene.capture_swing`), set down
+    until the lowest point touches the table, then roll along ``path`` (the
+    configurations from q to the target's normal): each frame turns the part by
+    the least rotation that brings the next configuration down, about the point
+    it rested on (no slip), then onto the table.
+
+    Returns
+    -------
+    frames : list of (4, 4) float
+    phases : dict
+        ``released``: the index of the first frame of the roll.
+    """
+    ease = lambda x: 0.5 - 0.5 * np.cos(np.pi * np.clip(x, 0.0, 1.0))  # noqa: E731
+    T0 = scene.pose_transform(part, source)
+    R0 = T0[:3, :3]
+    verts = np.asarray(part.vertices, float)
+    scale = float(part.scale)
+    lift = 0.35 * scale if lift is None else float(lift)
+    mid = 0.5 * (np.asarray(grasp.p1, float) + np.asarray(grasp.p2, float))
+    c_world = R0 @ mid + T0[:3, 3]
+    axis, angle = scene.capture_swing(source, grasp)
+
+    def about_mid(R, height):
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = c_world + np.array([0.0, 0.0, height]) - R @ mid
+        return T
+
+    frames = []
+    n = _CAPTURE_FRAMES
+    for k in range(n["lift"]):
+        frames.append(about_mid(R0, lift * ease(k / n["lift"])))
+    for k in range(n["swing"]):
+        frames.append(about_mid(R0 @ _rotation(axis, angle * ease(k / n["swing"])), lift))
+    R1 = R0 @ _rotation(axis, angle)
+    low = float((verts @ R1.T)[:, 2].min() + (c_world[2] + lift) - (R1 @ mid)[2])
+    for k in range(n["down"] + 1):
+        frames.append(about_mid(R1, lift - low * ease(k / n["down"])))
+    released = len(frames)
+    path = np.asarray(path, float).reshape(-1, 3)
+    path = path / np.linalg.norm(path, axis=1, keepdims=True)
+    if len(path) >= 2:
+        steps = np.r_[0.0, np.cumsum(np.arccos(np.clip(
+            np.einsum("ij,ij->i", path[1:], path[:-1]), -1.0, 1.0)))]
+        total = float(steps[-1])
+        m = int(np.clip(np.ceil(total * n["roll_per_rad"]), 2, n["roll_max"]))
+        T = frames[-1]
+        R, t = T[:3, :3].copy(), T[:3, 3].copy()
+        down = np.array([0.0, 0.0, -1.0])
+        for k in range(1, m + 1):
+            # The configuration at this share of the roll's angle (geodesic between samples).
+            x = ease(k / m) * total
+            j = int(np.clip(np.searchsorted(steps, x) - 1, 0, len(path) - 2))
+            w = (x - steps[j]) / max(steps[j + 1] - steps[j], 1e-12)
+            qk = _slerp(path[j], path[j + 1], w)
+            world = verts @ R.T + t
+            pivot_i = int(np.argmin(world[:, 2]))
+            pivot = world[pivot_i]
+            R = _rotation_onto(R @ qk, down) @ R
+            t = pivot - R @ verts[pivot_i]
+            t[2] -= float((verts @ R.T)[:, 2].min() + t[2])
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = R, t
+            frames.append(T)
+    return frames, {"released": released}
+
+
+def _slerp(a, b, w) -> np.ndarray:
+    omega = float(np.arccos(np.clip(a @ b, -1.0, 1.0)))
+    if omega < 1e-12:
+        return a
+    return (np.sin((1 - w) * omega) * a + np.sin(w * omega) * b) / np.sin(omega)

@@ -1,0 +1,265 @@
+"""The capture-region view: the sphere of orientations in a corner of the 3-D view.
+
+A small second renderer in the viewport's own render window (not a second
+``QtInteractor``: a second GL widget would compose and render on its own, and
+on software GL every widget's frame costs tens of milliseconds). It draws a
+:class:`app.render.capture_view.CaptureView`: the sphere coloured by basin (the
+poses' colours, :func:`app.render.capture_view.pose_color`), the capture
+regions' boundary arcs in black, the stable poses as points labelled with their
+ids (and probabilities, for a dozen poses or fewer), the saddles as small white
+points, and for a selected capturing grasp the configuration ``q`` after the
+swing (a white ring), the swing's path from the start pose (green, as the swing
+arrow) and the settling roll's path to the target (white).
+
+It rotates with the part: a point q of the sphere is drawn where the direction
+q of the part frame points on screen (the sphere is the part's directions, the
+start pose's point at its bottom), seen with the main camera's orientation.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pyvista as pv
+from vtkmodules.vtkRenderingCore import (
+    vtkActor,
+    vtkActor2D,
+    vtkPolyDataMapper,
+    vtkRenderer,
+    vtkTextActor,
+)
+from vtkmodules.vtkRenderingLabel import vtkLabeledDataMapper
+
+from app.render.scene import PALETTE
+
+__all__ = ["CORNER", "CaptureSphere"]
+
+CORNER = (0.0, 0.2, 0.26, 0.62)
+"""Normalized viewport rectangle (x0, y0, x1, y1): the left edge, above the axis triad."""
+
+_RADIUS = 1.0
+_LIFT = 1.004      # arcs and marks a hair above the sphere: no z-fighting
+
+
+def _polyline(points) -> pv.PolyData:
+    points = np.asarray(points, float).reshape(-1, 3)
+    if len(points) < 2:
+        return pv.PolyData(points if len(points) else np.zeros((1, 3)))
+    return pv.PolyData(points, lines=np.r_[len(points), np.arange(len(points))])
+
+
+def great_circle(a, b, n: int = 48) -> np.ndarray:
+    """``(n, 3)`` unit vectors from ``a`` to ``b`` along the shorter great circle."""
+    a = np.asarray(a, float) / np.linalg.norm(a)
+    b = np.asarray(b, float) / np.linalg.norm(b)
+    omega = float(np.arccos(np.clip(a @ b, -1.0, 1.0)))
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    if omega < 1e-9:
+        return np.repeat(a[None], n, axis=0)
+    if np.pi - omega < 1e-9:   # antipodal: any great circle; one through a perpendicular
+        c = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        c /= np.linalg.norm(c)
+        th = t * np.pi
+        return np.cos(th) * a + np.sin(th) * c
+    return (np.sin((1 - t) * omega) * a + np.sin(t * omega) * b) / np.sin(omega)
+
+
+class CaptureSphere:
+    """The corner renderer and its actors; the viewport owns one.
+
+    Parameters
+    ----------
+    plotter : pyvistaqt.QtInteractor
+        Whose render window gets the corner renderer and whose camera it follows.
+    """
+
+    def __init__(self, plotter, corner=CORNER):
+        self.plotter = plotter
+        self.view = None          # the CaptureView drawn (None: nothing to draw)
+        self.enabled = True       # the View menu's toggle
+        self._rotation = np.eye(4)
+        self.renderer = vtkRenderer()
+        self.renderer.SetViewport(*corner)
+        self.renderer.InteractiveOff()   # the main view keeps the mouse
+        window = plotter.render_window
+        window.SetNumberOfLayers(max(2, window.GetNumberOfLayers()))
+        self.renderer.SetLayer(1)        # drawn over the scene, background left as is
+        cam = self.renderer.GetActiveCamera()
+        cam.ParallelProjectionOn()
+        cam.SetParallelScale(1.32)
+        # Lit from the camera only, mostly ambient: the basin colours read true.
+        self.renderer.AutomaticLightCreationOff()
+        light = pv.Light(light_type="headlight", intensity=0.45)
+        self.renderer.AddLight(light)
+        self._actors: dict[str, vtkActor] = {}
+        for name in ("sphere", "arcs", "saddles", "poses", "swing", "path", "q"):
+            actor = vtkActor()
+            actor.SetMapper(vtkPolyDataMapper())
+            actor.SetVisibility(False)
+            actor.PickableOff()
+            self.renderer.AddActor(actor)
+            self._actors[name] = actor
+        sphere = self._actors["sphere"].GetProperty()
+        sphere.SetAmbient(0.6)
+        sphere.SetDiffuse(0.45)
+        sphere.SetSpecular(0.0)
+        sphere.BackfaceCullingOn()
+        mapper = self._actors["sphere"].GetMapper()
+        mapper.SetScalarModeToUseCellData()
+        mapper.SetColorModeToDirectScalars()
+        for name, color, width in (("arcs", (0.0, 0.0, 0.0), 2.0),
+                                   ("swing", PALETTE["swing"], 4.0),
+                                   ("path", (1.0, 1.0, 1.0), 4.0)):
+            prop = self._actors[name].GetProperty()
+            prop.SetColor(*color)
+            prop.SetLineWidth(width)
+            prop.LightingOff()
+        for name, size in (("poses", 9.0), ("saddles", 5.0), ("q", 13.0)):
+            prop = self._actors[name].GetProperty()
+            prop.SetPointSize(size)
+            prop.SetRenderPointsAsSpheres(True)
+            prop.LightingOff()
+        self._actors["saddles"].GetProperty().SetColor(1.0, 1.0, 1.0)
+        self._actors["q"].GetProperty().SetColor(1.0, 1.0, 1.0)
+        self._actors["poses"].GetMapper().SetScalarModeToUsePointData()
+        self._actors["poses"].GetMapper().SetColorModeToDirectScalars()
+        # Pose labels: a plain labeled-data mapper over the front half's poses only
+        # (refiltered as the view turns; labels through the sphere would be noise).
+        self._label_mapper = vtkLabeledDataMapper()
+        self._label_mapper.SetLabelModeToLabelFieldData()
+        text = self._label_mapper.GetLabelTextProperty()
+        text.SetColor(0.0, 0.0, 0.0)
+        text.SetFontSize(12)
+        text.SetBold(True)
+        text.SetShadow(False)
+        text.SetBackgroundColor(1.0, 1.0, 1.0)
+        text.SetBackgroundOpacity(0.7)
+        text.SetJustificationToLeft()
+        self._labels = vtkActor2D()
+        self._labels.SetMapper(self._label_mapper)
+        self._labels.SetVisibility(False)
+        self.renderer.AddViewProp(self._labels)
+        self._title = vtkTextActor()
+        self._title.SetInput("capture regions")
+        self._title.GetTextProperty().SetFontSize(11)
+        self._title.GetTextProperty().SetColor(*PALETTE["edges"])
+        self._title.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
+        self._title.SetPosition(0.03, 0.02)
+        self._title.SetVisibility(False)
+        self.renderer.AddViewProp(self._title)
+        self._label_text: list[str] = []
+        self._observer = window.AddObserver("StartEvent", self._on_render_start)
+        window.AddRenderer(self.renderer)
+
+    # -- public -------------------------------------------------------------
+    @property
+    def visible(self) -> bool:
+        """Whether the corner shows a sphere now (data and the toggle on)."""
+        return self.enabled and self.view is not None
+
+    def set_view(self, view) -> None:
+        """Draw ``view`` (a :class:`~app.render.capture_view.CaptureView`; None: nothing)."""
+        self.view = view
+        self.set_marks()
+        if view is None:
+            self._update_visibility()
+            return
+        faces = np.hstack([np.full((len(view.faces), 1), 3, np.int64),
+                           np.asarray(view.faces, np.int64)]).ravel()
+        sphere = pv.PolyData(_RADIUS * np.asarray(view.vertices, float), faces)
+        sphere.cell_data["rgb"] = np.round(np.asarray(view.face_colors) * 255).astype(np.uint8)
+        sphere.set_active_scalars("rgb", preference="cell")
+        self._set("sphere", sphere)
+        points, lines = view.polylines()
+        self._set("arcs", pv.PolyData(_LIFT * points, lines=lines) if len(lines)
+                  else pv.PolyData(np.zeros((1, 3))))
+        self._set("saddles", pv.PolyData(_LIFT * np.asarray(view.saddle_points).reshape(-1, 3))
+                  if len(view.saddle_points) else pv.PolyData(np.zeros((1, 3))))
+        poses = pv.PolyData(_LIFT * np.asarray(view.pose_normals, float))
+        poses.point_data["rgb"] = np.round(np.asarray(view.pose_colors) * 255).astype(np.uint8)
+        poses.set_active_scalars("rgb")
+        self._set("poses", poses)
+        show_p = view.n_poses <= 12
+        self._label_text = [
+            f" {int(i)} ({100 * p:.0f}%)" if show_p and np.isfinite(p) else f" {int(i)}"
+            for i, p in zip(view.pose_ids, view.pose_probabilities)]
+        self._actors["saddles"].SetVisibility(len(view.saddle_points) > 0)
+        self._update_visibility()
+
+    def set_marks(self, q=None, swing=None, path=None) -> None:
+        """The selected capturing grasp: ``q`` (3,), the swing's path ``swing`` (k, 3)
+        from the start pose to q, the settling roll's ``path`` (k, 3) from q on; None
+        clears each."""
+        for name, data in (("q", None if q is None else np.asarray(q, float)[None]),
+                           ("swing", swing), ("path", path)):
+            if data is None:
+                self._actors[name].SetVisibility(False)
+                continue
+            data = np.asarray(data, float).reshape(-1, 3)
+            data = _LIFT * 1.002 * data / np.linalg.norm(data, axis=1, keepdims=True)
+            self._set(name, pv.PolyData(data) if name == "q" else _polyline(data))
+            self._actors[name].SetVisibility(self.visible)
+
+    def set_rotation(self, rotation) -> None:
+        """Part frame -> world rotation (3, 3) of the part on screen."""
+        M = np.eye(4)
+        M[:3, :3] = np.asarray(rotation, float)[:3, :3]
+        if np.array_equal(M, self._rotation):
+            return
+        self._rotation = M
+        matrix = pv.vtkmatrix_from_array(M)
+        for actor in self._actors.values():
+            actor.SetUserMatrix(matrix)
+
+    def set_enabled(self, on: bool) -> None:
+        """The View menu's toggle (the caller renders)."""
+        self.enabled = bool(on)
+        self._update_visibility()
+
+    def close(self) -> None:
+        window = self.plotter.render_window
+        if window is not None and self._observer is not None:
+            window.RemoveObserver(self._observer)
+            window.RemoveRenderer(self.renderer)
+        self._observer = None
+
+    # -- internals ----------------------------------------------------------
+    def _set(self, name, data) -> None:
+        self._actors[name].GetMapper().SetInputData(data)
+
+    def _update_visibility(self) -> None:
+        on = self.visible
+        self.renderer.SetDraw(on)
+        for name in ("sphere", "arcs", "poses"):
+            self._actors[name].SetVisibility(on)
+        self._actors["saddles"].SetVisibility(
+            on and self.view is not None and len(self.view.saddle_points) > 0)
+        self._labels.SetVisibility(on)
+        self._title.SetVisibility(on)
+        if not on:
+            for name in ("q", "swing", "path"):
+                self._actors[name].SetVisibility(False)
+
+    def _on_render_start(self, *_) -> None:
+        """Before every frame: the main camera's orientation, and the labels of the
+        poses on the side facing it."""
+        if not self.visible:
+            return
+        main = self.plotter.renderer.GetActiveCamera()
+        forward = np.asarray(main.GetDirectionOfProjection(), float)
+        cam = self.renderer.GetActiveCamera()
+        cam.SetFocalPoint(0.0, 0.0, 0.0)
+        cam.SetPosition(*(-4.0 * forward))
+        cam.SetViewUp(*main.GetViewUp())
+        self.renderer.ResetCameraClippingRange(-1.5, 1.5, -1.5, 1.5, -1.5, 1.5)
+        view = self.view
+        world = np.asarray(view.pose_normals, float) @ self._rotation[:3, :3].T
+        front = np.flatnonzero(world @ forward < -0.05)
+        key = (tuple(front), self._rotation.tobytes())
+        if key == getattr(self, "_label_key", None):
+            return
+        self._label_key = key
+        data = pv.PolyData(world[front] * 1.06 if len(front) else np.zeros((0, 3)))
+        names = pv.pyvista_ndarray(np.array([self._label_text[i] for i in front] or [""]))
+        if len(front):
+            data.point_data["labels"] = names
+        self._label_mapper.SetInputData(data)
+        self._label_mapper.SetFieldDataName("labels")
