@@ -32,8 +32,10 @@ from app.render.scene import PALETTE
 
 __all__ = ["CORNER", "CaptureSphere"]
 
-CORNER = (0.0, 0.2, 0.26, 0.62)
-"""Normalized viewport rectangle (x0, y0, x1, y1): the left edge, above the axis triad."""
+CORNER = (0.0, 0.2, 0.3, (150, 260))
+"""Where the sphere goes: its square's lower left corner (x, y: normalized, at the left
+edge above the axis triad), its side (a share of the window's smaller side, clamped
+to (min, max) pixels)."""
 
 _RADIUS = 1.0
 _LIFT = 1.004      # arcs and marks a hair above the sphere: no z-fighting
@@ -76,12 +78,20 @@ class CaptureSphere:
         self.view = None          # the CaptureView drawn (None: nothing to draw)
         self.enabled = True       # the View menu's toggle
         self._rotation = np.eye(4)
+        self._matrix_set = False
         self.renderer = vtkRenderer()
-        self.renderer.SetViewport(*corner)
+        self._corner = corner
+        self._size = None
         self.renderer.InteractiveOff()   # the main view keeps the mouse
         window = plotter.render_window
-        window.SetNumberOfLayers(max(2, window.GetNumberOfLayers()))
+        window.SetNumberOfLayers(max(3, window.GetNumberOfLayers()))
         self.renderer.SetLayer(1)        # drawn over the scene, background left as is
+        # The marks once more, faint, over the sphere (its own layer: no depth test
+        # against it): a q or path on the far side shows through as a ghost.
+        self._xray = vtkRenderer()
+        self._xray.SetLayer(2)
+        self._xray.InteractiveOff()
+        self._xray.SetActiveCamera(self.renderer.GetActiveCamera())
         cam = self.renderer.GetActiveCamera()
         cam.ParallelProjectionOn()
         cam.SetParallelScale(1.32)
@@ -119,6 +129,16 @@ class CaptureSphere:
             prop.LightingOff()
         self._actors["saddles"].GetProperty().SetColor(1.0, 1.0, 1.0)
         self._actors["q"].GetProperty().SetColor(1.0, 1.0, 1.0)
+        self._ghosts: dict[str, vtkActor] = {}
+        for name in ("swing", "path", "q"):
+            ghost = vtkActor()
+            ghost.SetMapper(self._actors[name].GetMapper())
+            ghost.GetProperty().DeepCopy(self._actors[name].GetProperty())
+            ghost.GetProperty().SetOpacity(0.35)
+            ghost.SetVisibility(False)
+            ghost.PickableOff()
+            self._xray.AddActor(ghost)
+            self._ghosts[name] = ghost
         self._actors["poses"].GetMapper().SetScalarModeToUsePointData()
         self._actors["poses"].GetMapper().SetColorModeToDirectScalars()
         # Pose labels: a plain labeled-data mapper over the front half's poses only
@@ -148,6 +168,7 @@ class CaptureSphere:
         self._label_text: list[str] = []
         self._observer = window.AddObserver("StartEvent", self._on_render_start)
         window.AddRenderer(self.renderer)
+        window.AddRenderer(self._xray)
 
     # -- public -------------------------------------------------------------
     @property
@@ -192,21 +213,23 @@ class CaptureSphere:
                            ("swing", swing), ("path", path)):
             if data is None:
                 self._actors[name].SetVisibility(False)
+                self._ghosts[name].SetVisibility(False)
                 continue
             data = np.asarray(data, float).reshape(-1, 3)
             data = _LIFT * 1.002 * data / np.linalg.norm(data, axis=1, keepdims=True)
             self._set(name, pv.PolyData(data) if name == "q" else _polyline(data))
             self._actors[name].SetVisibility(self.visible)
+            self._ghosts[name].SetVisibility(self.visible)
 
     def set_rotation(self, rotation) -> None:
         """Part frame -> world rotation (3, 3) of the part on screen."""
         M = np.eye(4)
         M[:3, :3] = np.asarray(rotation, float)[:3, :3]
-        if np.array_equal(M, self._rotation):
+        if self._matrix_set and np.array_equal(M, self._rotation):
             return
-        self._rotation = M
+        self._rotation, self._matrix_set = M, True
         matrix = pv.vtkmatrix_from_array(M)
-        for actor in self._actors.values():
+        for actor in (*self._actors.values(), *self._ghosts.values()):
             actor.SetUserMatrix(matrix)
 
     def set_enabled(self, on: bool) -> None:
@@ -219,6 +242,7 @@ class CaptureSphere:
         if window is not None and self._observer is not None:
             window.RemoveObserver(self._observer)
             window.RemoveRenderer(self.renderer)
+            window.RemoveRenderer(self._xray)
         self._observer = None
 
     # -- internals ----------------------------------------------------------
@@ -228,6 +252,7 @@ class CaptureSphere:
     def _update_visibility(self) -> None:
         on = self.visible
         self.renderer.SetDraw(on)
+        self._xray.SetDraw(on)
         for name in ("sphere", "arcs", "poses"):
             self._actors[name].SetVisibility(on)
         self._actors["saddles"].SetVisibility(
@@ -237,12 +262,21 @@ class CaptureSphere:
         if not on:
             for name in ("q", "swing", "path"):
                 self._actors[name].SetVisibility(False)
+                self._ghosts[name].SetVisibility(False)
 
     def _on_render_start(self, *_) -> None:
         """Before every frame: the main camera's orientation, and the labels of the
         poses on the side facing it."""
         if not self.visible:
             return
+        size = tuple(self.plotter.render_window.GetSize())
+        if size != self._size and min(size) > 0:
+            self._size = size
+            x, y, share, (lo, hi) = self._corner
+            side = float(np.clip(share * min(size), lo, hi))
+            rect = (x, y, min(1.0, x + side / size[0]), min(1.0, y + side / size[1]))
+            self.renderer.SetViewport(*rect)
+            self._xray.SetViewport(*rect)
         main = self.plotter.renderer.GetActiveCamera()
         forward = np.asarray(main.GetDirectionOfProjection(), float)
         cam = self.renderer.GetActiveCamera()

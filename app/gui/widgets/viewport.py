@@ -27,11 +27,13 @@ from app.render import scene
 from app.render.scene import PALETTE
 from planner.caching import LRU
 
-__all__ = ["OVERLAY_NAMES", "VIEWS", "Viewport"]
+__all__ = ["CAPTURE_NAMES", "OVERLAY_NAMES", "VIEWS", "Viewport", "capture_frames"]
 
-OVERLAY_NAMES = ("plane", "envelope_p1", "envelope_p2", "contacts", "axis", "jaws", "swing",
-                 "ghost", "ghost_axis")
-_PART_FRAME = ("part", "edges", "cog", "tool", "file_axes", *OVERLAY_NAMES)
+OVERLAY_NAMES = ("plane", "envelope_p1", "envelope_p2", "contacts", "axis", "jaws", "swing")
+CAPTURE_NAMES = ("contacts", "axis", "jaws", "swing", "ghost", "ghost_axis")
+"""A capturing grasp's overlay (:func:`app.render.scene.capture_overlay`)."""
+_PART_FRAME = ("part", "edges", "cog", "tool", "file_axes", *OVERLAY_NAMES, "ghost",
+               "ghost_axis")
 
 # Standard views in the table frame: (direction from the focal point to the
 # camera, view up). Bottom is Top turned over about x (front edge at the top).
@@ -254,6 +256,7 @@ class Viewport(QWidget):
         self._labelled = None  # (part key, placement) the frame labels were made for
         self._anim = None
         self._capture = None  # (cell, poses, path) of a capturing grasp shown, or None
+        self.capture_frame_counts = dict(_CAPTURE_FRAMES)  # of its animation's phases
         self._anim_timer = QTimer(self)
         self._anim_timer.setInterval(30)
         self._anim_timer.timeout.connect(self._on_anim_timer_timeout)
@@ -521,7 +524,7 @@ class Viewport(QWidget):
         self.show_part(part, by_id[cell.source], render=False)
         g = cell.grasp
         if g is not None and path is None:
-            path = settle_path(part, poses, g.q, by_id.get(cell.target))
+            path = settle_path(part, poses, g.q)
         self._capture = (cell, tuple(poses), path)
         overlay = scene.capture_overlay(part, poses, cell)
         for name, mesh in overlay.items():
@@ -858,7 +861,8 @@ class Viewport(QWidget):
         if cell.grasp is None or self._part is None:
             return
         by_id = {p.id: p for p in poses}
-        frames, phases = capture_frames(self._part, by_id[cell.source], cell.grasp, path)
+        frames, phases = capture_frames(self._part, by_id[cell.source], cell.grasp, path,
+                                        counts=self.capture_frame_counts)
         self._anim = dict(frames=frames, phases=phases, step=0, n=len(frames) - 1)
         self.play_button.setEnabled(False)
         self.set_caption(self._caption, render=False)
@@ -933,25 +937,17 @@ class Viewport(QWidget):
             self._handle.Off()
 
     def _clear_overlay(self) -> None:
-        for name in (*OVERLAY_NAMES, "mu_text", "legend"):
+        for name in (*OVERLAY_NAMES, "ghost", "ghost_axis", "mu_text", "legend"):
             self.plotter.remove_actor(name, render=False)
 
 
-def settle_path(part, poses, q, target=None) -> np.ndarray:
-    """``(k, 3)`` the settling roll from ``q``: :func:`planner.capture.settle_path`,
-    or while that is not in the planner, the great circle from ``q`` to the normal
-    of the pose ``q`` settles on (``target``'s when it is not known)."""
+def settle_path(part, poses, q) -> np.ndarray:
+    """``(k, 3)`` the settling roll from ``q`` to its pose's normal
+    (:func:`planner.capture.settle_path`)."""
     from planner import capture
 
-    q = np.asarray(q, float)
-    exact = getattr(capture, "settle_path", None)  # helper "basins" adds it (#10)
-    if exact is not None:
-        return np.asarray(exact(part, q, tuple(poses)), float).reshape(-1, 3)
-    dest = int(capture.settle(part, q[None], tuple(poses))[0])
-    pose = next((p for p in poses if p.id == dest), target)
-    if pose is None:
-        return q[None]
-    return great_circle(q, pose.normal, 32)
+    return np.asarray(capture.settle_path(part, np.asarray(q, float), tuple(poses)),
+                      float).reshape(-1, 3)
 
 
 def _rotation_onto(v, w) -> np.ndarray:
@@ -964,7 +960,7 @@ def _rotation_onto(v, w) -> np.ndarray:
     return _rotation(axis / s, float(np.arctan2(s, c)))
 
 
-def capture_frames(part, source, grasp, path, *, lift: float | None = None):
+def capture_frames(part, source, grasp, path, *, lift: float | None = None, counts=None):
     """The frames (4x4 part file -> world) of a capturing grasp's animation.
 
     Lift by ``lift`` (0.35 of the part's size), swing about the grasp axis until
@@ -979,6 +975,8 @@ def capture_frames(part, source, grasp, path, *, lift: float | None = None):
     frames : list of (4, 4) float
     phases : dict
         ``released``: the index of the first frame of the roll.
+
+    ``counts`` (default :data:`_CAPTURE_FRAMES`) sets the frames of each phase.
     """
     ease = lambda x: 0.5 - 0.5 * np.cos(np.pi * np.clip(x, 0.0, 1.0))  # noqa: E731
     T0 = scene.pose_transform(part, source)
@@ -997,7 +995,7 @@ def capture_frames(part, source, grasp, path, *, lift: float | None = None):
         return T
 
     frames = []
-    n = _CAPTURE_FRAMES
+    n = _CAPTURE_FRAMES if counts is None else counts
     for k in range(n["lift"]):
         frames.append(about_mid(R0, lift * ease(k / n["lift"])))
     for k in range(n["swing"]):
@@ -1006,7 +1004,7 @@ def capture_frames(part, source, grasp, path, *, lift: float | None = None):
     low = float((verts @ R1.T)[:, 2].min() + (c_world[2] + lift) - (R1 @ mid)[2])
     for k in range(n["down"] + 1):
         frames.append(about_mid(R1, lift - low * ease(k / n["down"])))
-    released = len(frames)
+    released = len(frames)   # the jaws let go: from here on the part rolls alone
     path = np.asarray(path, float).reshape(-1, 3)
     path = path / np.linalg.norm(path, axis=1, keepdims=True)
     if len(path) >= 2:
