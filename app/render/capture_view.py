@@ -160,7 +160,7 @@ class CaptureView:
 
 
 def capture_view(part, poses, regions=None, *, subdivisions: int = 5,
-                 arc_points: int = 48) -> CaptureView:
+                 arc_points: int = 96, arc_step: float = np.radians(2.0)) -> CaptureView:
     """The sphere of orientations of ``part`` for drawing (see :class:`CaptureView`).
 
     Parameters
@@ -173,8 +173,10 @@ def capture_view(part, poses, regions=None, *, subdivisions: int = 5,
         here when not given: seconds for a part with many poses).
     subdivisions : int
         Of the icosphere (5: 20480 faces, boundaries to about 2 degrees).
-    arc_points : int
-        Points per arc polyline (more for long arcs, up to 4x: one every ~3 degrees).
+    arc_points, arc_step : int, float
+        Each arc's polyline has a point every ``arc_step`` radians along it (2 degrees)
+        and every 3 ``arc_step`` about its circle's centre (a chord strays under 0.1
+        degree from the circle), ``arc_points`` at most.
 
     Returns
     -------
@@ -208,11 +210,12 @@ def capture_view(part, poses, regions=None, *, subdivisions: int = 5,
     levels = np.array([np.nan if by_pose.get(p.id) is None or by_pose[p.id].level is None
                        else float(by_pose[p.id].level) for p in poses])
     areas = np.array([float(by_pose[p.id].area) if p.id in by_pose else np.nan for p in poses])
+    step = float(arc_step)
     arc_pose, arcs = [], []
     for r in regions:
         for arc in r.arcs:
-            n = int(np.clip(np.ceil(arc.sweep * np.sin(arc.radius) / np.radians(3.0)) + 1,
-                            arc_points, 4 * arc_points))
+            pieces = max(arc.sweep * np.sin(arc.radius) / step, arc.sweep / (3 * step))
+            n = int(np.clip(np.ceil(pieces) + 1, 2, arc_points))
             arc_pose.append(int(r.pose))
             arcs.append(np.ascontiguousarray(arc.points(n), float))
     sad = capture.saddles(part, poses)

@@ -6,7 +6,7 @@ on software GL every widget's frame costs tens of milliseconds). It draws a
 :class:`app.render.capture_view.CaptureView`: the sphere coloured by basin (the
 poses' colours, :func:`app.render.capture_view.pose_color`), the capture
 regions' boundary arcs in black, the stable poses as points labelled with their
-ids (and probabilities, for a dozen poses or fewer), the saddles as small white
+ids and probabilities (as many as fit without overlapping), the saddles as small white
 points, and for a selected capturing grasp the configuration ``q`` after the
 swing (a white ring), the swing's path from the start pose (green, as the swing
 arrow) and the settling roll's path to the target (white).
@@ -62,6 +62,12 @@ def great_circle(a, b, n: int = 48) -> np.ndarray:
         th = t * np.pi
         return np.cos(th) * a + np.sin(th) * c
     return (np.sin((1 - t) * omega) * a + np.sin(t * omega) * b) / np.sin(omega)
+
+
+def _percent(p: float) -> str:
+    """A probability as the poses strip writes it: ``38%``, ``3.2%``, ``0.4%``."""
+    value = 100.0 * float(p)
+    return f"{value:.0f}%" if value >= 10 else f"{value:.1f}%"
 
 
 class CaptureSphere:
@@ -141,22 +147,31 @@ class CaptureSphere:
             self._ghosts[name] = ghost
         self._actors["poses"].GetMapper().SetScalarModeToUsePointData()
         self._actors["poses"].GetMapper().SetColorModeToDirectScalars()
-        # Pose labels: a plain labeled-data mapper over the front half's poses only
-        # (refiltered as the view turns; labels through the sphere would be noise).
-        self._label_mapper = vtkLabeledDataMapper()
-        self._label_mapper.SetLabelModeToLabelFieldData()
-        text = self._label_mapper.GetLabelTextProperty()
-        text.SetColor(0.0, 0.0, 0.0)
-        text.SetFontSize(12)
-        text.SetBold(True)
-        text.SetShadow(False)
-        text.SetBackgroundColor(1.0, 1.0, 1.0)
-        text.SetBackgroundOpacity(0.7)
-        text.SetJustificationToLeft()
-        self._labels = vtkActor2D()
-        self._labels.SetMapper(self._label_mapper)
-        self._labels.SetVisibility(False)
-        self.renderer.AddViewProp(self._labels)
+        # Pose labels: plain labeled-data mappers over the front half's poses only
+        # (refiltered as the view turns; labels through the sphere would be noise),
+        # right of points on the left half, left of those on the right: inside the corner.
+        self._label_mappers, self._labels = [], []
+        for side in ("left", "right"):
+            mapper = vtkLabeledDataMapper()
+            mapper.SetLabelModeToLabelFieldData()
+            text = mapper.GetLabelTextProperty()
+            text.SetColor(0.0, 0.0, 0.0)
+            text.SetFontSize(12)
+            text.SetBold(True)
+            text.SetItalic(False)
+            text.SetShadow(False)
+            text.SetBackgroundColor(1.0, 1.0, 1.0)
+            text.SetBackgroundOpacity(0.7)
+            if side == "left":
+                text.SetJustificationToLeft()
+            else:
+                text.SetJustificationToRight()
+            actor = vtkActor2D()
+            actor.SetMapper(mapper)
+            actor.SetVisibility(False)
+            self.renderer.AddViewProp(actor)
+            self._label_mappers.append(mapper)
+            self._labels.append(actor)
         self._title = vtkTextActor()
         self._title.SetInput("capture regions")
         self._title.GetTextProperty().SetFontSize(11)
@@ -166,6 +181,7 @@ class CaptureSphere:
         self._title.SetVisibility(False)
         self.renderer.AddViewProp(self._title)
         self._label_text: list[str] = []
+        self._marked: tuple[int, ...] = ()
         self._observer = window.AddObserver("StartEvent", self._on_render_start)
         window.AddRenderer(self.renderer)
         window.AddRenderer(self._xray)
@@ -198,17 +214,16 @@ class CaptureSphere:
         poses.point_data["rgb"] = np.round(np.asarray(view.pose_colors) * 255).astype(np.uint8)
         poses.set_active_scalars("rgb")
         self._set("poses", poses)
-        show_p = view.n_poses <= 12
-        self._label_text = [
-            f" {int(i)} ({100 * p:.0f}%)" if show_p and np.isfinite(p) else f" {int(i)}"
-            for i, p in zip(view.pose_ids, view.pose_probabilities)]
+        self._label_text = [f" {int(i)} ({_percent(p)})" if np.isfinite(p) else f" {int(i)}"
+                            for i, p in zip(view.pose_ids, view.pose_probabilities)]
         self._actors["saddles"].SetVisibility(len(view.saddle_points) > 0)
         self._update_visibility()
 
-    def set_marks(self, q=None, swing=None, path=None) -> None:
+    def set_marks(self, q=None, swing=None, path=None, poses=()) -> None:
         """The selected capturing grasp: ``q`` (3,), the swing's path ``swing`` (k, 3)
         from the start pose to q, the settling roll's ``path`` (k, 3) from q on; None
-        clears each."""
+        clears each. ``poses`` (ids: the cell's source and target) are labelled first."""
+        self._marked = tuple(int(i) for i in poses)
         for name, data in (("q", None if q is None else np.asarray(q, float)[None]),
                            ("swing", swing), ("path", path)):
             if data is None:
@@ -246,6 +261,34 @@ class CaptureSphere:
         self._observer = None
 
     # -- internals ----------------------------------------------------------
+    def _declutter(self, world, forward, up) -> list[int]:
+        """The poses to label: on the side facing the camera, the selected cell's
+        first, then by probability, each only where its label overlaps none placed
+        (a disc's dozens of rim poses would be one white band), 16 at most."""
+        view = self.view
+        up = up - (up @ forward) * forward
+        up /= max(np.linalg.norm(up), 1e-12)
+        right = np.cross(forward, up)
+        x, y = world @ right, world @ up
+        front = world @ forward < -0.05
+        p = np.nan_to_num(np.asarray(view.pose_probabilities, float), nan=-1.0)
+        marked = np.isin(view.pose_ids, self._marked)
+        order = np.lexsort((-p, ~marked))
+        # A label's box in sphere radii (the corner shows 2.64 radii a side): text
+        # about 12 px high, 7 px a character, beside its point.
+        side = max(min(self._size or (200, 200)), 1)
+        px = 2 * 1.32 / float(np.clip(0.3 * side, *self._corner[3]))
+        height = 14 * px
+        placed: list[int] = []
+        for i in order:
+            if not front[i] or len(placed) >= 16:
+                continue
+            width = 7 * len(self._label_text[i]) * px
+            if all(abs(x[i] - x[j]) > max(width, 7 * len(self._label_text[j]) * px)
+                   or abs(y[i] - y[j]) > height for j in placed):
+                placed.append(int(i))
+        return placed
+
     def _set(self, name, data) -> None:
         self._actors[name].GetMapper().SetInputData(data)
 
@@ -257,7 +300,8 @@ class CaptureSphere:
             self._actors[name].SetVisibility(on)
         self._actors["saddles"].SetVisibility(
             on and self.view is not None and len(self.view.saddle_points) > 0)
-        self._labels.SetVisibility(on)
+        for actor in self._labels:
+            actor.SetVisibility(on)
         self._title.SetVisibility(on)
         if not on:
             for name in ("q", "swing", "path"):
@@ -286,14 +330,20 @@ class CaptureSphere:
         self.renderer.ResetCameraClippingRange(-1.5, 1.5, -1.5, 1.5, -1.5, 1.5)
         view = self.view
         world = np.asarray(view.pose_normals, float) @ self._rotation[:3, :3].T
-        front = np.flatnonzero(world @ forward < -0.05)
-        key = (tuple(front), self._rotation.tobytes())
+        up = np.asarray(main.GetViewUp(), float)
+        key = (forward.round(4).tobytes(), up.round(4).tobytes(), self._rotation.tobytes(),
+               self._marked, self._size)
         if key == getattr(self, "_label_key", None):
             return
         self._label_key = key
-        data = pv.PolyData(world[front] * 1.06 if len(front) else np.zeros((0, 3)))
-        names = pv.pyvista_ndarray(np.array([self._label_text[i] for i in front] or [""]))
-        if len(front):
-            data.point_data["labels"] = names
-        self._label_mapper.SetInputData(data)
-        self._label_mapper.SetFieldDataName("labels")
+        shown = np.array(self._declutter(world, forward, up), np.int64)
+        right = np.cross(forward, up - (up @ forward) * forward)
+        on_right = (world[shown] @ right > 0.25) if len(shown) else np.zeros(0, bool)
+        for mapper, pick in zip(self._label_mappers, (~on_right, on_right)):
+            chosen = shown[pick]
+            data = pv.PolyData(world[chosen] * 1.06 if len(chosen) else np.zeros((0, 3)))
+            if len(chosen):
+                data.point_data["labels"] = pv.pyvista_ndarray(
+                    np.array([self._label_text[i] for i in chosen]))
+            mapper.SetInputData(data)
+            mapper.SetFieldDataName("labels")

@@ -551,7 +551,7 @@ class Viewport(QWidget):
             return
         source = next(p for p in poses if p.id == cell.source)
         self.capture_sphere.set_marks(q=g.q, swing=great_circle(source.normal, g.q),
-                                      path=path)
+                                      path=path, poses=(cell.source, cell.target))
 
     def _show_capture_legend(self, part, by_id, cell, overlay) -> None:
         _, angle = scene.capture_swing(by_id[cell.source], cell.grasp)
