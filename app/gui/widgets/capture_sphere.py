@@ -8,7 +8,7 @@ poses' colours, :func:`app.render.capture_view.pose_color`), the capture
 regions' boundary arcs in black, the stable poses as points labelled with their
 ids and probabilities (as many as fit without overlapping), the saddles as small white
 points, and for a selected capturing grasp the configuration ``q`` after the
-swing (a white ring), the swing's path from the start pose (green, as the swing
+swing (a black dot in a white ring), the swing's path from the start pose (green, as the swing
 arrow) and the settling roll's path to the target (white).
 
 It rotates with the part: a point q of the sphere is drawn where the direction
@@ -106,7 +106,7 @@ class CaptureSphere:
         light = pv.Light(light_type="headlight", intensity=0.45)
         self.renderer.AddLight(light)
         self._actors: dict[str, vtkActor] = {}
-        for name in ("sphere", "arcs", "saddles", "poses", "swing", "path", "q"):
+        for name in ("sphere", "arcs", "saddles", "poses", "swing", "path", "q", "q_ring"):
             actor = vtkActor()
             actor.SetMapper(vtkPolyDataMapper())
             actor.SetVisibility(False)
@@ -123,20 +123,21 @@ class CaptureSphere:
         mapper.SetColorModeToDirectScalars()
         for name, color, width in (("arcs", (0.0, 0.0, 0.0), 2.0),
                                    ("swing", PALETTE["swing"], 4.0),
-                                   ("path", (1.0, 1.0, 1.0), 4.0)):
+                                   ("path", (1.0, 1.0, 1.0), 4.0),
+                                   ("q_ring", (1.0, 1.0, 1.0), 3.0)):
             prop = self._actors[name].GetProperty()
             prop.SetColor(*color)
             prop.SetLineWidth(width)
             prop.LightingOff()
-        for name, size in (("poses", 9.0), ("saddles", 5.0), ("q", 13.0)):
+        for name, size in (("poses", 9.0), ("saddles", 5.0), ("q", 8.0)):
             prop = self._actors[name].GetProperty()
             prop.SetPointSize(size)
             prop.SetRenderPointsAsSpheres(True)
             prop.LightingOff()
         self._actors["saddles"].GetProperty().SetColor(1.0, 1.0, 1.0)
-        self._actors["q"].GetProperty().SetColor(1.0, 1.0, 1.0)
+        self._actors["q"].GetProperty().SetColor(0.0, 0.0, 0.0)
         self._ghosts: dict[str, vtkActor] = {}
-        for name in ("swing", "path", "q"):
+        for name in ("swing", "path", "q", "q_ring"):
             ghost = vtkActor()
             ghost.SetMapper(self._actors[name].GetMapper())
             ghost.GetProperty().DeepCopy(self._actors[name].GetProperty())
@@ -224,7 +225,15 @@ class CaptureSphere:
         from the start pose to q, the settling roll's ``path`` (k, 3) from q on; None
         clears each. ``poses`` (ids: the cell's source and target) are labelled first."""
         self._marked = tuple(int(i) for i in poses)
-        for name, data in (("q", None if q is None else np.asarray(q, float)[None]),
+        ring = None
+        if q is not None:   # a white circle 5 degrees about q: findable on any colour
+            q = np.asarray(q, float) / np.linalg.norm(q)
+            u = np.cross(q, [1.0, 0.0, 0.0] if abs(q[0]) < 0.9 else [0.0, 1.0, 0.0])
+            u /= np.linalg.norm(u)
+            th = np.linspace(0.0, 2 * np.pi, 33)[:, None]
+            r = np.radians(5.0)
+            ring = np.cos(r) * q + np.sin(r) * (np.cos(th) * u + np.sin(th) * np.cross(q, u))
+        for name, data in (("q", None if q is None else q[None]), ("q_ring", ring),
                            ("swing", swing), ("path", path)):
             if data is None:
                 self._actors[name].SetVisibility(False)
@@ -304,7 +313,7 @@ class CaptureSphere:
             actor.SetVisibility(on)
         self._title.SetVisibility(on)
         if not on:
-            for name in ("q", "swing", "path"):
+            for name in ("q", "q_ring", "swing", "path"):
                 self._actors[name].SetVisibility(False)
                 self._ghosts[name].SetVisibility(False)
 
