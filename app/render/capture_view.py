@@ -115,6 +115,9 @@ class CaptureView:
         Edge saddles of the potential (unit vectors), lowest first.
     saddle_poses : (s, 2) int
         The poses the two downhill flows from each saddle reach.
+    part_key : str
+        ``Part.key`` of the part it was made for (the window shows a view only
+        over its own part).
     """
 
     vertices: np.ndarray
@@ -132,6 +135,7 @@ class CaptureView:
     arc_points: tuple
     saddle_points: np.ndarray
     saddle_poses: np.ndarray
+    part_key: str = ""
 
     @property
     def n_poses(self) -> int:
@@ -228,4 +232,4 @@ def capture_view(part, poses, regions=None, *, subdivisions: int = 5,
         pose_normals=np.array([np.asarray(p.normal, float) for p in poses]).reshape(-1, 3),
         pose_probabilities=probs, pose_colors=colors(pose_ids), region_levels=levels,
         region_areas=areas, arc_poses=np.array(arc_pose, np.int64), arc_points=tuple(arcs),
-        saddle_points=saddle_points, saddle_poses=saddle_poses)
+        saddle_points=saddle_points, saddle_poses=saddle_poses, part_key=str(part.key))

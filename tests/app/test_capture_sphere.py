@@ -6,6 +6,7 @@ by ray casting), so these tests need no capturing planner.
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -207,3 +208,32 @@ def test_view_menu_has_the_toggle(main_window):
     actions = [a for m in main_window.menuBar().actions() if m.menu()
                for a in m.menu().actions()]
     assert main_window.viewport.sphere_action in actions
+
+
+def test_a_view_shows_over_its_own_part_only(viewport, planned):
+    part, poses, view = planned
+    other = planner.load_part(Path(__file__).resolve().parents[2] / "resources" / "parts"
+                              / "angle_block.STL")
+    other_poses = planner.stable_poses(other)
+    other_view = capture_view(other, other_poses)
+    assert other_view.part_key == other.key != part.key
+    viewport.set_capture_view(other_view)     # arrives before its part is on screen
+    assert viewport.capture_sphere.view is None
+    viewport.set_capture_view(view)
+    assert viewport.capture_sphere.view is view
+    viewport.show_part(other, other_poses[0])  # its own view, kept meanwhile
+    assert viewport.capture_sphere.view is other_view
+    viewport.show_part(part, poses[0])          # and back (undo): the first one again
+    assert viewport.capture_sphere.view is view
+
+
+def test_toggle_keeps_the_marks(viewport, planned, cells):
+    part, poses, view = planned
+    viewport.set_capture_view(view)
+    viewport.show_capturing_grasp(part, poses, cells[0])
+    marks = viewport.capture_sphere._actors
+    assert marks["q"].GetVisibility() and marks["path"].GetVisibility()
+    viewport.sphere_action.setChecked(False)
+    assert not marks["q"].GetVisibility()
+    viewport.sphere_action.setChecked(True)
+    assert marks["q"].GetVisibility() and marks["q_ring"].GetVisibility()

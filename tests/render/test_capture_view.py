@@ -159,7 +159,9 @@ def test_plain_picklable_data(case):
     again = pickle.loads(pickle.dumps(view))
     for name, value in vars(view).items():
         other = getattr(again, name)
-        if isinstance(value, tuple):
+        if name == "part_key":
+            assert isinstance(value, str) and value == other
+        elif isinstance(value, tuple):
             assert all(isinstance(a, np.ndarray) for a in value)
             assert all(np.array_equal(a, b) for a, b in zip(value, other))
         else:

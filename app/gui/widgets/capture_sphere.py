@@ -183,6 +183,7 @@ class CaptureSphere:
         self.renderer.AddViewProp(self._title)
         self._label_text: list[str] = []
         self._marked: tuple[int, ...] = ()
+        self._marks: set[str] = set()   # the marks that have data now
         self._observer = window.AddObserver("StartEvent", self._on_render_start)
         window.AddRenderer(self.renderer)
         window.AddRenderer(self._xray)
@@ -236,14 +237,18 @@ class CaptureSphere:
         for name, data in (("q", None if q is None else q[None]), ("q_ring", ring),
                            ("swing", swing), ("path", path)):
             if data is None:
+                self._marks.discard(name)
                 self._actors[name].SetVisibility(False)
                 self._ghosts[name].SetVisibility(False)
                 continue
+            self._marks.add(name)
             data = np.asarray(data, float).reshape(-1, 3)
             data = _LIFT * 1.002 * data / np.linalg.norm(data, axis=1, keepdims=True)
             self._set(name, pv.PolyData(data) if name == "q" else _polyline(data))
             self._actors[name].SetVisibility(self.visible)
             self._ghosts[name].SetVisibility(self.visible)
+        # The x-ray pass only while there is something to show through.
+        self._xray.SetDraw(self.visible and q is not None)
 
     def set_rotation(self, rotation) -> None:
         """Part frame -> world rotation (3, 3) of the part on screen."""
@@ -304,7 +309,7 @@ class CaptureSphere:
     def _update_visibility(self) -> None:
         on = self.visible
         self.renderer.SetDraw(on)
-        self._xray.SetDraw(on)
+        self._xray.SetDraw(on and bool(self._marks))
         for name in ("sphere", "arcs", "poses"):
             self._actors[name].SetVisibility(on)
         self._actors["saddles"].SetVisibility(
@@ -312,10 +317,9 @@ class CaptureSphere:
         for actor in self._labels:
             actor.SetVisibility(on)
         self._title.SetVisibility(on)
-        if not on:
-            for name in ("q", "q_ring", "swing", "path"):
-                self._actors[name].SetVisibility(False)
-                self._ghosts[name].SetVisibility(False)
+        for name in ("q", "q_ring", "swing", "path"):
+            self._actors[name].SetVisibility(on and name in self._marks)
+            self._ghosts[name].SetVisibility(on and name in self._marks)
 
     def _on_render_start(self, *_) -> None:
         """Before every frame: the main camera's orientation, and the labels of the

@@ -257,6 +257,7 @@ class Viewport(QWidget):
         self._anim = None
         self._capture = None  # (cell, poses, path) of a capturing grasp shown, or None
         self.capture_frame_counts = dict(_CAPTURE_FRAMES)  # of its animation's phases
+        self._capture_views = LRU(maxsize=8)   # part key -> CaptureView
         self._anim_timer = QTimer(self)
         self._anim_timer.setInterval(30)
         self._anim_timer.timeout.connect(self._on_anim_timer_timeout)
@@ -363,16 +364,27 @@ class Viewport(QWidget):
             rep.SetShaftResolution(6)
 
     def set_capture_view(self, view, render: bool = True) -> None:
-        """The capture-region view's data (:func:`app.render.capture_view.capture_view`
-        of the part on screen; None: hide it until the next one)."""
-        self.capture_sphere.set_view(view)
-        self.sphere_action.setEnabled(view is not None)
-        if self._capture is not None and view is not None:
-            self._mark_capture()
+        """The capture-region view's data (:func:`app.render.capture_view.capture_view`).
+
+        Shown over its own part only (``view.part_key``): one that arrives before
+        its part is kept and shown when the part is (the last few are kept, so undo
+        and redo find theirs); None hides the sphere until the next one.
+        """
+        if view is not None:
+            self._capture_views.put(view.part_key, view)
+            if self._part is None or view.part_key != self._part.key:
+                return
+        self._show_capture_view(view)
         if render:
             self._render()
         else:
             self._dirty = True
+
+    def _show_capture_view(self, view) -> None:
+        self.capture_sphere.set_view(view)
+        self.sphere_action.setEnabled(view is not None)
+        if self._capture is not None and view is not None:
+            self._mark_capture()
 
     def set_sphere_visible(self, on: bool) -> None:
         """The View menu's toggle of the capture-region view."""
@@ -412,6 +424,9 @@ class Viewport(QWidget):
         if part is not self._part:
             self._part = part
             self._set_part_actors(part)
+            shown = self.capture_sphere.view
+            if shown is None or shown.part_key != part.key:
+                self._show_capture_view(self._capture_views.get(part.key))
         self._stop_animation()
         self._cell = None
         self._capture = None
