@@ -237,3 +237,23 @@ def test_toggle_keeps_the_marks(viewport, planned, cells):
     assert not marks["q"].GetVisibility()
     viewport.sphere_action.setChecked(True)
     assert marks["q"].GetVisibility() and marks["q_ring"].GetVisibility()
+
+
+def test_play_button_stops_and_replays(qtbot, viewport, planned, cells):
+    part, poses, _ = planned
+    viewport.show_capturing_grasp(part, poses, cells[0])
+    start = viewport._transform.copy()
+    button = viewport.play_button
+    assert button.text() == "Play" and button.isEnabled()
+    button.click()
+    qtbot.wait(120)
+    assert viewport._anim is not None and button.text() == "Stop" and button.isEnabled()
+    button.click()                                  # Stop: back to the start, grasp drawn
+    assert viewport._anim is None and not viewport._anim_timer.isActive()
+    assert np.allclose(viewport._transform, start)
+    assert viewport.plotter.renderer.actors["ghost"].GetVisibility()
+    assert button.text() == "Play"
+    viewport.capture_frame_counts.update(lift=2, swing=2, down=2, roll_per_rad=4, roll_max=4)
+    with qtbot.waitSignal(viewport.animation_finished, timeout=10000):
+        button.click()
+    assert button.text() == "Replay" and button.isEnabled()

@@ -256,6 +256,7 @@ class Viewport(QWidget):
         self._labelled = None  # (part key, placement) the frame labels were made for
         self._anim = None
         self._capture = None  # (cell, poses, path) of a capturing grasp shown, or None
+        self._replay = None   # (show, args): redraws the grasp shown (Stop goes back to it)
         self.capture_frame_counts = dict(_CAPTURE_FRAMES)  # of its animation's phases
         self._capture_views = LRU(maxsize=8)   # part key -> CaptureView
         self._anim_timer = QTimer(self)
@@ -416,7 +417,7 @@ class Viewport(QWidget):
     def show_part(self, part, pose, *, reset_camera: bool = False, render: bool = True) -> None:
         """The part resting in ``pose`` (a planner Pose), no overlay."""
         if (part is self._part and pose is self._pose and self._cell is None
-                and self._anim is None and not reset_camera):
+                and self._capture is None and self._anim is None and not reset_camera):
             if render and self._dirty:
                 self._render()
             return  # already on screen: a frame costs tens of ms on software GL
@@ -433,7 +434,8 @@ class Viewport(QWidget):
         self.capture_sphere.set_marks()
         self._clear_overlay()
         self._pose = pose
-        self.play_button.setEnabled(False)
+        self._set_play_state("play", False)
+        self._replay = None
         self._see_through(False)
         self._place(scene.pose_transform(part, pose) if pose is not None else np.eye(4))
         self._label_frames()
@@ -508,7 +510,8 @@ class Viewport(QWidget):
         self._caption = (label + ("   no exact pivot grasp" if mu is None
                                   else f"   μ ≥ {mu:.2f}")).strip()
         self.set_caption(self._caption, render=False)
-        self.play_button.setEnabled(cell.grasp is not None)
+        self._set_play_state("play", cell.grasp is not None)
+        self._replay = (self.show_cell, (part, poses, cell, label))
         self._place(self._transform)
         self.plotter.render()
 
@@ -554,7 +557,8 @@ class Viewport(QWidget):
                                   else f"   capturing: μ ≥ {mu:.2f}")).strip()
         self.set_caption(self._caption, render=False)
         self._mark_capture()
-        self.play_button.setEnabled(g is not None)
+        self._set_play_state("play", g is not None)
+        self._replay = (self.show_capturing_grasp, (part, poses, cell, label, path))
         self._place(self._transform)
         self.plotter.render()
 
@@ -835,7 +839,14 @@ class Viewport(QWidget):
     # -- animation ----------------------------------------------------------
     def play(self) -> None:
         """Lift, pivot about the grasp axis, set down into the target pose (a
-        capturing grasp: and then the settling roll onto the target)."""
+        capturing grasp: and then the settling roll onto the target).
+
+        While it plays the button says Stop: stopping puts the part back in the
+        start pose with the grasp drawn; once it has played, Replay.
+        """
+        if self._anim is not None:
+            self.stop()
+            return
         if self._capture is not None:
             self._play_capture()
             return
@@ -860,7 +871,7 @@ class Viewport(QWidget):
         drop = -(c_world[2] + lift + float((verts @ R_end.T)[:, 2].min()))
         self._anim = dict(R0=T0[:3, :3], axis=axis, angle=angle, centre=centre,
                           c_world=c_world, lift=lift, drop=drop, step=0, n=max(3, int(self.animation_frames)))
-        self.play_button.setEnabled(False)
+        self._set_play_state("stop", True)
         self.set_caption(self._caption, render=False)  # a replay starts from the source pose
         # The arrow shows the swing from the start pose, the labels sit where the
         # start pose put them: neither rides along.
@@ -879,7 +890,7 @@ class Viewport(QWidget):
         frames, phases = capture_frames(self._part, by_id[cell.source], cell.grasp, path,
                                         counts=self.capture_frame_counts)
         self._anim = dict(frames=frames, phases=phases, step=0, n=len(frames) - 1)
-        self.play_button.setEnabled(False)
+        self._set_play_state("stop", True)
         self.set_caption(self._caption, render=False)
         self._labelled = None
         for name in ("swing", "frame_labels", "ghost", "ghost_axis"):
@@ -901,7 +912,7 @@ class Viewport(QWidget):
         a["step"] += 1
         if a["step"] > a["n"]:
             self._stop_animation()
-            self.play_button.setEnabled(True)
+            self._set_play_state("replay", True)
             self.animation_finished.emit()
 
     def _on_anim_timer_timeout(self) -> None:
@@ -930,8 +941,30 @@ class Viewport(QWidget):
         a["step"] += 1
         if a["step"] > a["n"]:
             self._stop_animation()
-            self.play_button.setEnabled(True)
+            self._set_play_state("replay", True)
             self.animation_finished.emit()
+
+    def stop(self) -> None:
+        """Stop the animation playing: the selected grasp drawn again, from its start."""
+        if self._anim is None:
+            return
+        self._stop_animation()
+        if self._replay is not None:
+            show, args = self._replay
+            show(*args)
+
+    def _set_play_state(self, state: str, enabled: bool) -> None:
+        """The play button: ``"play"``, ``"stop"`` (while playing) or ``"replay"``."""
+        icon, text, tip = {
+            "play": (QStyle.SP_MediaPlay, "Play", "animate the selected grasp: lift, pivot, "
+                     "set down (a capturing grasp: and the settling roll)"),
+            "stop": (QStyle.SP_MediaStop, "Stop", "stop the animation: back to the start"),
+            "replay": (QStyle.SP_MediaPlay, "Replay", "play the selected grasp again"),
+        }[state]
+        self.play_button.setIcon(self.style().standardIcon(icon))
+        self.play_button.setText(text)
+        self.play_button.setToolTip(tip)
+        self.play_button.setEnabled(enabled)
 
     def _stop_animation(self) -> None:
         self._anim_timer.stop()
