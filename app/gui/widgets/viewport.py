@@ -533,7 +533,8 @@ class Viewport(QWidget):
             part hanging after the swing (gravity along ``grasp.q``); the capture
             view marks ``q``, the swing's path and the settling roll's.
         label : str
-            The caption's start (``"pose 2 to pose 5"``); the friction follows.
+            The caption's start (``"pose 2 to pose 5"``); the friction follows
+            unless the label says it (contains "μ").
         path : (k, 3) float, optional
             The settling roll from ``q`` (:func:`planner.capture.settle_path`);
             computed here when not given.
@@ -557,8 +558,9 @@ class Viewport(QWidget):
             self._see_through(True)
             self._show_capture_legend(part, by_id, cell, overlay)
         mu = cell.min_mu
-        self._caption = (label + ("   no capturing pivot grasp" if mu is None
-                                  else f"   capturing: μ ≥ {mu:.2f}")).strip()
+        suffix = ("   no capturing pivot grasp" if mu is None else f"   capturing: μ ≥ {mu:.2f}")
+        # A caller's caption that already says the friction (the capturing controller's) stays.
+        self._caption = (label if "μ" in label else label + suffix).strip()
         self.set_caption(self._caption, render=False)
         self._mark_capture()
         self._set_play_state("play", g is not None)
