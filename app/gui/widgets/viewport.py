@@ -22,14 +22,18 @@ from PySide6.QtCore import QSignalBlocker, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import QHBoxLayout, QStyle, QToolButton, QVBoxLayout, QWidget
 
+from app.gui.widgets.capture_sphere import CaptureSphere, great_circle
 from app.render import scene
 from app.render.scene import PALETTE
 from planner.caching import LRU
 
-__all__ = ["OVERLAY_NAMES", "VIEWS", "Viewport"]
+__all__ = ["CAPTURE_NAMES", "OVERLAY_NAMES", "VIEWS", "Viewport", "capture_frames"]
 
 OVERLAY_NAMES = ("plane", "envelope_p1", "envelope_p2", "contacts", "axis", "jaws", "swing")
-_PART_FRAME = ("part", "edges", "cog", "tool", "file_axes", *OVERLAY_NAMES)
+CAPTURE_NAMES = ("contacts", "axis", "jaws", "swing", "ghost", "ghost_axis")
+"""A capturing grasp's overlay (:func:`app.render.scene.capture_overlay`)."""
+_PART_FRAME = ("part", "edges", "cog", "tool", "file_axes", *OVERLAY_NAMES, "ghost",
+               "ghost_axis")
 
 # Standard views in the table frame: (direction from the focal point to the
 # camera, view up). Bottom is Top turned over about x (front edge at the top).
@@ -66,7 +70,14 @@ _STYLE = {
              "edge_color": PALETTE["edges"], "line_width": 1},
     "swing": {"color": PALETTE["swing"], "line_width": 5, "render_lines_as_tubes": True,
               "lighting": False},
+    # The part as it hangs after a capturing swing: a pale, see-through copy.
+    "ghost": {"color": PALETTE["swing"], "opacity": 0.22, "show_edges": False,
+              "ambient": 0.4, "diffuse": 0.6, "specular": 0.0},
+    "ghost_axis": {"color": PALETTE["axis"], "line_width": 2, "opacity": 0.6},
 }
+# Frames of a capturing grasp's animation (at 30 ms): lift, swing, set down, then
+# the settling roll, its frames by the angle it rolls through.
+_CAPTURE_FRAMES = {"lift": 16, "swing": 28, "down": 16, "roll_per_rad": 30, "roll_max": 48}
 # A selected cell draws the part see-through (as the report's cell pictures do), so
 # both contacts, both envelopes and both jaws show whichever side they are on.
 _SEE_THROUGH = 0.55
@@ -244,6 +255,10 @@ class Viewport(QWidget):
         self._legend = None  # the overlay's vtkLegendBoxActor, made on the first cell
         self._labelled = None  # (part key, placement) the frame labels were made for
         self._anim = None
+        self._capture = None  # (cell, poses, path) of a capturing grasp shown, or None
+        self._replay = None   # (show, args): redraws the grasp shown (Stop goes back to it)
+        self.capture_frame_counts = dict(_CAPTURE_FRAMES)  # of its animation's phases
+        self._capture_views = LRU(maxsize=8)   # part key -> CaptureView
         self._anim_timer = QTimer(self)
         self._anim_timer.setInterval(30)
         self._anim_timer.timeout.connect(self._on_anim_timer_timeout)
@@ -313,6 +328,15 @@ class Viewport(QWidget):
             "the clickable axes in the upper right corner (a click on an axis end looks "
             "along it); off saves ~6 ms a frame on software GL")
         self.gizmo_action.toggled.connect(self.set_gizmo_visible)
+        self.capture_sphere = CaptureSphere(self.plotter)
+        self.sphere_action = QAction("Capture regions", self)
+        self.sphere_action.setCheckable(True)
+        self.sphere_action.setChecked(True)
+        self.sphere_action.setEnabled(False)
+        self.sphere_action.setToolTip(
+            "the sphere of orientations in the lower left corner: basins in the poses' "
+            "colours, capture regions' boundaries in black, turning with the part")
+        self.sphere_action.toggled.connect(self.set_sphere_visible)
 
     def _add_orientation_aids(self) -> None:
         """The table frame's axis triad (lower left) and the view gizmo (upper right).
@@ -340,6 +364,42 @@ class Viewport(QWidget):
             rep.SetContainerCircumferentialResolution(16)
             rep.SetShaftResolution(6)
 
+    def set_capture_view(self, view, render: bool = True) -> None:
+        """The capture-region view's data (:func:`app.render.capture_view.capture_view`).
+
+        Shown over its own part only (``view.part_key``): one that arrives before
+        its part is kept and shown when the part is (the last few are kept, so undo
+        and redo find theirs); None hides the sphere until the next one.
+        """
+        if view is not None:
+            self._capture_views.put(view.part_key, view)
+            if self._part is None or view.part_key != self._part.key:
+                return
+        self._show_capture_view(view)
+        if render:
+            self._render()
+        else:
+            self._dirty = True
+
+    def show_capture_regions(self, view) -> None:
+        """:meth:`set_capture_view` under the name the capturing controller calls."""
+        self.set_capture_view(view)
+
+    def _show_capture_view(self, view) -> None:
+        self.capture_sphere.set_view(view)
+        self.sphere_action.setEnabled(view is not None)
+        if self._capture is not None and view is not None:
+            self._mark_capture()
+
+    def set_sphere_visible(self, on: bool) -> None:
+        """The View menu's toggle of the capture-region view."""
+        self.capture_sphere.set_enabled(on)
+        if self.sphere_action.isChecked() != bool(on):
+            blocker = QSignalBlocker(self.sphere_action)
+            self.sphere_action.setChecked(bool(on))
+            del blocker
+        self._render()
+
     def set_gizmo_visible(self, on: bool) -> None:
         if self.view_gizmo is not None:
             self.view_gizmo.SetEnabled(bool(on))
@@ -361,7 +421,7 @@ class Viewport(QWidget):
     def show_part(self, part, pose, *, reset_camera: bool = False, render: bool = True) -> None:
         """The part resting in ``pose`` (a planner Pose), no overlay."""
         if (part is self._part and pose is self._pose and self._cell is None
-                and self._anim is None and not reset_camera):
+                and self._capture is None and self._anim is None and not reset_camera):
             if render and self._dirty:
                 self._render()
             return  # already on screen: a frame costs tens of ms on software GL
@@ -369,11 +429,17 @@ class Viewport(QWidget):
         if part is not self._part:
             self._part = part
             self._set_part_actors(part)
+            shown = self.capture_sphere.view
+            if shown is None or shown.part_key != part.key:
+                self._show_capture_view(self._capture_views.get(part.key))
         self._stop_animation()
         self._cell = None
+        self._capture = None
+        self.capture_sphere.set_marks()
         self._clear_overlay()
         self._pose = pose
-        self.play_button.setEnabled(False)
+        self._set_play_state("play", False)
+        self._replay = None
         self._see_through(False)
         self._place(scene.pose_transform(part, pose) if pose is not None else np.eye(4))
         self._label_frames()
@@ -448,9 +514,83 @@ class Viewport(QWidget):
         self._caption = (label + ("   no exact pivot grasp" if mu is None
                                   else f"   μ ≥ {mu:.2f}")).strip()
         self.set_caption(self._caption, render=False)
-        self.play_button.setEnabled(cell.grasp is not None)
+        self._set_play_state("play", cell.grasp is not None)
+        self._replay = (self.show_cell, (part, poses, cell, label))
         self._place(self._transform)
         self.plotter.render()
+
+    def show_capturing_grasp(self, part, poses, cell, label: str = "", path=None) -> None:
+        """Part on ``cell.source`` with the capturing grasp of ``cell`` drawn.
+
+        Parameters
+        ----------
+        part : planner.Part
+        poses : sequence of planner.Pose
+            The poses on screen (``cell.source`` and ``cell.target`` among them).
+        cell : planner.types.CapturingCell
+            Its ``grasp`` (a :class:`planner.types.CaptureGrasp`) is drawn as an
+            exact grasp is (jaws, contacts, axis, swing arrow) with a ghost of the
+            part hanging after the swing (gravity along ``grasp.q``); the capture
+            view marks ``q``, the swing's path and the settling roll's.
+        label : str
+            The caption's start (``"pose 2 to pose 5"``); the friction follows
+            unless the label says it (contains "μ").
+        path : (k, 3) float, optional
+            The settling roll from ``q`` (:func:`planner.capture.settle_path`);
+            computed here when not given.
+
+        Play (or :meth:`play`) animates lift, swing, set-down and the settling
+        roll; a new selection stops it.
+        """
+        by_id = {p.id: p for p in poses}
+        self._matrix_poses = tuple(poses)
+        self.show_part(part, by_id[cell.source], render=False)
+        g = cell.grasp
+        if g is not None and path is None:
+            path = settle_path(part, poses, g.q)
+        self._capture = (cell, tuple(poses), path)
+        overlay = scene.capture_overlay(part, poses, cell)
+        for name, mesh in overlay.items():
+            if mesh.n_points:
+                self.plotter.add_mesh(mesh, name=name, reset_camera=False, render=False,
+                                      **_STYLE[name])
+        if overlay:
+            self._see_through(True)
+            self._show_capture_legend(part, by_id, cell, overlay)
+        mu = cell.min_mu
+        suffix = ("   no capturing pivot grasp" if mu is None else f"   capturing: μ ≥ {mu:.2f}")
+        # A caller's caption that already says the friction (the capturing controller's) stays.
+        self._caption = (label if "μ" in label else label + suffix).strip()
+        self.set_caption(self._caption, render=False)
+        self._mark_capture()
+        self._set_play_state("play", g is not None)
+        self._replay = (self.show_capturing_grasp, (part, poses, cell, label, path))
+        self._place(self._transform)
+        self.plotter.render()
+
+    def _mark_capture(self) -> None:
+        cell, poses, path = self._capture
+        g = cell.grasp
+        if g is None:
+            self.capture_sphere.set_marks()
+            return
+        source = next(p for p in poses if p.id == cell.source)
+        self.capture_sphere.set_marks(q=g.q, swing=great_circle(source.normal, g.q),
+                                      path=path, poses=(cell.source, cell.target))
+
+    def _show_capture_legend(self, part, by_id, cell, overlay) -> None:
+        _, angle = scene.capture_swing(by_id[cell.source], cell.grasp)
+        entries = []
+        for name, label, _ in scene.OVERLAY_LEGEND:
+            if name not in overlay or not overlay[name].n_points:
+                continue
+            if name == "swing":
+                label = f"swing {abs(np.degrees(angle)):.0f}\u00b0 about the axis"
+            elif name == "jaws":
+                label = f"jaws (opening {cell.grasp.opening:.3g} {part.units})"
+            entries.append((_legend_symbol(name), label))
+        entries.append((_legend_symbol("swing"), "after the swing (ghost), then it rolls"))
+        self._fill_legend(entries)
 
     _handle = None
     _tool_center = None
@@ -570,6 +710,9 @@ class Viewport(QWidget):
             elif name == "jaws":
                 label = f"jaws (opening {cell.grasp.opening:.3g} {part.units})"
             entries.append((_legend_symbol(name), label))
+        self._fill_legend(entries)
+
+    def _fill_legend(self, entries) -> None:
         legend = self._legend
         if legend is None:
             from vtkmodules.vtkRenderingAnnotation import vtkLegendBoxActor
@@ -688,6 +831,7 @@ class Viewport(QWidget):
 
     def close_plotter(self) -> None:
         self._stop_animation()
+        self.capture_sphere.close()
         if self._handle is not None:
             self._handle.Off()
             self._handle = None
@@ -700,7 +844,18 @@ class Viewport(QWidget):
 
     # -- animation ----------------------------------------------------------
     def play(self) -> None:
-        """Lift, pivot about the grasp axis, set down into the target pose."""
+        """Lift, pivot about the grasp axis, set down into the target pose (a
+        capturing grasp: and then the settling roll onto the target).
+
+        While it plays the button says Stop: stopping puts the part back in the
+        start pose with the grasp drawn; once it has played, Replay.
+        """
+        if self._anim is not None:
+            self.stop()
+            return
+        if self._capture is not None:
+            self._play_capture()
+            return
         cell, part = self._cell, self._part
         if cell is None or cell.grasp is None:
             return
@@ -722,7 +877,7 @@ class Viewport(QWidget):
         drop = -(c_world[2] + lift + float((verts @ R_end.T)[:, 2].min()))
         self._anim = dict(R0=T0[:3, :3], axis=axis, angle=angle, centre=centre,
                           c_world=c_world, lift=lift, drop=drop, step=0, n=max(3, int(self.animation_frames)))
-        self.play_button.setEnabled(False)
+        self._set_play_state("stop", True)
         self.set_caption(self._caption, render=False)  # a replay starts from the source pose
         # The arrow shows the swing from the start pose, the labels sit where the
         # start pose put them: neither rides along.
@@ -733,10 +888,46 @@ class Viewport(QWidget):
                 actor.SetVisibility(False)
         self._anim_timer.start()
 
+    def _play_capture(self) -> None:
+        cell, poses, path = self._capture
+        if cell.grasp is None or self._part is None:
+            return
+        by_id = {p.id: p for p in poses}
+        frames, phases = capture_frames(self._part, by_id[cell.source], cell.grasp, path,
+                                        counts=self.capture_frame_counts)
+        self._anim = dict(frames=frames, phases=phases, step=0, n=len(frames) - 1)
+        self._set_play_state("stop", True)
+        self.set_caption(self._caption, render=False)
+        self._labelled = None
+        for name in ("swing", "frame_labels", "ghost", "ghost_axis"):
+            actor = self.plotter.renderer.actors.get(name)
+            if actor is not None:
+                actor.SetVisibility(False)
+        self._anim_timer.start()
+
+    def _capture_step(self, a) -> None:
+        k = a["step"]
+        self._place(a["frames"][k])
+        if k == a["phases"]["released"]:
+            # Set down: the jaws let go, the part rolls on by itself.
+            for name in ("jaws", "contacts", "axis"):
+                actor = self.plotter.renderer.actors.get(name)
+                if actor is not None:
+                    actor.SetVisibility(False)
+        self.plotter.render()
+        a["step"] += 1
+        if a["step"] > a["n"]:
+            self._stop_animation()
+            self._set_play_state("replay", True)
+            self.animation_finished.emit()
+
     def _on_anim_timer_timeout(self) -> None:
         a = self._anim
         if a is None:
             self._anim_timer.stop()
+            return
+        if "frames" in a:
+            self._capture_step(a)
             return
         t = a["step"] / a["n"]
         third = 1.0 / 3.0
@@ -756,8 +947,30 @@ class Viewport(QWidget):
         a["step"] += 1
         if a["step"] > a["n"]:
             self._stop_animation()
-            self.play_button.setEnabled(True)
+            self._set_play_state("replay", True)
             self.animation_finished.emit()
+
+    def stop(self) -> None:
+        """Stop the animation playing: the selected grasp drawn again, from its start."""
+        if self._anim is None:
+            return
+        self._stop_animation()
+        if self._replay is not None:
+            show, args = self._replay
+            show(*args)
+
+    def _set_play_state(self, state: str, enabled: bool) -> None:
+        """The play button: ``"play"``, ``"stop"`` (while playing) or ``"replay"``."""
+        icon, text, tip = {
+            "play": (QStyle.SP_MediaPlay, "Play", "animate the selected grasp: lift, pivot, "
+                     "set down (a capturing grasp: and the settling roll)"),
+            "stop": (QStyle.SP_MediaStop, "Stop", "stop the animation: back to the start"),
+            "replay": (QStyle.SP_MediaPlay, "Replay", "play the selected grasp again"),
+        }[state]
+        self.play_button.setIcon(self.style().standardIcon(icon))
+        self.play_button.setText(text)
+        self.play_button.setToolTip(tip)
+        self.play_button.setEnabled(enabled)
 
     def _stop_animation(self) -> None:
         self._anim_timer.stop()
@@ -771,11 +984,111 @@ class Viewport(QWidget):
             actor = actors.get(name)
             if actor is not None:
                 actor.user_matrix = self._transform
+        self.capture_sphere.set_rotation(self._transform[:3, :3])
         if self._tool_center is not None and self._anim is None:
             self._update_handle()
         elif self._handle is not None:
             self._handle.Off()
 
     def _clear_overlay(self) -> None:
-        for name in (*OVERLAY_NAMES, "mu_text", "legend"):
+        for name in (*OVERLAY_NAMES, "ghost", "ghost_axis", "mu_text", "legend"):
             self.plotter.remove_actor(name, render=False)
+
+
+def settle_path(part, poses, q) -> np.ndarray:
+    """``(k, 3)`` the settling roll from ``q`` to its pose's normal
+    (:func:`planner.capture.settle_path`)."""
+    from planner import capture
+
+    return np.asarray(capture.settle_path(part, np.asarray(q, float), tuple(poses)),
+                      float).reshape(-1, 3)
+
+
+def _rotation_onto(v, w) -> np.ndarray:
+    """The least rotation (3, 3) taking unit vector ``v`` onto unit vector ``w``."""
+    axis = np.cross(v, w)
+    s = float(np.linalg.norm(axis))
+    c = float(np.clip(v @ w, -1.0, 1.0))
+    if s < 1e-12:
+        return np.eye(3)   # never antipodal here: path steps are small
+    return _rotation(axis / s, float(np.arctan2(s, c)))
+
+
+def capture_frames(part, source, grasp, path, *, lift: float | None = None, counts=None):
+    """The frames (4x4 part file -> world) of a capturing grasp's animation.
+
+    Lift by ``lift`` (0.35 of the part's size), swing about the grasp axis until
+    ``grasp.q`` points down (:func:`app.render.scene.capture_swing`), set down
+    until the lowest point touches the table, then roll along ``path`` (the
+    configurations from q to the target's normal): each frame turns the part by
+    the least rotation that brings the next configuration down, about the point
+    it rested on (no slip), then onto the table.
+
+    Returns
+    -------
+    frames : list of (4, 4) float
+    phases : dict
+        ``released``: the index of the first frame of the roll.
+
+    ``counts`` (default :data:`_CAPTURE_FRAMES`) sets the frames of each phase.
+    """
+    ease = lambda x: 0.5 - 0.5 * np.cos(np.pi * np.clip(x, 0.0, 1.0))  # noqa: E731
+    T0 = scene.pose_transform(part, source)
+    R0 = T0[:3, :3]
+    verts = np.asarray(part.vertices, float)
+    scale = float(part.scale)
+    lift = 0.35 * scale if lift is None else float(lift)
+    mid = 0.5 * (np.asarray(grasp.p1, float) + np.asarray(grasp.p2, float))
+    c_world = R0 @ mid + T0[:3, 3]
+    axis, angle = scene.capture_swing(source, grasp)
+
+    def about_mid(R, height):
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = c_world + np.array([0.0, 0.0, height]) - R @ mid
+        return T
+
+    frames = []
+    n = _CAPTURE_FRAMES if counts is None else counts
+    for k in range(n["lift"]):
+        frames.append(about_mid(R0, lift * ease(k / n["lift"])))
+    for k in range(n["swing"]):
+        frames.append(about_mid(R0 @ _rotation(axis, angle * ease(k / n["swing"])), lift))
+    R1 = R0 @ _rotation(axis, angle)
+    low = float((verts @ R1.T)[:, 2].min() + (c_world[2] + lift) - (R1 @ mid)[2])
+    for k in range(n["down"] + 1):
+        frames.append(about_mid(R1, lift - low * ease(k / n["down"])))
+    released = len(frames)   # the jaws let go: from here on the part rolls alone
+    path = np.asarray(path, float).reshape(-1, 3)
+    path = path / np.linalg.norm(path, axis=1, keepdims=True)
+    if len(path) >= 2:
+        steps = np.r_[0.0, np.cumsum(np.arccos(np.clip(
+            np.einsum("ij,ij->i", path[1:], path[:-1]), -1.0, 1.0)))]
+        total = float(steps[-1])
+        m = int(np.clip(np.ceil(total * n["roll_per_rad"]), 2, n["roll_max"]))
+        T = frames[-1]
+        R, t = T[:3, :3].copy(), T[:3, 3].copy()
+        down = np.array([0.0, 0.0, -1.0])
+        for k in range(1, m + 1):
+            # The configuration at this share of the roll's angle (geodesic between samples).
+            x = ease(k / m) * total
+            j = int(np.clip(np.searchsorted(steps, x) - 1, 0, len(path) - 2))
+            w = (x - steps[j]) / max(steps[j + 1] - steps[j], 1e-12)
+            qk = _slerp(path[j], path[j + 1], w)
+            world = verts @ R.T + t
+            pivot_i = int(np.argmin(world[:, 2]))
+            pivot = world[pivot_i]
+            R = _rotation_onto(R @ qk, down) @ R
+            t = pivot - R @ verts[pivot_i]
+            t[2] -= float((verts @ R.T)[:, 2].min() + t[2])
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = R, t
+            frames.append(T)
+    return frames, {"released": released}
+
+
+def _slerp(a, b, w) -> np.ndarray:
+    omega = float(np.arccos(np.clip(a @ b, -1.0, 1.0)))
+    if omega < 1e-12:
+        return a
+    return (np.sin((1 - w) * omega) * a + np.sin(w * omega) * b) / np.sin(omega)
