@@ -156,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("-o", "--output", type=Path, metavar="OUT.pdf",
                         help="where to write the PDF (default: PART-report.pdf in the current folder)")
     report.add_argument("--no-pictures", action="store_true", help="text and tables only (fast)")
+    report.add_argument("--capture", action="store_true",
+                        help="also plan capturing pivot grasps: their cells, and feeding plans "
+                             "with them (slower)")
     report.add_argument("--max-pictures", type=_max_pictures, default=DEFAULT_MAX_PICTURES,
                         metavar="N|all",
                         help=f"cap on the cell pictures of the picture matrix (default "
@@ -355,9 +358,19 @@ def _report(args) -> int:
     matrix = _matrix(args, part, options)
     if matrix is None:
         return 2
+    extra = {}
+    if args.capture:
+        from planner.capturing import capturing_cells
+        try:
+            extra["capturing"] = capturing_cells(part, options, poses=matrix.poses)
+        except NotImplementedError as err:
+            print(f"pivotfeed: cannot plan capturing pivot grasps: {err}", file=sys.stderr)
+            print("  Write the report without --capture.", file=sys.stderr)
+            return 2
     try:
         info = exporter.export(matrix, out, mu=args.mu, paper=args.paper,
-                               pictures=not args.no_pictures, max_pictures=args.max_pictures)
+                               pictures=not args.no_pictures, max_pictures=args.max_pictures,
+                               **extra)
     except UserError as err:
         return _say_error(f"cannot write the report {out}", err)
     except OSError as err:

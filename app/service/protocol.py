@@ -174,6 +174,7 @@ class ReportRequest:
     paper: str = "a4"
     part_name: str | None = None
     units: str | None = None  # the window's label of the part's numbers (not in the key)
+    capturing: object | None = None  # planner.capturing.CapturingMatrix of matrix's poses, if any
 
 
 Request = PlanRequest | EditRequest | PosePicturesRequest | CellPicturesRequest | ReportRequest

@@ -16,7 +16,8 @@ class PdfExporter:
         self.subject = "report"
 
     def export(self, matrix, path: Path, *, mu=None, **options) -> dict:
-        """``options``: ``part_name``, ``progress``, ``paper``, ``pictures``, ``max_pictures``, ``renderer``."""
+        """``options``: ``part_name``, ``progress``, ``paper``, ``pictures``, ``max_pictures``,
+        ``renderer``, ``capturing``."""
         # Imported here: the renderer (VTK, reportlab) costs seconds and most
         # runs never write a report.
         from app.render.report import build_report

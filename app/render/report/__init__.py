@@ -8,7 +8,9 @@ the target and renamed, so a crash or a cancel never leaves half a report.
 Contents, in order: title block and the friction note; a summary a manager can
 read; three views of the part; one picture per stable pose; the transition
 matrix as a coloured table; the paper's Fig. 6 as a matrix of pictures; per
-feasible cell the grasp in numbers; the plans that need several grasps.
+feasible cell the grasp in numbers; the plans that need several grasps; the
+capture regions on the sphere of orientations, the pose probabilities (basin
+and solid angle), the capturing cells and the feeding plan; the assumptions.
 """
 from __future__ import annotations
 
@@ -34,7 +36,7 @@ DEFAULT_MAX_PICTURES = 400
 
 def build_report(matrix, mu, path, paper: str = "a4", progress=None, *,
                  pictures: bool = True, max_pictures: int | None = DEFAULT_MAX_PICTURES,
-                 renderer=None, part_name: str | None = None) -> dict:
+                 renderer=None, part_name: str | None = None, capturing=None) -> dict:
     """Write the PDF grasp report of ``matrix`` at finger friction ``mu``.
 
     Parameters
@@ -70,6 +72,10 @@ def build_report(matrix, mu, path, paper: str = "a4", progress=None, *,
     widgets.
     part_name : str, optional
         Shown in the title; default: the part's file name.
+    capturing : planner.capturing.CapturingMatrix, optional
+        The capturing cells of ``matrix``'s poses: with them the "Capture regions
+        and feeding" section lists them and feeds with exact and capturing
+        pivots; without, it says they were not computed and how to get them.
 
     Returns
     -------
@@ -89,7 +95,7 @@ def build_report(matrix, mu, path, paper: str = "a4", progress=None, *,
     name = part_name or (Path(part.source).name if part.source else "(unsaved part)")
     fonts = Fonts()
     builder = Builder(matrix, mu, name, fonts, pagesize, progress, pictures, max_pictures,
-                       renderer)
+                       renderer, capturing)
     try:
         story = builder.story()
     finally:

@@ -64,7 +64,7 @@ class Builder:
     """Assembles the story (list of flowables) section by section."""
 
     def __init__(self, matrix, mu, name, fonts, pagesize, progress, pictures, max_pictures,
-                 renderer):
+                 renderer, capturing=None):
         from reportlab.lib.styles import ParagraphStyle
 
         self.matrix, self.mu, self.name, self.f = matrix, mu, name, fonts
@@ -77,6 +77,8 @@ class Builder:
         self.progress = progress
         self.pictures = pictures
         self.max_pictures = max_pictures
+        self.capturing = capturing  # planner.capturing.CapturingMatrix or None (not computed)
+        self.capture_facts = None  # what the capture section printed (capture_data.CaptureFacts)
         self.rendered = 0
         self.picture_poses = 0
         self.date = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z").strip()
@@ -157,7 +159,7 @@ class Builder:
         # Steps: views, poses, cell pictures, matrix, grasps, plans, layout.
         k = self._cap()
         n_pic = int(np.isfinite(self.matrix.min_mu[:k, :k]).sum()) if k >= 2 else 0
-        self._total = 4 + (1 + self.m + n_pic if self.pictures else 0)
+        self._total = 4 + (2 + self.m + n_pic if self.pictures else 0)
         out = []
         out += self.title_block()
         out += self.summary_section()
@@ -172,6 +174,8 @@ class Builder:
         out += self.grasps_section()
         self.step("plans")
         out += self.plans_section()
+        from .capture_section import capture_section
+        out += capture_section(self, self.capturing)
         out += self.assumptions_section()
         return out
 

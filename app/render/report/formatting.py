@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 
 __all__ = ["fmt_mu", "decimals", "vec", "unit_vector", "hex_color", "tint", "ranges", "esc",
-           "length", "volume"]
+           "length", "volume", "percent"]
 
 
 def fmt_mu(value) -> str:
@@ -29,6 +29,16 @@ def length(value, d: int, units: str) -> str:
 def volume(value, units: str) -> str:
     """``"1234.57 mm³"``: a volume, 6 significant digits, in the part's units cubed."""
     return f"{float(value):.6g} {units}³"
+
+
+def percent(share) -> str:
+    """``"27.2%"``: a share (0..1) with one decimal; ``"<0.1%"`` for a tiny nonzero one."""
+    if share is None or not math.isfinite(share):
+        return "-"
+    value = 100.0 * float(share)
+    if 0.0 < value < 0.05:
+        return "<0.1%"
+    return f"{value:.1f}%"
 
 
 def vec(v, d: int) -> str:
