@@ -80,8 +80,8 @@ def with_capture(planned, tmp_path_factory):
     capturing, lower, picked = _fake_capturing(planned, MU, np.random.default_rng(3))
     out = tmp_path_factory.mktemp("capture") / "with.pdf"
     info = build_report(planned, MU, out, capturing=capturing)
-    return dict(path=out, info=info, capturing=capturing, lower=lower, picked=picked,
-                text=_section(out))
+    return {"path": out, "info": info, "capturing": capturing, "lower": lower,
+            "picked": picked, "text": _section(out)}
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +90,7 @@ def without_capture(planned, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("capture") / "without.pdf"
     build_report(planned, MU, out, pictures=False)
-    return dict(path=out, text=_section(out))
+    return {"path": out, "text": _section(out)}
 
 
 def _probability_rows(text, poses):
@@ -298,10 +298,9 @@ def test_sphere_raster_covers_the_basins(planned):
     """The two hemispheres, each pixel weighted by the sphere's area element 1/z of an
     orthographic view, split the sphere as the basins do; each pose normal's pixel
     settles there in full colour."""
-    from planner.capture import capture_regions
-
     from app.render.report.capture_data import probabilities
     from app.render.report.sphere import VIEW, pose_color, sphere_raster, view_basis
+    from planner.capture import capture_regions
 
     poses = planned.poses
     regions = {r.pose: r for r in capture_regions(planned.part, poses)}
@@ -343,7 +342,7 @@ def test_generated_part_section(generated, tmp_path):
     its numbers are the planner's."""
     from app.render.report import build_report
 
-    capturing, lower, picked = _fake_capturing(generated, MU, np.random.default_rng(5))
+    capturing, _, picked = _fake_capturing(generated, MU, np.random.default_rng(5))
     out = tmp_path / "gen.pdf"
     build_report(generated, MU, out, pictures=False, capturing=capturing)
     text = _section(out)
