@@ -96,7 +96,7 @@ def without_capture(planned, tmp_path_factory):
 def _probability_rows(text, poses):
     """{pose id: (basin %, solid angle %)} from the probability table's rows."""
     out = {}
-    block = text[text.index("Where a dropped part lands"):text.index("all poses")]
+    block = text[text.index("Where a dropped part lands"):text.index("\ntotal ")]
     for line in block.splitlines():
         m = re.match(r"^(\d+) (.+?) (<?\d+\.\d)% (<?\d+\.\d)% ", line)
         if m and int(m.group(1)) in {p.id for p in poses}:
@@ -376,3 +376,34 @@ def test_cli_report_capture(tmp_path, capsys, monkeypatch):
     assert "Capturing cells were not computed" not in text
     assert "0 of them only with capturing" in text
     assert "with exact and capturing pivot grasps" in text
+
+
+def test_many_poses_list_the_changed_cells(planned, tmp_path, monkeypatch):
+    """Above the matrix's size limit the section lists the cells capturing changes: the
+    only-capturing ones marked, every other listed cell needing less friction than exact."""
+    from app.render.report import build_report, capture_section
+
+    monkeypatch.setattr(capture_section, "_MAX_MATRIX_POSES", 3)
+    capturing, lower, picked = _fake_capturing(planned, MU, np.random.default_rng(3))
+    out = tmp_path / "list.pdf"
+    build_report(planned, MU, out, pictures=False, capturing=capturing)
+    text = _section(out)
+    block = text[text.index("is not drawn in full"):text.index("Feeding plan")]
+    listed = {}
+    for line in block.splitlines():
+        m = re.match(r"^(\d+) (\d+) (–|\d\.\d{3}\*?) (\d\.\d{3}\*?)( ◆)?$", line.strip())
+        if m:
+            listed[int(m.group(1)), int(m.group(2))] = (m.group(3), m.group(4), bool(m.group(5)))
+    ids = [p.id for p in planned.poses]
+    expected = {(s, t) for (s, t) in lower
+                if f"{capturing.cell(s, t).min_mu:.3f}"
+                != ("–" if planned.cell(s, t).min_mu is None else
+                    f"{planned.cell(s, t).min_mu:.3f}")}
+    assert set(listed) == expected
+    assert {k for k, v in listed.items() if v[2]} == set(picked)
+    for (s, t), (exact, cap, _) in listed.items():
+        assert cap.rstrip("*") == f"{capturing.cell(s, t).min_mu:.3f}"
+        i, j = ids.index(s), ids.index(t)
+        assert exact == ("–" if not math.isfinite(planned.min_mu[i, j])
+                         else f"{planned.min_mu[i, j]:.3f}" + ("" if planned.min_mu[i, j] <= MU
+                                                               else "*"))

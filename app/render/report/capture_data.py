@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CaptureFacts", "capture_facts", "feedability", "only_capturing", "probabilities"]
+__all__ = ["CaptureFacts", "capture_facts", "capture_min_mu", "feedability", "only_capturing", "probabilities"]
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,20 @@ def probabilities(matrix) -> tuple[dict, dict]:
     basin = basin_probabilities(matrix.part, poses)
     return ({p.id: float(basin[p.id]) for p in poses},
             {p.id: float(p.probability or 0.0) for p in poses})
+
+
+def capture_min_mu(matrix, capturing) -> np.ndarray:
+    """``(m, m)`` least friction of the capturing cells in ``matrix``'s pose order (as its
+    ``min_mu``: inf where none, nan on the diagonal)."""
+    ids = [p.id for p in matrix.poses]
+    out = np.full((len(ids), len(ids)), np.inf)
+    np.fill_diagonal(out, np.nan)
+    for i, s in enumerate(ids):
+        for j, t in enumerate(ids):
+            cell = capturing.cells.get((s, t))
+            if i != j and cell is not None and cell.min_mu is not None:
+                out[i, j] = cell.min_mu
+    return out
 
 
 def only_capturing(matrix, capturing, mu) -> np.ndarray:

@@ -12,9 +12,17 @@ import math
 import numpy as np
 
 from .. import scene
-from .capture_data import capture_facts, only_capturing
+from .capture_data import capture_facts, capture_min_mu, only_capturing
 from .formatting import esc, fmt_mu, hex_color, percent, ranges, tint, unit_vector, vec
-from .sphere import VIEW, SphereViews, _png, pose_color, sphere_raster, view_basis
+from .sphere import (
+    POSE_COLORS,
+    VIEW,
+    SphereViews,
+    _png,
+    pose_color,
+    sphere_raster,
+    view_basis,
+)
 
 __all__ = ["CAPTURE_HINT", "capture_section"]
 
@@ -22,6 +30,8 @@ CAPTURE_HINT = "pivotfeed report PART --capture"
 """How to get a report with the capturing cells (the section says it when they are missing)."""
 
 _MAX_GRASP_ROWS = 200  # only-capturing grasps listed in numbers
+_MAX_MATRIX_POSES = 24  # above: the cells capturing changes, not the whole matrix
+_MAX_CHANGED_ROWS = 400
 MM = 72.0 / 25.4  # points per millimetre
 
 
@@ -47,7 +57,7 @@ def _name(pose) -> str:
 
 # -- the sphere ----------------------------------------------------------------
 def _sphere(b, facts) -> list:
-    from reportlab.platypus import Spacer, Table, TableStyle
+    from reportlab.platypus import Spacer
 
     F = b.f
     out = [b.P(
@@ -78,14 +88,27 @@ def _sphere(b, facts) -> list:
                        names=("seen from the side of the isometric view of the part",
                               "seen from the opposite side"))
     out += [Spacer(1, 4), flow]
-    # Legend: the pose colours with the pose names (the numbers on the sphere).
-    shown = order[:24]
-    per_row = 2
-    cells = []
-    for p in shown:
-        cells.append([f"{p.id}", b.P(esc(p.name or f"pose {p.id}")
-                                      + (" (removed, not planned)" if p in
-                                         b.matrix.removed_poses else ""), "cell")])
+    notes = [("A pose whose number would cover another's is a black dot; the numbers go to "
+             "the likelier poses first. The x y z triad shows the part file's axes in each "
+             "view.")]
+    if len(order) <= len(POSE_COLORS):
+        out += [Spacer(1, 4), _legend(b, sorted(order, key=lambda p: p.id))]
+    else:
+        notes.insert(0, f"Colours repeat after {len(POSE_COLORS)} poses; the table below "
+                        f"gives each pose's colour and name.")
+    out += [Spacer(1, 3), b.P(" ".join(notes), "small")]
+    return out
+
+
+def _legend(b, poses):
+    """The pose colours with the pose names (the numbers on the sphere), two per row."""
+    from reportlab.platypus import Table, TableStyle
+
+    F, per_row = b.f, 2
+    removed = {p.id for p in b.matrix.removed_poses}
+    cells = [[f"{p.id}", b.P(esc(p.name or f"pose {p.id}")
+                             + (" (removed, not planned)" if p.id in removed else ""), "cell")]
+             for p in poses]
     rows = [[x for cell in cells[k:k + per_row] for x in cell]
             for k in range(0, len(cells), per_row)]
     if rows and len(rows[-1]) < 2 * per_row:
@@ -95,23 +118,14 @@ def _sphere(b, facts) -> list:
     style = [("FONT", (0, 0), (-1, -1), F.cond_bold, 7.5), ("ALIGN", (0, 0), (-1, -1), "LEFT"),
              ("VALIGN", (0, 0), (-1, -1), "MIDDLE"),
              ("TOPPADDING", (0, 0), (-1, -1), 1), ("BOTTOMPADDING", (0, 0), (-1, -1), 1)]
-    for k, p in enumerate(shown):
+    for k, p in enumerate(poses):
         r, c = divmod(k, per_row)
         rgb = pose_color(p.id)
         style += [("BACKGROUND", (2 * c, r), (2 * c, r), hex_color(rgb)),
                   ("TEXTCOLOR", (2 * c, r), (2 * c, r), hex_color(scene.text_color(rgb))),
                   ("ALIGN", (2 * c, r), (2 * c, r), "CENTER")]
     legend.setStyle(TableStyle(style))
-    out += [Spacer(1, 4), legend]
-    notes = []
-    if len(order) > len(shown):
-        notes.append(f"{len(order) - len(shown)} less likely poses are not in the legend "
-                     f"(colours repeat after {len(set(map(pose_color, range(1, 100))))}).")
-    notes.append("A pose whose number would cover another's is a black dot; "
-                 "the numbers go to the likelier poses first. The x y z triad shows the part "
-                 "file's axes in each view.")
-    out.append(b.P(" ".join(notes), "small"))
-    return out
+    return legend
 
 
 # -- probabilities ---------------------------------------------------------------
@@ -136,11 +150,16 @@ def _probabilities(b, facts) -> list:
         area = facts.regions[p.id].area / (4 * math.pi) if p.id in facts.regions else None
         rows.append([str(p.id), b.P(esc(p.name) + (" <i>(removed, not planned)</i>"
                                                   if p.id in removed else ""), "cell"),
-                     percent(basin), percent(solid), _points(basin - solid, F),
+                     percent(basin), percent(solid), _points(_shown(basin) - _shown(solid), F),
                      "-" if area is None else percent(area)])
     total_b = sum(facts.basin.values())
     total_s = sum(facts.solid.values())
-    rows.append(["", b.P("<b>all poses</b>", "cell"), percent(total_b), percent(total_s), "", ""])
+    if total_b < 1 - 5e-4:
+        rows.append(["", b.P("<i>no listed pose</i> (grey on the sphere: the planner's "
+                             "descent ends on no stable pose)", "cell"),
+                     percent(1 - total_b), "", "", ""])
+        total_b = 1.0
+    rows.append(["", b.P("<b>total</b>", "cell"), percent(total_b), percent(total_s), "", ""])
     widths = np.array([10, 80, 20, 20, 20, 24], float)
     widths = widths * (b.width / MM) / widths.sum() * MM
     table = Table(rows, colWidths=list(widths), repeatRows=1, hAlign="LEFT")
@@ -161,9 +180,15 @@ def _probabilities(b, facts) -> list:
     return out
 
 
+def _shown(share: float) -> float:
+    """A share as :func:`percent` prints it (one decimal of a percent)."""
+    return round(100 * share, 1) / 100
+
+
 def _points(diff: float, F) -> str:
-    """A difference of two shares in percentage points, signed."""
-    value = 100 * diff
+    """A difference of two shares in percentage points, signed, of the shares as
+    printed (one decimal), so that the row adds up."""
+    value = round(100 * diff, 1)
     if abs(value) < 0.05:
         return "0.0"
     return ("+" if value > 0 else F.minus) + f"{abs(value):.1f}"
@@ -188,22 +213,78 @@ def _capturing(b, facts) -> list:
     m = b.m
     new = only_capturing(b.matrix, capturing, b.mu)
     exact = b.matrix.feasible(b.mu)
-    cap_mu = capturing.min_mu() if m else np.zeros((0, 0))
+    cap_mu = capture_min_mu(b.matrix, capturing)
     with np.errstate(invalid="ignore"):
         cap_ok = (np.isfinite(cap_mu) & (cap_mu <= (np.inf if b.mu is None else b.mu)))
-    out.append(b.P(
-        f"Cell (row i, column j): the least friction {F.mu} of a capturing pivot grasp from "
-        f"pose i to pose j (found to an angular resolution of "
-        f"{math.degrees(capturing.resolution):.2g}{F.deg}; the recommended grasp lies "
-        f"{math.degrees(capturing.margin):.2g}{F.deg} inside the capture region). "
-        f"<b>Boxed with {_mark(F)}</b>: only capturing makes the cell possible at "
-        f"{F.mu} = {b.mu_text()} (no exact grasp, or the exact one needs more). "
-        f"{F.dash} : no capturing grasp; pale with * : needs more than {F.mu} = {b.mu_text()}. "
-        f"At {F.mu} = {b.mu_text()}: <b>{int(exact.sum())}</b> cells with exact pivots, "
-        f"<b>{int((exact | cap_ok).sum())}</b> with capturing ones too, "
-        f"<b>{int(new.sum())}</b> of them only with capturing.", "small"))
-    out += [Spacer(1, 3)] + _capture_matrix(b, cap_mu, cap_ok, new)
+    counts = (f"At {F.mu} = {b.mu_text()}: <b>{int(exact.sum())}</b> cells with exact pivots, "
+              f"<b>{int((exact | cap_ok).sum())}</b> with capturing ones too, "
+              f"<b>{int(new.sum())}</b> of them only with capturing.")
+    search = (f"(found to an angular resolution of {math.degrees(capturing.resolution):.2g}"
+              f"{F.deg}; the recommended grasp lies {math.degrees(capturing.margin):.2g}{F.deg} "
+              f"inside the capture region)")
+    if m <= _MAX_MATRIX_POSES:
+        out.append(b.P(
+            f"Cell (row i, column j): the least friction {F.mu} of a capturing pivot grasp from "
+            f"pose i to pose j {search}. <b>Boxed with {_mark(F)}</b>: only capturing makes the "
+            f"cell possible at {F.mu} = {b.mu_text()} (no exact grasp, or the exact one needs "
+            f"more). {F.dash} : no capturing grasp; pale with * : needs more than {F.mu} = "
+            f"{b.mu_text()}. {counts}", "small"))
+        out += [Spacer(1, 3)] + _capture_matrix(b, cap_mu, cap_ok, new)
+    else:
+        out.append(b.P(
+            f"With {m} poses the capturing matrix is not drawn in full: the table lists the "
+            f"cells where a capturing pivot grasp {search} needs less friction than the exact "
+            f"one, or exists where no exact one does; every other cell is as in the exact "
+            f"matrix. {_mark(F)}: only capturing makes the cell possible at {F.mu} = "
+            f"{b.mu_text()}. {counts}", "small"))
+        out += [Spacer(1, 3)] + _capture_changes(b, cap_mu, cap_ok, new)
     out += _capture_grasps(b, capturing, new)
+    return out
+
+
+def _capture_changes(b, cap_mu, cap_ok, new) -> list:
+    """The cells where capturing differs from exact (as printed), only-capturing first."""
+    from reportlab.platypus import Table, TableStyle
+
+    F = b.f
+    exact_mu = b.matrix.min_mu
+    exact_ok = b.matrix.feasible(b.mu)
+    changed = []
+    for i in range(b.m):
+        for j in range(b.m):
+            if i == j or not math.isfinite(cap_mu[i, j]):
+                continue
+            if fmt_mu(cap_mu[i, j]) != fmt_mu(exact_mu[i, j]) or new[i, j]:
+                changed.append((not new[i, j], i, j))
+    changed.sort()
+    if not changed:
+        return [b.P("No cell: capturing pivots change nothing at this resolution.", "body")]
+
+    def shown(value, ok):
+        return F.dash if not math.isfinite(value) else fmt_mu(value) + ("" if ok else "*")
+
+    rows = [["From", "To", f"Exact {F.mu} min", f"Capturing {F.mu} min", ""]]
+    for _, i, j in changed[:_MAX_CHANGED_ROWS]:
+        rows.append([str(b.poses[i].id), str(b.poses[j].id),
+                     shown(exact_mu[i, j], exact_ok[i, j]), shown(cap_mu[i, j], cap_ok[i, j]),
+                     _mark(F) if new[i, j] else ""])
+    table = Table(rows, colWidths=[16 * MM, 16 * MM, 26 * MM, 26 * MM, 8 * MM], repeatRows=1,
+                  hAlign="LEFT")
+    style = [("FONT", (0, 0), (-1, -1), F.cond, 7.5), ("FONT", (0, 0), (-1, 0), F.cond_bold, 7.5),
+             ("ALIGN", (0, 0), (-1, -1), "CENTER"), ("BACKGROUND", (0, 0), (-1, 0), "#e9ecef"),
+             ("LINEBELOW", (0, 0), (-1, -1), 0.25, "#bbbbbb"),
+             ("TOPPADDING", (0, 0), (-1, -1), 1.5), ("BOTTOMPADDING", (0, 0), (-1, -1), 1.5)]
+    for r, (_, i, j) in enumerate(changed[:_MAX_CHANGED_ROWS], start=1):
+        for col, value, ok in ((2, exact_mu[i, j], exact_ok[i, j]), (3, cap_mu[i, j], cap_ok[i, j])):
+            rgb = scene.friction_color(value if math.isfinite(value) else None)
+            rgb = rgb if ok or not math.isfinite(value) else tint(rgb)
+            style += [("BACKGROUND", (col, r), (col, r), hex_color(rgb)),
+                      ("TEXTCOLOR", (col, r), (col, r), hex_color(scene.text_color(rgb)))]
+    table.setStyle(TableStyle(style))
+    out = [table]
+    if len(changed) > _MAX_CHANGED_ROWS:
+        out.append(b.P(f"... and {len(changed) - _MAX_CHANGED_ROWS} more (all of them are in "
+                       f"the JSON export, <i>pivotfeed plan --capture --json</i>).", "small"))
     return out
 
 
@@ -292,7 +373,7 @@ def _capture_grasps(b, capturing, new) -> list:
         rows.append([str(c.source), str(c.target), fmt_mu(c.min_mu), fmt_mu(g.mu),
                      unit_vector(g.q, 3), unit_vector(g.axis, 3), f"{g.lam:.{d}f}",
                      f"p1  {vec(g.p1, d)}\np2  {vec(g.p2, d)}", f"{g.opening:.{d}f}"])
-    widths = np.array([8, 8, 11, 11, 27, 27, 13, 46, 13], float)
+    widths = np.array([7, 7, 10, 10, 30, 30, 11, 46, 11], float)
     widths = widths * (b.width / MM) / widths.sum() * MM
     table = Table(rows, colWidths=list(widths), repeatRows=1, hAlign="LEFT")
     table.setStyle(TableStyle([

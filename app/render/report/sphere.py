@@ -35,6 +35,10 @@ POSE_COLORS = (
 """RGB of the poses on the sphere, by pose id (cycling past twelve poses)."""
 
 
+UNSETTLED = (0.55, 0.55, 0.55)
+"""Grey: orientations whose descent the planner ends on no listed pose."""
+
+
 def pose_color(pose_id: int) -> tuple[float, float, float]:
     return POSE_COLORS[(int(pose_id) - 1) % len(POSE_COLORS)]
 
@@ -76,13 +80,14 @@ def sphere_raster(part, poses, regions, direction, px: int) -> tuple[np.ndarray,
     dest = np.zeros((px, px), np.int64)
     settled = settle(part, q, poses)
     dest[inside] = settled
-    level = np.array([regions[i].level if regions[i].level is not None else np.inf
-                      for i in settled])
+    # -1: descent that ends on no listed pose (the planner's label); drawn grey.
+    levels = {i: (r.level if r.level is not None else np.inf) for i, r in regions.items()}
+    level = np.array([levels.get(int(i), -np.inf) for i in settled])
     in_region = potential(part, q) < level
     ids = sorted({p.id for p in poses})
     full = {i: np.array(pose_color(i)) for i in ids}
     pale = {i: np.array(tint(pose_color(i), 0.62)) for i in ids}
-    rgb = np.ones((len(q), 3))
+    rgb = np.full((len(q), 3), UNSETTLED)
     for i in ids:
         here = settled == i
         rgb[here & in_region] = full[i]
