@@ -214,7 +214,7 @@ def _reference_plan(matrix, capturing, mu, basin, target):
 
 @pytest.mark.parametrize("which", ["with_capture", "without_capture"])
 def test_feeding_plan_lines_match_the_plan(which, planned, request):
-    from app.render.report.capture_data import feedability, probabilities
+    from app.render.report.capture_data import feedability
 
     data = request.getfixturevalue(which)
     capturing = data.get("capturing")
@@ -223,7 +223,8 @@ def test_feeding_plan_lines_match_the_plan(which, planned, request):
     best = plans[0]
     feeding = text[text.index("Feeding plan"):]
     assert f"Best target: pose {best.target}" in _squash(feeding)
-    basin, _ = probabilities(planned)
+    # Starts weighted by Pose.probability (the contract's basin estimate).
+    basin = {p.id: p.probability for p in planned.poses}
     ids = [p.id for p in planned.poses]
     # The best target feeds the most parts (then the fewest grasps), by the reference.
     refs = {t: _reference_plan(planned, capturing, MU, basin, t) for t in ids}

@@ -137,7 +137,11 @@ class _FeedingPlan:
 
 
 def _feedability(matrix, capturing, mu) -> list:
-    basin, _ = probabilities(matrix)
+    # As planner.feeding weighs the starts: Pose.probability (the basin estimate, once
+    # the poses carry it), every pose alike where a pose has none.
+    poses = tuple(matrix.poses) + tuple(matrix.removed_poses)
+    basin = {p.id: (float(p.probability) if p.probability is not None else 1.0 / len(poses))
+             for p in poses}
     ids = [p.id for p in matrix.poses]
     m = len(ids)
     # Best single grasp per ordered pair: (friction, kind); the exact one on ties.

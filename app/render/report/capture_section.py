@@ -32,6 +32,8 @@ CAPTURE_HINT = "pivotfeed report PART --capture"
 _MAX_GRASP_ROWS = 200  # only-capturing grasps listed in numbers
 _MAX_MATRIX_POSES = 24  # above: the cells capturing changes, not the whole matrix
 _MAX_CHANGED_ROWS = 400
+_ESTIMATOR = {"basin": "the basin estimate", "solid_angle": "the solid-angle estimate",
+              "uniform": "every pose alike (the poses carry no estimate)"}
 MM = 72.0 / 25.4  # points per millimetre
 
 
@@ -94,8 +96,8 @@ def _sphere(b, facts) -> list:
     if len(order) <= len(POSE_COLORS):
         out += [Spacer(1, 4), _legend(b, sorted(order, key=lambda p: p.id))]
     else:
-        notes.insert(0, f"Colours repeat after {len(POSE_COLORS)} poses; the table below "
-                        f"gives each pose's colour and name.")
+        notes.insert(0, "With this many poses, colours are hard to tell apart: the table "
+                        "below gives each pose's colour and name.")
     out += [Spacer(1, 3), b.P(" ".join(notes), "small")]
     return out
 
@@ -431,7 +433,7 @@ def _feeding(b, facts) -> list:
         + f": <b>{percent(best.share_fed)}</b> of the parts can be fed, with "
         f"<b>{_grasps(best.expected_grasps)}</b> grasps per fed part on average"
         + (f"; {percent(unfed)} cannot be fed" if unfed > 5e-4 else "")
-        + ". Probabilities: the basin estimate.", "body"))
+        + f". Probabilities: {_ESTIMATOR.get(best.estimator, esc(best.estimator))}.", "body"))
     last = f"Grasps to pose {best.target} (kind, friction needed)"
     rows = [["Start pose", "Name", "Probability", "Grasps", last]]
     for pid, prob, grasps, steps in feeding_lines(b, best):

@@ -26,21 +26,23 @@ from .formatting import tint
 
 __all__ = ["POSE_COLORS", "VIEW", "SphereViews", "pose_color", "sphere_raster", "view_basis"]
 
-# Okabe-Ito's colour-blind safe set and Tableau's, minus greys: distinct on paper.
-POSE_COLORS = (
-    (0.90, 0.62, 0.00), (0.34, 0.71, 0.91), (0.00, 0.62, 0.45), (0.94, 0.89, 0.26),
-    (0.00, 0.45, 0.70), (0.84, 0.37, 0.00), (0.80, 0.47, 0.65), (0.55, 0.34, 0.29),
-    (0.74, 0.74, 0.13), (0.58, 0.40, 0.74), (0.09, 0.75, 0.81), (0.89, 0.47, 0.76),
-)
-"""RGB of the poses on the sphere, by pose id (cycling past twelve poses)."""
+try:  # the window's sphere view defines the pose colours (issue #10, helper "sphere")
+    from ..capture_view import POSE_COLORS, pose_color
+    from ..capture_view import UNSETTLED_COLOR as UNSETTLED
+except ModuleNotFoundError:  # not merged yet: the same rule, Tableau's ten strong colours
+    POSE_COLORS = (
+        (0.122, 0.467, 0.706), (1.0, 0.498, 0.055), (0.173, 0.627, 0.173),
+        (0.839, 0.153, 0.157), (0.580, 0.404, 0.741), (0.549, 0.337, 0.294),
+        (0.890, 0.467, 0.761), (0.498, 0.498, 0.498), (0.737, 0.741, 0.133),
+        (0.090, 0.745, 0.812),
+    )
+    UNSETTLED = (0.35, 0.35, 0.35)
 
-
-UNSETTLED = (0.55, 0.55, 0.55)
-"""Grey: orientations whose descent the planner ends on no listed pose."""
-
-
-def pose_color(pose_id: int) -> tuple[float, float, float]:
-    return POSE_COLORS[(int(pose_id) - 1) % len(POSE_COLORS)]
+    def pose_color(pose_id: int) -> tuple[float, float, float]:
+        """RGB of pose ``pose_id`` on the sphere (cycling past the palette)."""
+        if int(pose_id) < 0:
+            return UNSETTLED
+        return POSE_COLORS[(int(pose_id) - 1) % len(POSE_COLORS)]
 
 
 VIEW = np.array([1.0, -1.3, 0.9]) / np.linalg.norm([1.0, -1.3, 0.9])
