@@ -408,3 +408,18 @@ def test_many_poses_list_the_changed_cells(planned, tmp_path, monkeypatch):
         assert exact == ("–" if not math.isfinite(planned.min_mu[i, j])
                          else f"{planned.min_mu[i, j]:.3f}" + ("" if planned.min_mu[i, j] <= MU
                                                                else "*"))
+
+
+def test_capture_table_counts(planned, capsys):
+    """benchmarks.capture_table with the stand-in: the exact counts are the matrix's, and
+    the exact grasps as capturing ones make nothing new."""
+    from benchmarks import capture_table
+
+    assert capture_table.main(["--stand-in", "--parts", PART.name]) == 0
+    row = next(ln for ln in capsys.readouterr().out.splitlines() if PART.name in ln)
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    m = planned.n_poses
+    assert cells[2:4] == [str(m), str(m * (m - 1))]
+    for k, mu in enumerate((0.3, 0.5)):
+        n = str(int(planned.feasible(mu).sum()))
+        assert cells[4 + 3 * k: 7 + 3 * k] == [n, n, "0"]
