@@ -142,6 +142,10 @@ def _feedability(matrix, capturing, mu) -> list:
     poses = tuple(matrix.poses) + tuple(matrix.removed_poses)
     basin = {p.id: (float(p.probability) if p.probability is not None else 1.0 / len(poses))
              for p in poses}
+    # Until the poses carry both estimates, Pose.probability is the solid-angle one.
+    estimator = ("uniform" if any(p.probability is None for p in poses) else
+                 "basin" if all(p.probability_solid_angle is not None for p in poses)
+                 else "solid_angle")
     ids = [p.id for p in matrix.poses]
     m = len(ids)
     # Best single grasp per ordered pair: (friction, kind); the exact one on ties.
@@ -193,6 +197,7 @@ def _feedability(matrix, capturing, mu) -> list:
             fed += p
             grasps += p * len(steps)
         plans.append(_FeedingPlan(ids[g], mu, tuple(starts),
-                                  grasps / fed if fed else math.inf, fed, 1.0 - fed, "basin"))
+                                  grasps / fed if fed else math.inf, fed, 1.0 - fed,
+                                  estimator))
     plans.sort(key=lambda pl: (-round(pl.share_fed, 9), pl.expected_grasps, pl.target))
     return plans

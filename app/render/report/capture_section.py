@@ -62,6 +62,16 @@ def _sphere(b, facts) -> list:
     from reportlab.platypus import Spacer
 
     F = b.f
+    if not b.pictures:
+        return [b.P(
+            "An orientation of the part is a direction of gravity in the part file's frame "
+            "(a point of the sphere of orientations). Dropped at random, the part rolls "
+            "downhill to a stable pose: the orientations it rolls from to a pose, slowly and "
+            "without bouncing, are the pose's <b>basin</b>; those from which it ends on the "
+            "pose whatever it does once released at rest are its <b>capture region</b> (Rao, "
+            "Kriegman and Goldberg, Sec. 6): a capturing pivot grasp only has to swing the part "
+            "into it. (The picture of the sphere is left out with the other pictures.)",
+            "small")]
     out = [b.P(
         "Every orientation of the part is a point of this sphere: the direction of gravity in "
         "the part file's frame, the outward normal of the side it rests on, so each stable "
@@ -71,8 +81,6 @@ def _sphere(b, facts) -> list:
         "pose's <b>capture region</b>, from which the part ends on that pose whatever it does "
         "once released at rest (Rao, Kriegman and Goldberg, Sec. 6): a capturing pivot grasp "
         "only has to swing the part into it. Pale: the rest of the basin.", "small")]
-    if not b.pictures:
-        return out
     b.step("capture regions")
     part = b.part
     order = sorted(facts.all_poses, key=lambda p: (-facts.basin[p.id], p.id))
