@@ -61,52 +61,87 @@ def view_basis(direction) -> np.ndarray:
     return np.array([np.cross(up, d), up, d])
 
 
-def sphere_raster(part, poses, regions, direction, px: int) -> tuple[np.ndarray, np.ndarray]:
+def _labels(part, poses, levels, q, chunk: int = 16384):
+    """``(dest, in_region)`` of configurations ``q`` (n, 3): the pose each settles on
+    (-1: none listed) and whether it lies in that pose's capture region. In chunks:
+    the potential is a (chunk, hull vertices) product."""
+    from planner.capture import potential, settle
+
+    dest = np.empty(len(q), np.int64)
+    inside = np.empty(len(q), bool)
+    for k in range(0, len(q), chunk):
+        part_q = q[k:k + chunk]
+        d = settle(part, part_q, poses)
+        level = np.array([levels.get(int(i), -np.inf) for i in d])
+        dest[k:k + chunk] = d
+        inside[k:k + chunk] = potential(part, part_q) < level
+    return dest, inside
+
+
+def sphere_raster(part, poses, regions, direction, px: int, *,
+                  step: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """The visible hemisphere seen along ``direction``, ``px`` pixels across.
+
+    Descent is followed exactly at every ``step``-th pixel; a block of pixels
+    whose four corners agree (same pose, same side of the capture region's
+    boundary) takes their label, the others are followed pixel by pixel. A basin
+    or region narrower than ``step`` pixels that no corner sees can be missed:
+    at the report's ~130 dpi, under a degree of the sphere.
 
     Returns
     -------
     image : (px, px, 4) uint8, RGBA (transparent outside the disk)
     dest : (px, px) int, the pose id each pixel settles on (0 outside the disk)
     """
-    from planner.capture import potential, settle
-
     B = view_basis(direction)
     c = (np.arange(px) + 0.5) / px * 2.0 - 1.0
     x, y = np.meshgrid(c, -c)  # image rows go down the page
     r2 = x * x + y * y
     inside = r2 < 1.0
     z = np.sqrt(np.clip(1.0 - r2, 0.0, None))
-    view = np.stack([x[inside], y[inside], z[inside]], axis=1)
-    q = view @ B
-    dest = np.zeros((px, px), np.int64)
-    settled = settle(part, q, poses)
-    dest[inside] = settled
+    view = np.stack([x, y, z], axis=-1)
+    q_all = view @ B  # (px, px, 3)
     # -1: descent that ends on no listed pose (the planner's label); drawn grey.
     levels = {i: (r.level if r.level is not None else np.inf) for i, r in regions.items()}
-    level = np.array([levels.get(int(i), -np.inf) for i in settled])
-    in_region = potential(part, q) < level
+    # Label = 2 * pose + in region; -9 outside the disk, -8 not known yet.
+    label = np.full((px, px), -8, np.int64)
+    label[~inside] = -9
+    nodes = np.unique(np.r_[np.arange(0, px, max(1, step)), px - 1])
+    R, C = np.meshgrid(nodes, nodes, indexing="ij")
+    at = inside[R, C]
+    d, r = _labels(part, poses, levels, q_all[R[at], C[at]])
+    label[R[at], C[at]] = 2 * d + r
+    corner = label[R, C]
+    same = ((corner[:-1, :-1] == corner[1:, :-1]) & (corner[:-1, :-1] == corner[:-1, 1:])
+            & (corner[:-1, :-1] == corner[1:, 1:]) & (corner[:-1, :-1] >= -2))
+    for bi, bj in zip(*np.nonzero(same)):
+        r0, r1, c0, c1 = nodes[bi], nodes[bi + 1], nodes[bj], nodes[bj + 1]
+        block = label[r0:r1 + 1, c0:c1 + 1]
+        block[block == -8] = corner[bi, bj]
+    todo = label == -8
+    if todo.any():
+        d, r = _labels(part, poses, levels, q_all[todo])
+        label[todo] = 2 * d + r
+    dest = np.where(inside, label // 2, 0)
+    in_region = (label % 2 == 1) & inside
     ids = sorted({p.id for p in poses})
-    full = {i: np.array(pose_color(i)) for i in ids}
-    pale = {i: np.array(tint(pose_color(i), 0.62)) for i in ids}
-    rgb = np.full((len(q), 3), UNSETTLED)
+    out = np.ones((px, px, 3))
+    out[inside] = UNSETTLED
     for i in ids:
-        here = settled == i
-        rgb[here & in_region] = full[i]
-        rgb[here & ~in_region] = pale[i]
+        here = dest == i
+        out[here & in_region] = pose_color(i)
+        out[here & ~in_region] = tint(pose_color(i), 0.62)
     # A little Lambert shading (light from the upper left) so the disk reads as a ball.
     light = np.array([-0.35, 0.45, 0.82])
     light /= np.linalg.norm(light)
     shade = 0.80 + 0.20 * np.clip(view @ light, 0.0, 1.0)
-    rgb *= shade[:, None]
-    image = np.zeros((px, px, 4), np.uint8)
-    out = np.ones((px, px, 3))
-    out[inside] = rgb
+    out[inside] *= shade[inside][:, None]
     # Basin boundaries: a thin white line where a neighbouring pixel settles elsewhere.
     edge = np.zeros((px, px), bool)
     edge[:, 1:] |= dest[:, 1:] != dest[:, :-1]
     edge[1:, :] |= dest[1:, :] != dest[:-1, :]
     out[edge & inside] = 1.0
+    image = np.zeros((px, px, 4), np.uint8)
     image[..., :3] = np.round(out * 255).astype(np.uint8)
     # Soft disk edge: alpha from the distance to the rim, one pixel wide.
     rim = np.clip((1.0 - np.sqrt(r2)) * px / 2.0 + 0.5, 0.0, 1.0)
