@@ -227,7 +227,7 @@ def _capturing(b, facts) -> list:
     with np.errstate(invalid="ignore"):
         cap_ok = (np.isfinite(cap_mu) & (cap_mu <= (np.inf if b.mu is None else b.mu)))
     counts = (f"At {F.mu} = {b.mu_text()}: <b>{int(exact.sum())}</b> cells with exact pivots, "
-              f"<b>{int((exact | cap_ok).sum())}</b> with capturing ones too, "
+              f"<b>{int((exact | cap_ok).sum())}</b> with exact or capturing ones, "
               f"<b>{int(new.sum())}</b> of them only with capturing.")
     search = (f"(found to an angular resolution of {math.degrees(capturing.resolution):.2g}"
               f"{F.deg}; the recommended grasp lies {math.degrees(capturing.margin):.2g}{F.deg} "
