@@ -359,7 +359,10 @@ def _report(args) -> int:
     if matrix is None:
         return 2
     extra = {}
-    if args.capture:
+    if args.capture and exporter.id != "pdf":
+        print(f"pivotfeed: --capture is for the PDF report; {out.name} is written without it",
+              file=sys.stderr)
+    elif args.capture:
         from planner.capturing import capturing_cells
         try:
             extra["capturing"] = capturing_cells(part, options, poses=matrix.poses)

@@ -100,7 +100,7 @@ def _report(service, request: p.ReportRequest) -> None:
         # The report exporter of the suffix (the registry's, as on the command line).
         exporter = plugins.exporter_for(Path(request.path), "report")
         options = {"renderer": _renderer(service)} if exporter.id == "pdf" else {}
-        if request.capturing is not None:
+        if request.capturing is not None and exporter.id == "pdf":
             options["capturing"] = request.capturing
         info = exporter.export(request.matrix.matrix(part), Path(request.path), mu=request.mu,
                                paper=request.paper, part_name=request.part_name,

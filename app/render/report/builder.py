@@ -78,7 +78,6 @@ class Builder:
         self.pictures = pictures
         self.max_pictures = max_pictures
         self.capturing = capturing  # planner.capturing.CapturingMatrix or None (not computed)
-        self.capture_facts = None  # what the capture section printed (capture_data.CaptureFacts)
         self.rendered = 0
         self.picture_poses = 0
         self.date = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z").strip()

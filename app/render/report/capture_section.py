@@ -42,7 +42,6 @@ def capture_section(b, capturing=None) -> list:
     from reportlab.platypus import PageBreak
 
     facts = capture_facts(b.matrix, b.mu, capturing)
-    b.capture_facts = facts
     out = [PageBreak(), b.P("Capture regions and feeding", "h1")]
     if not facts.all_poses:
         return out + [b.P("The part has no stable pose: there is nothing to capture or feed.")]
