@@ -423,3 +423,36 @@ def test_capture_table_counts(planned, capsys):
     for k, mu in enumerate((0.3, 0.5)):
         n = str(int(planned.feasible(mu).sum()))
         assert cells[4 + 3 * k: 7 + 3 * k] == [n, n, "0"]
+
+
+def test_cli_report_capture_numbers_a_projects_poses(tmp_path, monkeypatch, planned):
+    """A project shows its own pose numbers: the capturing cells (planned in the planner's
+    numbering) are numbered as the matrix, so the marked cell is the renumbered one."""
+    import planner.capturing
+    from app.cli import main
+    from app.service.project import Project, save_project
+    from tests.capture_fixtures import from_exact
+
+    poses = planned.poses
+    m = len(poses)
+    shown = {p.id: m + 1 - p.id for p in poses}  # reversed numbers
+    project = Project(base=planned.part, edits=[],
+                      pose_numbers={shown[p.id]: tuple(p.normal) for p in poses})
+    path = tmp_path / "renumbered.pivotfeed"
+    save_project(path, project)
+    ids = [p.id for p in poses]
+    feasible = planned.feasible(MU)
+    s, t = next((a, b) for a in ids for b in ids
+                if a != b and not feasible[ids.index(a), ids.index(b)])
+
+    def fake(part, options=None, *, poses=None, **_):
+        import planner
+        return from_exact(planner.transition_matrix(part, options), lower={(s, t): 0.123})
+
+    monkeypatch.setattr(planner.capturing, "capturing_cells", fake)
+    out = tmp_path / "r.pdf"
+    assert main(["report", str(path), "--capture", "--no-pictures", "--mu", str(MU),
+                 "-o", str(out)]) == 0
+    rows = _capture_matrix_rows(_section(out), sorted(shown.values()))
+    assert {k for k, (_, mark) in rows.items() if mark} == {(shown[s], shown[t])}
+    assert rows[shown[s], shown[t]][0] == "0.123"
