@@ -342,24 +342,6 @@ def _plan_matrix(args, part, options) -> int:
     return 0
 
 
-def _numbered_capturing(capturing, labels):
-    """``capturing`` with a project's pose numbers (as ``project.relabel`` numbers the matrix)."""
-    try:
-        from planner.identity import relabel_capturing  # issue #10, helper "feeding"
-    except ImportError:  # not merged yet: the same renumbering
-        import dataclasses
-
-        def relabel_capturing(capturing, labels):
-            def n(i):
-                return int(labels.get(i, i))
-            poses = tuple(sorted((dataclasses.replace(p, id=n(p.id)) for p in capturing.poses),
-                                 key=lambda p: p.id))
-            cells = {(n(s), n(t)): dataclasses.replace(c, source=n(s), target=n(t))
-                     for (s, t), c in capturing.cells.items()}
-            return dataclasses.replace(capturing, poses=poses, cells=cells)
-    return relabel_capturing(capturing, labels)
-
-
 def _report(args) -> int:
     """0: written; 2: the part cannot be read or the PDF cannot be written."""
     out = args.output or Path(args.part.stem + "-report.pdf")  # current folder
@@ -395,7 +377,8 @@ def _report(args) -> int:
                 from planner.transitions import planned_poses
                 planned, removed = planned_poses(part, options)
                 labels = project.numbering().number(tuple(planned) + tuple(removed))
-            capturing = _numbered_capturing(capturing, labels)
+            from app.render.report.capture_data import number_capturing
+            capturing = number_capturing(capturing, labels)
         extra["capturing"] = capturing
     try:
         info = exporter.export(matrix, out, mu=args.mu, paper=args.paper,

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CaptureFacts", "capture_facts", "capture_min_mu", "feedability", "only_capturing", "probabilities"]
+__all__ = ["CaptureFacts", "capture_facts", "capture_min_mu", "feedability", "number_capturing", "only_capturing", "probabilities"]
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,24 @@ def probabilities(matrix) -> tuple[dict, dict]:
     basin = basin_probabilities(matrix.part, poses)
     return ({p.id: float(basin[p.id]) for p in poses},
             {p.id: float(p.probability or 0.0) for p in poses})
+
+
+def number_capturing(capturing, labels: dict):
+    """``capturing`` with ``labels`` ({planner pose id: number shown}) as its pose ids, as
+    a project numbers its matrix (:func:`planner.identity.relabel_capturing`)."""
+    try:
+        from planner.identity import relabel_capturing
+    except ImportError:  # not merged yet (issue #10, helper "feeding"): the same renumbering
+        import dataclasses
+
+        def n(i):
+            return int(labels.get(i, i))
+        poses = tuple(sorted((dataclasses.replace(p, id=n(p.id)) for p in capturing.poses),
+                             key=lambda p: p.id))
+        cells = {(n(s), n(t)): dataclasses.replace(c, source=n(s), target=n(t))
+                 for (s, t), c in capturing.cells.items()}
+        return dataclasses.replace(capturing, poses=poses, cells=cells)
+    return relabel_capturing(capturing, labels)
 
 
 def capture_min_mu(matrix, capturing) -> np.ndarray:
