@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CaptureFacts", "capture_facts", "capture_min_mu", "feedability", "number_capturing", "only_capturing", "probabilities"]
+__all__ = ["CaptureFacts", "capture_facts", "capture_min_mu", "feedability", "number_capturing",
+           "only_capturing", "probabilities"]
 
 
 @dataclass(frozen=True)
