@@ -41,6 +41,7 @@ class PartDocument(QObject):
         # Per document, not planner.caching.CACHE: whole matrices are big and only
         # this document's undo/redo asks for them again.
         self._matrices = LRU(maxsize=_MAX_MATRICES)
+        self._captures = LRU(maxsize=_MAX_MATRICES)  # (part key, options) -> CaptureResult
 
     # -- state --------------------------------------------------------------
     @property
@@ -165,3 +166,12 @@ class PartDocument(QObject):
     def store_matrix(self, matrix: TransitionMatrix, criterion: tuple = ()) -> None:
         """Keep ``matrix`` for its own part, options and criterion (stale or not)."""
         self._matrices.put(self._matrix_key(matrix.part, matrix.options, criterion), matrix)
+
+    def cached_capture(self):
+        """The complete capturing result of the current part and options, if one was stored."""
+        key = self._matrix_key()
+        return None if key is None else self._captures.get(key[:2])
+
+    def store_capture(self, part: Part, options: GripperOptions, capture) -> None:
+        """Keep a complete capturing result (regions, probabilities, cells) for undo and redo."""
+        self._captures.put((part.key, options), capture)

@@ -16,6 +16,8 @@ import queue
 import threading
 import time
 
+from dataclasses import dataclass
+
 from PySide6.QtCore import QObject, QRunnable, QThreadPool, QTimer, Signal
 
 import planner
@@ -24,7 +26,7 @@ from planner import GripperOptions, Part
 from app.service import protocol as p
 
 __all__ = ["PlannerClient", "PlanScheduler", "AutosaveJob", "Autosaving", "PLANNER", "RENDER_LANE",
-           "reply_signals"]
+           "CaptureResult", "reply_signals"]
 
 PLANNER = "app.service.process"
 """Entry module of the planner's process (edits and plans)."""
@@ -38,7 +40,9 @@ def reply_signals(client) -> dict:
         p.EditFailed: client.edit_failed, p.Prepared: client.prepared,
         p.PosesReady: client.poses_ready, p.CellsReady: client.cells_ready,
         p.PlanFinished: client.plan_finished, p.PlanCancelled: client.plan_cancelled,
-        p.PlanFailed: client.plan_failed, p.PictureReady: client.picture_ready,
+        p.PlanFailed: client.plan_failed, p.CaptureReady: client.capture_ready,
+        p.CapturingRows: client.capturing_rows, p.CapturingFinished: client.capturing_finished,
+        p.CapturingFailed: client.capturing_failed, p.PictureReady: client.picture_ready,
         p.PicturesDone: client.pictures_done, p.PicturesFailed: client.pictures_failed,
         p.ReportProgress: client.report_progress, p.ReportDone: client.report_done,
         p.ReportFailed: client.report_failed, p.ProcessLost: client.lost,
@@ -75,6 +79,10 @@ class PlannerClient(QObject):
     plan_finished = Signal(object)    # PlanFinished
     plan_cancelled = Signal(object)   # PlanCancelled
     plan_failed = Signal(object)      # PlanFailed
+    capture_ready = Signal(object)    # CaptureReady
+    capturing_rows = Signal(object)   # CapturingRows
+    capturing_finished = Signal(object)  # CapturingFinished
+    capturing_failed = Signal(object)    # CapturingFailed
     picture_ready = Signal(object)    # PictureReady
     pictures_done = Signal(object)    # PicturesDone
     pictures_failed = Signal(object)  # PicturesFailed
@@ -275,6 +283,10 @@ class PlannerClient(QObject):
         return self._request(part, lambda rid: p.PlanRequest(rid, part.key, options,
                                                              criterion, mu))
 
+    def capturing(self, part: Part, options: GripperOptions) -> int:
+        """Capture regions, basin probabilities and capturing cells of ``part``."""
+        return self._request(part, lambda rid: p.CapturingRequest(rid, part.key, options))
+
     def edit(self, part: Part, edit: dict, meshes=None) -> int:
         """Apply ``edit`` to ``part``; :attr:`edit_done` or :attr:`edit_failed` carries the ticket."""
         return self._request(part, lambda rid: p.EditRequest(rid, part.key, edit,
@@ -360,12 +372,30 @@ class PlannerClient(QObject):
         return True
 
 
+@dataclass(frozen=True)
+class CaptureResult:
+    """What the capturing job of one part found: basin probabilities ({pose id: p}),
+    the sphere view's data, and the :class:`planner.capturing.CapturingMatrix`."""
+
+    part_key: str
+    options: GripperOptions
+    probabilities: dict
+    view: object
+    matrix: object
+
+
 class PlanScheduler(QObject):
     """Turns ``document.part_changed`` into planning results for the current revision.
 
     Planning runs in :class:`PlannerClient`'s process. Signals carry only
     results of the document's current revision: ``cells_ready`` each chunk as
     it is computed, ``row_ready`` each row once complete, in order.
+
+    Once a revision's exact matrix is in (planned or from the cache), its
+    capturing job starts (:class:`~app.service.protocol.CapturingRequest`):
+    ``capture_ready`` (basin probabilities, sphere view), ``capturing_rows``
+    per source pose, then ``capturing_finished`` (a :class:`CaptureResult`)
+    or ``capturing_failed``. The next change cancels it like a plan.
     """
 
     started = Signal(int)
@@ -375,6 +405,11 @@ class PlanScheduler(QObject):
     prepared = Signal(object)  # Prepared: face ids, volume and edges of a part
     finished = Signal(int, object, float)  # revision, matrix, seconds since the change
     failed = Signal(int, str)
+    capturing_started = Signal(int)
+    capture_ready = Signal(int, object, object)  # revision, {pose id: basin p}, view data
+    capturing_rows = Signal(int, int, object)    # revision, source pose id, cells
+    capturing_finished = Signal(int, object)     # revision, CaptureResult
+    capturing_failed = Signal(int, str)          # revision, message
 
     def __init__(self, document, *, debounce_ms: int = 100, client: PlannerClient | None = None,
                  criterion: str = p.DEFAULT_CRITERION, parent=None):
@@ -392,6 +427,13 @@ class PlanScheduler(QObject):
         c.plan_finished.connect(self._on_client_plan_finished)
         c.plan_cancelled.connect(self._on_client_plan_cancelled)
         c.plan_failed.connect(self._on_client_plan_failed)
+        c.capture_ready.connect(self._on_client_capture_ready)
+        c.capturing_rows.connect(self._on_client_capturing_rows)
+        c.capturing_finished.connect(self._on_client_capturing_finished)
+        c.capturing_failed.connect(self._on_client_capturing_failed)
+        self.capturing = True  # ask for capturing cells after each matrix
+        self._capture_jobs: dict[int, dict] = {}
+        self._current_capture: int | None = None
         self.jobs_started = 0
         self.cache_hits = 0
         self.last_was_cached = False
@@ -409,11 +451,18 @@ class PlanScheduler(QObject):
     def busy(self) -> bool:
         return bool(self._jobs) or self._timer.isActive()
 
+    @property
+    def capturing_busy(self) -> bool:
+        return bool(self._capture_jobs)
+
     def cancel(self) -> None:
         self._timer.stop()
         if self._current_job is not None:
             self.client.cancel(self._current_job)
             self._current_job = None
+        if self._current_capture is not None:
+            self.client.cancel(self._current_capture)
+            self._current_capture = None
 
     def set_criterion(self, criterion: str, uses_mu: bool, mu: float | None) -> None:
         """Plan with grasp criterion ``criterion`` (an id) at friction ``mu`` from now on.
@@ -446,6 +495,7 @@ class PlanScheduler(QObject):
         if cached is not None:
             self.cache_hits += 1
             self.finished.emit(revision, cached, time.perf_counter() - self._changed_at)
+            self._launch_capturing(revision, cached)
             return
         # Leading-edge debounce: a lone change (an Apply, an undo) plans at once;
         # a burst of changes (spin box dragging) plans once it pauses.
@@ -514,6 +564,69 @@ class PlanScheduler(QObject):
         self.document.store_matrix(matrix, job["criterion"])
         if self._current(job["revision"]):
             self.finished.emit(job["revision"], matrix, time.perf_counter() - self._changed_at)
+            self._launch_capturing(job["revision"], matrix)
+
+    # -- capturing ------------------------------------------------------------
+    def _launch_capturing(self, revision: int, matrix) -> None:
+        """The capturing job of ``matrix``'s part (after its exact cells, never before)."""
+        doc = self.document
+        if not self.capturing or not self._current(revision) or matrix.part is not doc.part:
+            return
+        if self._current_capture is not None:
+            self.client.cancel(self._current_capture)
+            self._current_capture = None
+        self.capturing_started.emit(revision)
+        cached = doc.cached_capture()
+        if cached is not None:
+            self.capture_ready.emit(revision, cached.probabilities, cached.view)
+            self.capturing_finished.emit(revision, cached)
+            return
+        job = self.client.capturing(doc.part, doc.options)
+        self._capture_jobs[job] = {"revision": revision, "part": doc.part,
+                                   "options": doc.options, "poses": tuple(matrix.poses),
+                                   "cells": {}, "probabilities": {}, "view": None}
+        self._current_capture = job
+
+    def _on_client_capture_ready(self, reply: p.CaptureReady) -> None:
+        job = self._capture_jobs.get(reply.job)
+        if job is None:
+            return
+        job["probabilities"], job["view"] = dict(reply.probabilities), reply.view
+        if self._current(job["revision"]):
+            self.capture_ready.emit(job["revision"], job["probabilities"], reply.view)
+
+    def _on_client_capturing_rows(self, reply: p.CapturingRows) -> None:
+        job = self._capture_jobs.get(reply.job)
+        if job is None:
+            return
+        for c in reply.cells:
+            job["cells"][(c.source, c.target)] = c
+        if self._current(job["revision"]):
+            self.capturing_rows.emit(job["revision"], reply.source, reply.cells)
+
+    def _on_client_capturing_finished(self, reply: p.CapturingFinished) -> None:
+        from planner.capturing import CapturingMatrix
+
+        job = self._capture_jobs.pop(reply.job, None)
+        if job is None:
+            return
+        if self._current_capture == reply.job:
+            self._current_capture = None
+        result = CaptureResult(job["part"].key, job["options"], job["probabilities"],
+                               job["view"], CapturingMatrix(job["poses"], dict(job["cells"]),
+                                                            reply.resolution, reply.margin))
+        self.document.store_capture(job["part"], job["options"], result)
+        if self._current(job["revision"]):
+            self.capturing_finished.emit(job["revision"], result)
+
+    def _on_client_capturing_failed(self, reply: p.CapturingFailed) -> None:
+        job = self._capture_jobs.pop(reply.job, None)
+        if job is None:
+            return
+        if self._current_capture == reply.job:
+            self._current_capture = None
+        if not reply.cancelled and self._current(job["revision"]):
+            self.capturing_failed.emit(job["revision"], reply.message)
 
     def _on_client_plan_cancelled(self, reply: p.PlanCancelled) -> None:
         self._jobs.pop(reply.job, None)

@@ -27,12 +27,13 @@ from planner import GripperOptions
 from app.editing import EditError, describe_edit
 from planner.identity import PoseNumbering, cell_changes, match_poses
 
+from app.gui.capturing import CapturingPresenter
 from app.gui.commands import BooleanCommand
 from app.gui.document import PartDocument
 from app.gui.file_actions import PROJECT_FILTER, FileActions
 from app.gui.frame_pacing import FramePacer
 from app.gui.jobs import RENDER_LANE, Autosaving, PlannerClient, PlanScheduler
-from app.gui.models.transition_model import TransitionModel
+from app.gui.models.transition_model import CapturingRole, TransitionModel
 from app.gui.pictures import Pictures
 from app.gui.selection import Selection
 from app import plugins  # the registry: importers, exporters, edit tools, criteria
@@ -171,7 +172,10 @@ class MainWindow(QMainWindow):
         self._progress_timer.setSingleShot(True)
         self._progress_timer.setInterval(250)
         self.timing_label = QLabel("", self)
+        self.capturing = CapturingPresenter(self, self)  # capturing cells, feedability
+        self.grid.set_mode(self.settings.grid_mode)
         self.statusBar().addWidget(self.status_label, 1)
+        self.statusBar().addPermanentWidget(self.capturing.label)
         self.statusBar().addPermanentWidget(self.progress)
         self.statusBar().addPermanentWidget(self.timing_label)
         self._create_actions()
@@ -251,6 +255,8 @@ class MainWindow(QMainWindow):
         self._progress_timer.timeout.connect(self._on_progress_timer_timeout)
         self.grid.friction.mu_changed.connect(self._on_friction_mu_changed)
         self.grid.cell_selected.connect(self.selection.on_grid_cell_selected)
+        self.grid.cell_selected.connect(self._on_grid_cell_selected)
+        self.grid.mode_changed.connect(self._on_grid_mode_changed)
         self.grid.pictures.toggled.connect(self._on_grid_pictures_toggled)
         self.grid.criterion_changed.connect(self._on_grid_criterion_changed)
         self.poses.pose_selected.connect(self.selection.on_poses_pose_selected)
@@ -513,7 +519,28 @@ class MainWindow(QMainWindow):
         self.model.set_mu(mu)
         self.settings.mu = mu
         self.plan_panel.set_mu(mu)
+        self.capturing.update_feedability()
         self.scheduler.set_mu(mu)  # replans only for a criterion that depends on mu
+
+    def _on_grid_mode_changed(self, mode: str) -> None:
+        self.settings.grid_mode = mode
+        index = self.grid.view.currentIndex()
+        if index.isValid() and self.grid.view.selectionModel().isSelected(index):
+            self.selection.on_grid_cell_selected(index.row(), index.column())
+            self._on_grid_cell_selected(index.row(), index.column())
+
+    def _on_grid_cell_selected(self, row: int, col: int) -> None:
+        """A cell showing a capturing pivot: the viewport draws that grasp (after the
+        exact cell, which :class:`Selection` showed) and the orientation after the swing."""
+        cell = self.model.index(row, col).data(CapturingRole)
+        show = getattr(self.viewport, "show_capturing_grasp", None)  # helper "sphere"'s
+        if cell is None or cell.grasp is None or show is None:
+            return
+        poses = self.model.poses
+        a, b = self.labels.get(cell.source), self.labels.get(cell.target)
+        show(self.document.part, poses, cell,
+             f"pose {a} to pose {b}: capturing pivot (swings into the capture region of "
+             f"pose {b}, then settles), needs μ ≥ {cell.min_mu:.3f}")
 
     def _on_grid_criterion_changed(self, criterion_id: str) -> None:
         criterion = plugins.grasp_criteria().get(criterion_id)
@@ -609,7 +636,8 @@ class MainWindow(QMainWindow):
         doc = self.document
         self.pacer.finish_in_turns(revision, [
             lambda: (self.part_panel.set_part(doc.part, doc.path, compute=True),
-                     self.part_panel.set_n_poses(matrix.n_poses)),
+                     self.part_panel.set_n_poses(matrix.n_poses),
+                     self.capturing.update_feedability()),
             lambda: self.plan_panel.set_matrix(matrix, self.labels, self.mu),
             lambda: self._finish_strip(matrix),
             lambda: (self._request_pictures(matrix), self.autosaving.save_if_due(),

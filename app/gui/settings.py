@@ -74,5 +74,15 @@ class Settings:
     def window_geometry(self, value) -> None:
         self._s.setValue("window/geometry", value)
 
+    @property
+    def grid_mode(self) -> str:
+        """What the transition grid shows: ``"exact"`` (default), ``"capturing"`` or ``"best"``."""
+        mode = str(self._s.value("grid/mode", "exact"))
+        return mode if mode in ("exact", "capturing", "best") else "exact"
+
+    @grid_mode.setter
+    def grid_mode(self, value: str) -> None:
+        self._s.setValue("grid/mode", str(value))
+
     def sync(self) -> None:
         self._s.sync()

@@ -24,6 +24,8 @@ import threading
 import time
 import traceback
 
+import numpy as np
+
 from planner.caching import LRU
 
 from app.service import protocol as p
@@ -211,7 +213,94 @@ def _plan(service: Service, request: p.PlanRequest) -> None:
         service.done(job)
 
 
-PLANNING_HANDLERS = {p.EditRequest: _edit, p.PlanRequest: _plan}
+class _Yielding:
+    """A capturing job's cancel token: set when cancelled, or when other work is queued.
+
+    Capturing cells take seconds to a minute; handlers run one at a time, so
+    an edit queued behind them would wait that long. Instead the capturing
+    job stops at its next check and is queued again behind that work.
+    """
+
+    def __init__(self, service: Service, job: int):
+        self._service, self._token = service, service.token(job)
+        self.preempted = False
+
+    def is_set(self) -> bool:
+        if self._token.is_set():
+            return True
+        if not self._service.tasks.empty():
+            self.preempted = True
+            return True
+        return False
+
+
+def capture_view_data(part, poses, regions):
+    """The sphere view's data: ``app.render.capture_view`` where it exists, else the arcs
+    as point arrays (plain data, picklable without the planner's classes)."""
+    try:
+        from app.render.capture_view import capture_view
+    except ImportError:
+        capture_view = None
+    if capture_view is not None:
+        return capture_view(part, poses, regions)
+    return {"regions": [{"pose": int(r.pose), "level": float(r.level), "area": float(r.area),
+                         "arcs": [np.asarray(a.points(24), float) for a in r.arcs]}
+                        for r in regions]}
+
+
+def _capturing(service: Service, request: p.CapturingRequest) -> None:
+    import planner
+    from planner import capture, capturing
+    from planner.transitions import planned_poses
+
+    job = request.job
+    token = _Yielding(service, job)
+    finished = True
+    try:
+        if service.token(job).is_set():
+            service.send(p.CapturingFailed(job, "cancelled", cancelled=True))
+            return
+        part = service.part(request)
+        if part is None:
+            finished = False  # sent again with its part
+            return
+        start = time.perf_counter()
+        try:
+            poses, _removed = planned_poses(part, request.options)
+            if not service.state.get(("capture", job)):
+                regions = capture.capture_regions(part)
+                probabilities = capture.basin_probabilities(part)
+                service.send(p.CaptureReady(job, dict(probabilities),
+                                            capture_view_data(part, poses, regions)))
+                service.state[("capture", job)] = True
+            result = capturing.capturing_cells(
+                part, request.options, poses=tuple(poses), cancel=token,
+                on_row=lambda source, cells: service.send(
+                    p.CapturingRows(job, int(source), tuple(cells))))
+        except planner.Cancelled:
+            if token.preempted and not service.token(job).is_set():
+                # Other work came in: run again behind it (from the start).
+                service.tasks.put(request)
+                finished = False
+                return
+            service.send(p.CapturingFailed(job, "cancelled", cancelled=True))
+        except NotImplementedError as exc:
+            service.send(p.CapturingFailed(job, f"The capturing planner is not available "
+                                                f"in this version ({exc})."))
+        except Exception as exc:  # noqa: BLE001 - said in the window, never fatal
+            traceback.print_exc()
+            service.send(p.CapturingFailed(job, f"{type(exc).__name__}: {exc}"))
+        else:
+            service.send(p.CapturingFinished(job, time.perf_counter() - start,
+                                             float(result.resolution), float(result.margin)))
+    finally:
+        if finished:
+            service.state.pop(("capture", job), None)
+            service.done(job)
+
+
+PLANNING_HANDLERS = {p.EditRequest: _edit, p.PlanRequest: _plan,
+                     p.CapturingRequest: _capturing}
 """Request class -> ``handler(service, request)`` of the planner's process."""
 
 

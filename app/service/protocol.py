@@ -13,7 +13,8 @@ take effect at once:
 - :class:`PartData`: remember a part (sent once per process; a request that
   names a part the worker dropped is answered :class:`Missing`, and the client
   sends the part and the request again).
-- :class:`EditRequest`, :class:`PlanRequest` (planner's process).
+- :class:`EditRequest`, :class:`PlanRequest`, :class:`CapturingRequest` (planner's
+  process; the window asks for capturing cells once a plan's exact cells are in).
 - :class:`PosePicturesRequest`, :class:`CellPicturesRequest`,
   :class:`ReportRequest` (render lane).
 - :class:`Cancel`.
@@ -21,7 +22,9 @@ take effect at once:
 Replies (worker to GUI), in the order they happen: :class:`Ready`,
 :class:`Missing`, :class:`EditDone`, :class:`EditFailed`, :class:`Prepared`,
 :class:`PosesReady`, :class:`CellsReady`, :class:`PlanFinished`,
-:class:`PlanCancelled`, :class:`PlanFailed`, :class:`PictureReady`,
+:class:`PlanCancelled`, :class:`PlanFailed`, :class:`CaptureReady`,
+:class:`CapturingRows`, :class:`CapturingFinished`, :class:`CapturingFailed`,
+:class:`PictureReady`,
 :class:`PicturesDone`, :class:`PicturesFailed`, :class:`ReportProgress`,
 :class:`ReportDone`, :class:`ReportFailed`; and :class:`ProcessLost`, made by
 the client itself when a worker dies or sends something unreadable.
@@ -36,10 +39,11 @@ from typing import Any
 import numpy as np
 
 __all__ = [
-    "PartData", "MatrixData", "PlanRequest", "EditRequest", "Cancel",
+    "PartData", "MatrixData", "PlanRequest", "EditRequest", "CapturingRequest", "Cancel",
     "PosePicturesRequest", "CellPicturesRequest", "ReportRequest",
     "Ready", "Missing", "EditDone", "EditFailed", "Prepared", "PosesReady", "CellsReady",
-    "PlanFinished", "PlanCancelled", "PlanFailed", "PictureReady", "PicturesDone",
+    "PlanFinished", "PlanCancelled", "PlanFailed", "CaptureReady", "CapturingRows",
+    "CapturingFinished", "CapturingFailed", "PictureReady", "PicturesDone",
     "PicturesFailed", "ReportProgress", "ReportDone", "ReportFailed", "ProcessLost",
     "Request", "JOB_REPLIES", "FINAL_REPLIES", "job_of", "failure_for", "cancelled_for",
 ]
@@ -136,6 +140,22 @@ class EditRequest:
 
 
 @dataclass(frozen=True)
+class CapturingRequest:
+    """Capture regions, basin probabilities and capturing cells of ``part_key``.
+
+    Answered :class:`CaptureReady` (regions and probabilities, fast), then one
+    :class:`CapturingRows` per source pose, then :class:`CapturingFinished` or
+    :class:`CapturingFailed`. It yields to any request queued behind it (an edit
+    never waits for it): it stops between batches and runs again, from its
+    start, once the queue is empty, unless it was cancelled meanwhile.
+    """
+
+    job: int
+    part_key: str
+    options: Any
+
+
+@dataclass(frozen=True)
 class Cancel:
     """Stop job ``job`` (plans between chunks, pictures between pictures, reports between steps)."""
 
@@ -176,7 +196,7 @@ class ReportRequest:
     units: str | None = None  # the window's label of the part's numbers (not in the key)
 
 
-Request = PlanRequest | EditRequest | PosePicturesRequest | CellPicturesRequest | ReportRequest
+Request = PlanRequest | EditRequest | CapturingRequest | PosePicturesRequest | CellPicturesRequest | ReportRequest
 
 
 # -- replies ---------------------------------------------------------------
@@ -254,6 +274,47 @@ class PlanFailed:
 
 
 @dataclass(frozen=True)
+class CaptureReady:
+    """Capture regions and basin probabilities of a :class:`CapturingRequest`'s part.
+
+    ``probabilities``: {pose id: basin probability}; ``view``: the sphere
+    view's data, ``app.render.capture_view.capture_view(part, poses, regions)``
+    where it exists, else ``{"regions": [{"pose", "level", "area", "arcs":
+    [(k, 3) float points]}]}`` (plain, picklable, no planner objects).
+    """
+
+    job: int
+    probabilities: dict
+    view: Any
+
+
+@dataclass(frozen=True)
+class CapturingRows:
+    """The capturing cells (:class:`planner.types.CapturingCell`) of source pose ``source``."""
+
+    job: int
+    source: int
+    cells: tuple
+
+
+@dataclass(frozen=True)
+class CapturingFinished:
+    job: int
+    seconds: float
+    resolution: float
+    margin: float
+
+
+@dataclass(frozen=True)
+class CapturingFailed:
+    """The capturing planner failed (``message``) or was cancelled."""
+
+    job: int
+    message: str
+    cancelled: bool = False
+
+
+@dataclass(frozen=True)
 class PictureReady:
     """``ident``: a pose id (pose pictures) or ``(source, target)`` (cell pictures)."""
 
@@ -305,11 +366,13 @@ class ProcessLost:
 
 
 JOB_REPLIES = (EditDone, EditFailed, PosesReady, CellsReady, PlanFinished, PlanCancelled,
-               PlanFailed, PictureReady, PicturesDone, PicturesFailed, ReportProgress,
+               PlanFailed, CaptureReady, CapturingRows, CapturingFinished, CapturingFailed,
+               PictureReady, PicturesDone, PicturesFailed, ReportProgress,
                ReportDone, ReportFailed)
 """Replies that answer one request (``job``, or ``ticket`` for edits)."""
 
-FINAL_REPLIES = (EditDone, EditFailed, PlanFinished, PlanCancelled, PlanFailed, PicturesDone,
+FINAL_REPLIES = (EditDone, EditFailed, PlanFinished, PlanCancelled, PlanFailed,
+                 CapturingFinished, CapturingFailed, PicturesDone,
                  PicturesFailed, ReportDone, ReportFailed)
 """The last reply a request gets."""
 
@@ -329,6 +392,8 @@ def failure_for(request, why: str):
         return PlanFailed(request.job, why + " It restarts with the next change.")
     if isinstance(request, ReportRequest):
         return ReportFailed(request.job, why)
+    if isinstance(request, CapturingRequest):
+        return CapturingFailed(request.job, why)
     return PicturesFailed(request.job, why)
 
 
@@ -340,4 +405,6 @@ def cancelled_for(request):
         return PlanCancelled(request.job)
     if isinstance(request, ReportRequest):
         return ReportFailed(request.job, "cancelled", cancelled=True)
+    if isinstance(request, CapturingRequest):
+        return CapturingFailed(request.job, "cancelled", cancelled=True)
     return PicturesFailed(request.job, "cancelled", cancelled=True)

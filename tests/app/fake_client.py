@@ -31,6 +31,10 @@ class FakeClient(QObject):
     plan_finished = Signal(object)
     plan_cancelled = Signal(object)
     plan_failed = Signal(object)
+    capture_ready = Signal(object)
+    capturing_rows = Signal(object)
+    capturing_finished = Signal(object)
+    capturing_failed = Signal(object)
     picture_ready = Signal(object)
     pictures_done = Signal(object)
     pictures_failed = Signal(object)
@@ -49,11 +53,18 @@ class FakeClient(QObject):
         self.alive = True
         self.starts = 0
         self._signals = reply_signals(self)
+        # Capturing replies wait here, one sent per event-loop turn (or per
+        # step_capturing() while paused), so that tests can cancel between rows.
+        self._capturing: list = []  # [request, part, [replies...]]
+        self.capturing_paused = False
 
     # -- the client's interface ------------------------------------------------
     def plan(self, part, options, *, criterion=p.DEFAULT_CRITERION, mu=None) -> int:
         return self._request(part, lambda rid: p.PlanRequest(rid, part.key, options,
                                                              criterion, mu))
+
+    def capturing(self, part, options) -> int:
+        return self._request(part, lambda rid: p.CapturingRequest(rid, part.key, options))
 
     def edit(self, part, edit, meshes=None) -> int:
         return self._request(part, lambda rid: p.EditRequest(rid, part.key, edit,
@@ -92,11 +103,37 @@ class FakeClient(QObject):
         return self._next_id
 
     def flush(self) -> None:
-        """Answer every request asked so far, now."""
+        """Answer every request asked so far, now (capturing rows: see :meth:`step_capturing`)."""
         while self._queue:
             request, part = self._queue.pop(0)
+            if isinstance(request, p.CapturingRequest):
+                self._capturing.append([request, part, list(self._answer(request, part))])
+                QTimer.singleShot(0, self._next_capturing)
+                continue
             for reply in self._answer(request, part):
                 self._emit(request, part, reply)
+
+    def _next_capturing(self) -> None:
+        if not self.capturing_paused and self.step_capturing():
+            QTimer.singleShot(0, self._next_capturing)
+
+    def step_capturing(self, n: int = 1) -> bool:
+        """Send the next ``n`` capturing replies (a cancelled job ends with its next one);
+        True while more wait."""
+        for _ in range(n):
+            if not self._capturing:
+                return False
+            request, part, replies = self._capturing[0]
+            if request.job in self._cancelled:
+                self._capturing.pop(0)
+                self._emit(request, part, p.CapturingFailed(request.job, "cancelled",
+                                                            cancelled=True))
+                continue
+            reply = replies.pop(0)
+            if not replies:
+                self._capturing.pop(0)
+            self._emit(request, part, reply)
+        return bool(self._capturing)
 
     def _emit(self, request, part, reply) -> None:
         if isinstance(reply, p.FINAL_REPLIES):
@@ -133,6 +170,8 @@ class FakeClient(QObject):
             for cells in chunks:
                 yield p.CellsReady(job, tuple(cells))
             yield p.PlanFinished(job, matrix.seconds, matrix.criterion_info)
+        elif isinstance(request, p.CapturingRequest):
+            yield from self._answer_capturing(request, part)
         elif isinstance(request, (p.PosePicturesRequest, p.CellPicturesRequest)):
             w, h = request.size
             idents = ([q.id for q in request.poses] if isinstance(request, p.PosePicturesRequest)
@@ -161,3 +200,37 @@ class FakeClient(QObject):
                 yield p.ReportFailed(job, f"{type(exc).__name__}: {exc}")
                 return
             yield p.ReportDone(job, request.path, dict(info or {}))
+
+    def _answer_capturing(self, request, part):
+        """As :func:`app.service.process._capturing`, through the same module attributes
+        (tests monkeypatch ``planner.capturing.capturing_cells``)."""
+        import time
+
+        from app.service.process import capture_view_data
+        from planner import capture, capturing
+        from planner.transitions import planned_poses
+
+        job = request.job
+        start = time.perf_counter()
+        poses, _removed = planned_poses(part, request.options)
+        regions = capture.capture_regions(part)
+        yield p.CaptureReady(job, dict(capture.basin_probabilities(part)),
+                             capture_view_data(part, poses, regions))
+        rows: list = []
+        try:
+            result = capturing.capturing_cells(
+                part, request.options, poses=tuple(poses),
+                on_row=lambda source, cells: rows.append(
+                    p.CapturingRows(job, int(source), tuple(cells))))
+        except NotImplementedError as exc:
+            yield from rows
+            yield p.CapturingFailed(job, f"The capturing planner is not available in this "
+                                         f"version ({exc}).")
+            return
+        except Exception as exc:  # noqa: BLE001 - as the process does
+            yield from rows
+            yield p.CapturingFailed(job, f"{type(exc).__name__}: {exc}")
+            return
+        yield from rows
+        yield p.CapturingFinished(job, time.perf_counter() - start, result.resolution,
+                                  result.margin)

@@ -10,6 +10,13 @@ least friction (the default) keeps the friction scale; any other criterion
 colours each cell by its value (``Cell.value``) on a sequential scale over the
 values known, and shows the value as the cell's number.
 
+Capturing cells (:class:`planner.types.CapturingCell`, Sec. 6 of the paper) arrive
+after the exact ones (``set_capturing_cells``); ``set_mode`` chooses what a cell
+shows: ``"exact"`` pivots, ``"capturing"`` pivots, or ``"best"`` of both (the
+least friction either needs). Whatever the mode, a cell that only a capturing
+pivot makes feasible at the current friction (capturing ``min_mu <= mu <``
+exact ``min_mu``) carries a mark (``CapturingOnlyRole``, ``CellPaint.mark``).
+
 Rows and columns are *sections*: a pose, or a group of alike poses
 (:func:`planner.groups.pose_groups`, given with ``set_groups``) shown collapsed as
 one row and one column. A collapsed cell stands for every cell between its
@@ -35,7 +42,7 @@ from app.render.scene import NO_GRASP_COLOR, VIRIDIS, friction_color, text_color
 
 __all__ = ["TransitionModel", "CellRole", "MuRole", "InfeasibleRole", "ChangedRole",
            "StateRole", "PoseIdRole", "PictureRole", "PaintRole", "ValueRole", "GroupRole",
-           "CellPaint",
+           "CapturingRole", "CapturingOnlyRole", "MODES", "MODE_NAMES", "CellPaint",
            "value_color"]
 
 CellRole = Qt.UserRole + 1        # planner.Cell or None (the "OverlayRole" of STYLE.md)
@@ -48,6 +55,11 @@ PictureRole = Qt.UserRole + 7     # QIcon of the cell (Fig. 6 look) when picture
 PaintRole = Qt.UserRole + 8       # CellPaint: all the delegate needs, cached per cell
 ValueRole = Qt.UserRole + 9       # the criterion's value of the cell's grasp: float or None
 GroupRole = Qt.UserRole + 10      # cell: (row's pose ids, column's pose ids); header: pose ids
+CapturingRole = Qt.UserRole + 11  # the CapturingCell a cell shows (capturing/best mode), else None
+CapturingOnlyRole = Qt.UserRole + 12  # bool: only a capturing pivot is feasible at the current mu
+
+MODES = ("exact", "capturing", "best")
+MODE_NAMES = {"exact": "Exact", "capturing": "Capturing", "best": "Best of both"}
 
 PENDING_COLOR = QColor(245, 245, 245)
 DIAGONAL_COLOR = QColor(255, 255, 255)
@@ -68,6 +80,7 @@ class CellPaint(NamedTuple):
     picture: object  # QIcon or None
     bold: bool
     group: int = 1  # cells a collapsed cell stands for (1: a pose cell)
+    mark: str = ""  # "capturing": only a capturing pivot is feasible; "pending": not known yet
 
 
 def qcolor(rgb) -> QColor:
@@ -122,6 +135,13 @@ class TransitionModel(QAbstractTableModel):
         self._section_of: list[int] = []          # pose index -> row
         self._pairs: dict = {}  # (row, col) -> (i, j) of a collapsed cell, dropped on changes
         self._compact = False   # no header pictures (fit to window)
+        self._mode = "exact"    # what cells show: see MODES
+        self._cap_cells: dict = {}  # (row, col) -> CapturingCell
+        self._cap_mu = np.zeros((0, 0))
+        self._cap_known = np.zeros((0, 0), bool)
+        self._cap_status = "none"  # "none" | "pending" | "done" | "failed"
+        self._cap_error = ""
+        self._view = None  # (known, mu, capturing) arrays of the mode, dropped on changes
         self.dataChanged.connect(self._drop_paint)
         self.modelReset.connect(self._paint.clear)
         self.layoutChanged.connect(self._paint.clear)
@@ -172,11 +192,16 @@ class TransitionModel(QAbstractTableModel):
             value = self._values[r, c] if self._known[r, c] and r != c else math.nan
             return None if math.isnan(value) else float(value)
         if role == MuRole:
-            return None if state in ("diagonal", "pending") else float(self._min_mu[r, c])
+            return (None if state in ("diagonal", "pending", "unavailable")
+                    else float(self._shown_mu(r, c)))
         if role == PictureRole:
             return self._pictures.get((r, c)) if self._pictures_mode else None
         if role == CellRole:
             return self._cells.get((r, c))
+        if role == CapturingRole:
+            return self._cap_cells.get((r, c)) if self._shows_capturing(r, c) else None
+        if role == CapturingOnlyRole:
+            return self._capturing_only(r, c)
         if role == InfeasibleRole:
             return state == "infeasible"
         if role == Qt.BackgroundRole:
@@ -206,7 +231,7 @@ class TransitionModel(QAbstractTableModel):
         a, b = self._sections[index.row()], self._sections[index.column()]
         return CellPaint(background, text, foreground, infeasible,
                          self._section_changed(index.row(), index.column()), picture,
-                         infeasible, len(a) * len(b))
+                         infeasible, len(a) * len(b), self._mark(r, c))
 
     def _drop_paint(self, top_left, bottom_right, roles=()) -> None:
         if not self._paint:
@@ -449,12 +474,13 @@ class TransitionModel(QAbstractTableModel):
         """The best pose cell between members ``a`` and ``b``: the least friction
         (or the criterion's best value) among those known; ties by number."""
         ia, ib = np.asarray(a), np.asarray(b)
-        known = self._known[np.ix_(ia, ib)] & (ia[:, None] != ib[None, :])
+        shown_known, shown_mu, _cap = self._arrays()
+        known = shown_known[np.ix_(ia, ib)] & (ia[:, None] != ib[None, :])
         if not known.any():
             off = np.argwhere(ia[:, None] != ib[None, :])
             k, m = off[0] if len(off) else (0, 0)
             return int(ia[k]), int(ib[m])
-        if self.by_value():
+        if self.by_value() and self._mode == "exact":
             values = self._values[np.ix_(ia, ib)]
             good = known & np.isfinite(values)
             if good.any():
@@ -462,7 +488,7 @@ class TransitionModel(QAbstractTableModel):
                 score = np.where(good, score, np.inf)
                 k, m = np.unravel_index(int(np.argmin(score)), score.shape)
                 return int(ia[k]), int(ib[m])
-        mu = np.where(known, self._min_mu[np.ix_(ia, ib)], np.inf)
+        mu = np.where(known, shown_mu[np.ix_(ia, ib)], np.inf)
         if not np.isfinite(mu).any():
             k, m = np.argwhere(known)[0]
         else:
@@ -549,6 +575,11 @@ class TransitionModel(QAbstractTableModel):
         self._values = np.full((m, m), np.nan)
         self._range = (0.0, 0.0)
         self._known = np.zeros((m, m), bool)
+        self._cap_cells = {}
+        self._cap_mu = np.full((m, m), np.inf)
+        self._cap_known = np.zeros((m, m), bool)
+        self._cap_status, self._cap_error = "none", ""
+        self._view = None
         self._thumbs = {}
         self._pictures = {}
         self._changed = {}
@@ -596,6 +627,7 @@ class TransitionModel(QAbstractTableModel):
         self._emit_all()
 
     def _put(self, r, c, cell) -> None:
+        self._view = None
         self._cells[(r, c)] = cell
         mu = cell.min_mu
         self._min_mu[r, c] = np.inf if mu is None else float(mu)
@@ -615,6 +647,104 @@ class TransitionModel(QAbstractTableModel):
         """Friction changed: only feasibility marks change."""
         self._mu = mu
         self._emit_all()
+
+    # -- capturing pivots -----------------------------------------------------
+    @property
+    def mode(self) -> str:
+        return self._mode
+
+    def set_mode(self, mode: str) -> None:
+        """Show ``"exact"``, ``"capturing"`` or ``"best"`` (of both) pivots' friction."""
+        if mode not in MODES:
+            raise ValueError(f"unknown grid mode {mode!r}: one of {', '.join(MODES)}")
+        if mode != self._mode:
+            self._mode = mode
+            self._view = None
+            self._pairs.clear()
+            self._emit_all()
+
+    @property
+    def capturing_status(self) -> str:
+        """``"none"`` (not asked), ``"pending"``, ``"done"`` or ``"failed"``."""
+        return self._cap_status
+
+    def set_capturing_pending(self) -> None:
+        """Capturing cells of these poses are being computed."""
+        self._cap_status, self._cap_error = "pending", ""
+        self._emit_all()
+
+    def set_capturing_cells(self, cells) -> None:
+        """Capturing cells as they are computed (a source pose's row at a time)."""
+        rows = set()
+        for cell in cells:
+            r, c = self._row_of_id.get(cell.source), self._row_of_id.get(cell.target)
+            if r is None or c is None:
+                continue
+            self._cap_cells[(r, c)] = cell
+            self._cap_mu[r, c] = np.inf if cell.min_mu is None else float(cell.min_mu)
+            self._cap_known[r, c] = True
+            rows.add(self._section_of[r])
+        self._view = None
+        self._pairs.clear()
+        n = len(self._sections)
+        for r in sorted(rows):
+            self.dataChanged.emit(self.index(r, 0), self.index(r, n - 1))
+
+    def set_capturing_matrix(self, capturing) -> None:
+        """All capturing cells (a :class:`planner.capturing.CapturingMatrix`): complete."""
+        self._cap_status, self._cap_error = "done", ""
+        self.set_capturing_cells(capturing.cells.values())
+        self._emit_all()
+
+    def set_capturing_failed(self, message: str) -> None:
+        """The capturing planner failed: capturing mode shows "?", the tooltip says why."""
+        self._cap_status, self._cap_error = "failed", message
+        self._view = None
+        self._emit_all()
+
+    def capturing_only_ids(self) -> set[tuple[int, int]]:
+        """(source id, target id) of the cells only a capturing pivot makes feasible now."""
+        m = len(self._poses)
+        return {(self._poses[r].id, self._poses[c].id) for r in range(m) for c in range(m)
+                if self._capturing_only(r, c)}
+
+    def _feasible(self, mu: float) -> bool:
+        return math.isfinite(mu) and (self._mu is None or mu <= self._mu)
+
+    def _capturing_only(self, r: int, c: int) -> bool:
+        return (r != c and bool(self._cap_known[r, c]) and bool(self._known[r, c])
+                and self._feasible(float(self._cap_mu[r, c]))
+                and not self._feasible(float(self._min_mu[r, c])))
+
+    def _mark(self, r: int, c: int) -> str:
+        if r == c:
+            return ""
+        if self._capturing_only(r, c):
+            return "capturing"
+        if (self._mode == "best" and self._cap_status == "pending"
+                and not self._cap_known[r, c]):
+            return "pending"
+        return ""
+
+    def _arrays(self):
+        """(known, mu, capturing) per pose cell for the mode: what the cells show."""
+        if self._view is None:
+            ek, em = self._known, self._min_mu
+            ck, cm = self._cap_known, self._cap_mu
+            if self._mode == "exact":
+                self._view = (ek, em, np.zeros_like(ek))
+            elif self._mode == "capturing":
+                self._view = (ck, cm, ck)
+            else:
+                use = ck & (~ek | (cm < em))
+                self._view = (ek | ck, np.where(use, cm, em), use)
+        return self._view
+
+    def _shown_mu(self, r: int, c: int) -> float:
+        return float(self._arrays()[1][r, c])
+
+    def _shows_capturing(self, r: int, c: int) -> bool:
+        return bool(self._arrays()[2][r, c])
 
     def set_thumbnail(self, pose_id: int, icon: QIcon) -> None:
         self._thumbs[pose_id] = icon
@@ -677,9 +807,12 @@ class TransitionModel(QAbstractTableModel):
     def _state(self, r: int, c: int) -> str:
         if r == c:
             return "diagonal"
-        if not self._known[r, c]:
+        known, shown, _cap = self._arrays()
+        if not known[r, c]:
+            if self._mode == "capturing" and self._cap_status in ("none", "failed"):
+                return "unavailable"
             return "pending"
-        mu = self._min_mu[r, c]
+        mu = shown[r, c]
         if not math.isfinite(mu):
             return "none"
         if self._mu is not None and mu > self._mu:
@@ -691,20 +824,24 @@ class TransitionModel(QAbstractTableModel):
             return ""
         if state == "pending":
             return "…"
+        if state == "unavailable":
+            return "?"
         if state == "none":
             return "–"
-        if self.by_value():
+        if self.by_value() and not self._shows_capturing(r, c):
             value = self._values[r, c]
             return "×" if math.isnan(value) else f"{value:.3g}"
-        return f"{self._min_mu[r, c]:.2f}"
+        return f"{self._shown_mu(r, c):.2f}"
 
     def _background(self, r, c, state) -> QColor:
         if state == "diagonal":
             return DIAGONAL_COLOR
-        if state == "pending":
+        if state in ("pending", "unavailable"):
             return PENDING_COLOR
         if state == "none":
             return qcolor(NO_GRASP_COLOR)
+        if self._shows_capturing(r, c):
+            return qcolor(friction_color(self._shown_mu(r, c)))
         if self.by_value():
             value = self._values[r, c]
             if math.isnan(value):  # accessible, but no grasp meets the criterion
@@ -717,10 +854,54 @@ class TransitionModel(QAbstractTableModel):
         if state == "diagonal":
             return ""
         if state == "pending":
-            return f"{a} → {b}: planning…"
-        if state == "none":
+            what = "capturing pivots: planning…" if self._mode == "capturing" else "planning…"
+            return f"{a} → {b}: {what}"
+        if state == "unavailable":
+            return (f"{a} → {b}: capturing pivots unavailable"
+                    + (f": {self._cap_error}" if self._cap_error else ""))
+        return self._kind_tooltip(r, c, state, self._exact_tooltip(r, c, state))
+
+    def _kind_tooltip(self, r, c, state, exact: str) -> str:
+        """The exact tooltip, with which kind of pivot the cell shows and what the other needs."""
+        a, b = self._labels[r], self._labels[c]
+        lines = []
+        cap = self._cap_cells.get((r, c))
+        if self._mode == "capturing" or self._shows_capturing(r, c):
+            mu = self._cap_mu[r, c]
+            head = (f"{a} → {b}: capturing pivot (swings into the capture region of {b}), "
+                    + ("no grasp" if not math.isfinite(mu) else f"needs μ ≥ {mu:.3f}"))
+            if cap is not None and cap.grasp is not None and math.isfinite(mu):
+                head += f", jaw opening {_opening(cap.grasp):.3g} {self.units}"
+            em = self._min_mu[r, c] if self._known[r, c] else None
+            lines = [head, "exact pivot: " + ("planning…" if em is None else
+                                              "no grasp" if not math.isfinite(em)
+                                              else f"needs μ ≥ {em:.3f}")]
+            if state == "infeasible":
+                lines.append(f"NOT possible at the current μ = {self._mu:.2f}")
+            text = "\n".join(lines)
+        else:
+            text = exact
+            if self._cap_known[r, c]:
+                mu = self._cap_mu[r, c]
+                text += "\ncapturing pivot: " + ("no grasp" if not math.isfinite(mu)
+                                                 else f"needs μ ≥ {mu:.3f}")
+            elif self._cap_status == "pending" and self._mode == "best":
+                text += "\ncapturing pivot: planning…"
+        if self._capturing_only(r, c):
+            at = "any μ" if self._mu is None else f"μ = {self._mu:.2f}"
+            text += f"\nONLY a capturing pivot makes this feasible at {at}"
+        return text
+
+    def _exact_tooltip(self, r, c, state) -> str:
+        a, b = self._labels[r], self._labels[c]
+        if state == "none" and not (self._known[r, c] and math.isfinite(self._min_mu[r, c])):
             return f"{a} → {b}: {self._why_none(r, c)}" + self._change_text(r, c)
-        cell = self._cells[(r, c)]
+        cell = self._cells.get((r, c))
+        if cell is None:
+            return f"{a} → {b}: exact pivot: planning…"
+        if cell.min_mu is None or not math.isfinite(self._min_mu[r, c]):
+            return f"{a} → {b}: {self._why_none(r, c)}" + self._change_text(r, c)
+        state = "infeasible" if not self._feasible(float(self._min_mu[r, c])) else "ok"
         text = f"{a} → {b}: needs μ ≥ {self._min_mu[r, c]:.3f}, {len(cell.intervals)} interval(s)"
         if cell.grasp is not None:
             text += f", jaw opening {cell.grasp.opening:.3g} {self.units}"
@@ -762,3 +943,8 @@ class TransitionModel(QAbstractTableModel):
         if before is None:
             return "\nnew with the last change (a new pose)"
         return f"\nchanged by the last change: {say(before)} → {say(after)}"
+
+
+def _opening(grasp) -> float:
+    """Jaw opening of a capturing grasp: the distance between its contacts."""
+    return float(np.linalg.norm(np.asarray(grasp.p1, float) - np.asarray(grasp.p2, float)))

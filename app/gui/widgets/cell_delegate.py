@@ -2,7 +2,10 @@
 
 Small cells (the grid's fit-to-window overview) keep their colour and outlines,
 thinner, and drop the number where it would not fit. A collapsed group's cell
-(it stands for several pose cells) has a dark corner mark.
+(it stands for several pose cells) has a dark corner mark. A cell that only a
+capturing pivot makes feasible at the current friction has a violet "C" triangle
+in its top-left corner; in "best of both" mode, a cell whose capturing pivot is
+still being planned has a hollow grey one there.
 """
 from __future__ import annotations
 
@@ -16,6 +19,8 @@ __all__ = ["CellDelegate"]
 
 _RED = QColor(200, 0, 0)
 _CHANGED = QColor(255, 140, 0)
+CAPTURING_MARK = QColor(112, 72, 232)  # violet: apart from the friction scale and the red hatch
+_PENDING_MARK = QColor(120, 120, 120)
 
 
 class CellDelegate(QStyledItemDelegate):
@@ -36,6 +41,8 @@ class CellDelegate(QStyledItemDelegate):
             painter.drawPolygon([corner, corner - QPoint(k, 0), corner + QPoint(0, k)])
             painter.setBrush(Qt.NoBrush)
         picture = cell.picture
+        if cell.mark and small >= 8:
+            _corner_mark(painter, rect, cell.mark, small, option.font)
         if picture is not None:
             # Fig. 6 look: the grasp picture on a colour frame, the number in a corner.
             inner = rect.adjusted(4, 4, -4, -4)
@@ -77,3 +84,26 @@ class CellDelegate(QStyledItemDelegate):
             else:
                 painter.drawText(rect, Qt.AlignCenter, text)
         painter.restore()
+
+
+def _corner_mark(painter, rect, mark: str, small: int, font) -> None:
+    """The capturing mark (a filled "C" triangle) or the pending one (hollow), top left."""
+    k = max(7, small * 2 // 5)
+    corner = rect.topLeft()
+    triangle = [corner, corner + QPoint(k, 0), corner + QPoint(0, k)]
+    if mark == "capturing":
+        painter.setPen(Qt.NoPen)
+        painter.setBrush(CAPTURING_MARK)
+        painter.drawPolygon(triangle)
+        if k >= 14:
+            f = QFont(font)
+            f.setPixelSize(max(7, k // 2))
+            f.setBold(True)
+            painter.setFont(f)
+            painter.setPen(QPen(QColor(255, 255, 255)))
+            painter.drawText(corner.x() + 1, corner.y() + 1, k // 2, k // 2, Qt.AlignCenter, "C")
+    else:
+        painter.setPen(QPen(_PENDING_MARK, 1, Qt.DotLine))
+        painter.setBrush(Qt.NoBrush)
+        painter.drawPolygon(triangle)
+    painter.setBrush(Qt.NoBrush)

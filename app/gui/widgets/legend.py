@@ -1,7 +1,7 @@
 """Colour legend of the transition grid: the viridis scale (friction, or a criterion's value) and the marks."""
 from __future__ import annotations
 
-from PySide6.QtCore import QRectF, QSize, Qt
+from PySide6.QtCore import QPointF, QRectF, QSize, Qt
 from PySide6.QtGui import QBrush, QColor, QLinearGradient, QPainter, QPen
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
@@ -27,6 +27,7 @@ class FrictionLegend(QWidget):
         self.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Fixed)
         self.setMinimumHeight(54)
         self._scale = None  # None: friction; else (label, unit, low, high, higher_is_better)
+        self._mode = "exact"  # what the grid shows: "exact", "capturing" or "best"
         self.units = "mm"   # the label of a length scale (the document's units)
         self.setToolTip(self.caption())
 
@@ -44,6 +45,12 @@ class FrictionLegend(QWidget):
             self._scale = scale
             self._changed()
 
+    def set_mode(self, mode: str) -> None:
+        """The grid's mode (exact, capturing or best of both pivots): the caption says it."""
+        if mode != self._mode:
+            self._mode = mode
+            self._changed()
+
     def set_units(self, units: str) -> None:
         """The label of a length scale (the document's units; nothing is rescaled)."""
         if units != self.units:
@@ -56,8 +63,11 @@ class FrictionLegend(QWidget):
 
     def caption(self) -> str:
         """The line under the bar: what the colours measure."""
-        if self._scale is None:
-            return "minimum friction μ of the grasp (rows: from pose, columns: to pose)"
+        kind = {"exact": "exact pivot", "capturing": "capturing pivot",
+                "best": "exact or capturing pivot (the lesser)"}.get(self._mode, "grasp")
+        if self._scale is None or self._mode != "exact":
+            return (f"minimum friction μ of the {kind} (rows: from pose, columns: to pose); "
+                    f"C: only a capturing pivot is feasible at μ")
         label, unit, _, _, higher = self._scale
         unit_text = f" (a length, in {self.units})" if unit == "length" else ""
         better = "higher is better" if higher else "lower is better"
@@ -107,6 +117,14 @@ class FrictionLegend(QWidget):
         p.drawRect(box)
         p.setPen(QPen(QColor("#444")))
         p.drawText(int(box.right()) + 4, int(box.top()) + fm.ascent(), "needs > μ")
+        # The capturing mark, as the cells draw it (cell_delegate.CAPTURING_MARK).
+        x0, y0 = bar.right() + 16, 22.0
+        p.setPen(Qt.NoPen)
+        p.setBrush(QColor(112, 72, 232))
+        p.drawPolygon([QPointF(x0, y0), QPointF(x0 + 14, y0), QPointF(x0, y0 + 14)])
+        p.setBrush(Qt.NoBrush)
+        p.setPen(QPen(QColor("#444")))
+        p.drawText(int(x0) + 18, int(y0) + fm.ascent(), "C: only capturing")
         # A narrow dock elides the caption; the tooltip keeps it whole.
         p.drawText(8, h - 2, fm.elidedText(self.caption(), Qt.ElideRight, w - 12))
         p.end()

@@ -11,15 +11,16 @@ from __future__ import annotations
 
 from PySide6.QtCore import (QItemSelectionModel, QObject, QRunnable, QSignalBlocker, QSize, Qt,
                             QThreadPool, Signal)
-from PySide6.QtWidgets import (QAbstractItemView, QCheckBox, QComboBox, QHBoxLayout,
-                               QHeaderView, QTableView, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QAbstractItemView, QButtonGroup, QCheckBox, QComboBox,
+                               QHBoxLayout, QHeaderView, QTableView, QToolButton, QVBoxLayout,
+                               QWidget)
 
 from planner.groups import known_pose_groups, pose_groups
 
 from planner.criteria import DEFAULT_INFO, LEAST_FRICTION
 from planner.types import DEFAULT_MU
 
-from app.gui.models.transition_model import CellRole, TransitionModel
+from app.gui.models.transition_model import MODE_NAMES, MODES, CellRole, TransitionModel
 from app.gui.widgets.cell_delegate import CellDelegate
 from app.gui.widgets.fragile_banner import FragileBanner
 from app.gui.widgets.friction_control import FrictionControl
@@ -68,6 +69,7 @@ class TransitionGrid(QWidget):
 
     cell_selected = Signal(int, int)
     criterion_changed = Signal(str)
+    mode_changed = Signal(str)  # "exact", "capturing" or "best": what the cells show
     group_toggled = Signal(int, bool)  # a member's pose id, expanded
     groups_ready = Signal(object)  # the groups (planner.groups.PoseGroup) of the poses shown
     PICTURE_SIZE = QSize(132, 104)
@@ -96,6 +98,26 @@ class TransitionGrid(QWidget):
         self.fit = QCheckBox("Fit", self)
         self.fit.setToolTip("an overview of the whole matrix: the cells shrink to fit, the "
                             "numbers hide when they no longer fit")
+        # Exact / capturing / best of both: a segmented control above the grid.
+        self.mode_buttons = QButtonGroup(self)
+        self.mode_buttons.setExclusive(True)
+        tips = {"exact": "the friction exact pivots need (the part swings to exactly the "
+                         "target pose)",
+                "capturing": "the friction capturing pivots need (the part swings into the "
+                             "target's capture region and settles there by itself)",
+                "best": "the lesser friction of the two kinds; cells only capturing makes "
+                        "feasible carry a violet C mark in every mode"}
+        self._mode_button = {}
+        for k, mode in enumerate(MODES):
+            button = QToolButton(self)
+            button.setText(MODE_NAMES[mode])
+            button.setCheckable(True)
+            button.setToolTip(tips[mode])
+            button.setAutoRaise(False)
+            self.mode_buttons.addButton(button, k)
+            self._mode_button[mode] = button
+        self._mode_button[model.mode].setChecked(True)
+        self.mode_buttons.idToggled.connect(self._on_mode_buttons_id_toggled)
         self._part, self._poses = None, ()
         self._token = None          # (part key, pose ids) the groups are wanted for
         self._groups = (None, ())   # (token, groups) last known
@@ -129,6 +151,12 @@ class TransitionGrid(QWidget):
         top.addWidget(self.pictures)
         layout.addLayout(top)
         second = QHBoxLayout()
+        modes = QHBoxLayout()
+        modes.setSpacing(0)
+        for mode in MODES:
+            modes.addWidget(self._mode_button[mode])
+        second.addLayout(modes)
+        second.addSpacing(8)
         for box in (self.grouping, self.sort, self.fit):
             second.addWidget(box)
         second.addStretch(1)
@@ -148,6 +176,23 @@ class TransitionGrid(QWidget):
         model.modelReset.connect(self._update_compact)
         model.dataChanged.connect(self._update_legend)
         model.modelReset.connect(self._update_legend)
+
+    @property
+    def mode(self) -> str:
+        return self.model.mode
+
+    def set_mode(self, mode: str, *, emit: bool = False) -> None:
+        """Show ``mode``'s friction (the button, the model, the legend)."""
+        with QSignalBlocker(self.mode_buttons):
+            self._mode_button[mode].setChecked(True)
+        self.model.set_mode(mode)
+        self.legend.set_mode(mode)
+        if emit:
+            self.mode_changed.emit(mode)
+
+    def _on_mode_buttons_id_toggled(self, k: int, checked: bool) -> None:
+        if checked:
+            self.set_mode(MODES[k], emit=True)
 
     def set_criteria(self, criteria) -> None:
         """List ``criteria`` (objects with ``id``, ``name``, ``description``) in the chooser.
