@@ -533,14 +533,16 @@ class MainWindow(QMainWindow):
         """A cell showing a capturing pivot: the viewport draws that grasp (after the
         exact cell, which :class:`Selection` showed) and the orientation after the swing."""
         cell = self.model.index(row, col).data(CapturingRole)
-        show = getattr(self.viewport, "show_capturing_grasp", None)  # helper "sphere"'s
-        if cell is None or cell.grasp is None or show is None:
+        if cell is None or cell.min_mu is None:
             return
-        poses = self.model.poses
         a, b = self.labels.get(cell.source), self.labels.get(cell.target)
-        show(self.document.part, poses, cell,
-             f"pose {a} to pose {b}: capturing pivot (swings into the capture region of "
-             f"pose {b}, then settles), needs μ ≥ {cell.min_mu:.3f}")
+        caption = (f"pose {a} to pose {b}: capturing pivot (swings into the capture region "
+                   f"of pose {b}, then settles), needs μ ≥ {cell.min_mu:.3f}")
+        show = getattr(self.viewport, "show_capturing_grasp", None)  # the capture view's
+        if show is not None and cell.grasp is not None:
+            show(self.document.part, self.model.poses, cell, caption)
+        else:
+            self.viewport.set_caption(caption)  # the exact cell's drawing stays
 
     def _on_grid_criterion_changed(self, criterion_id: str) -> None:
         criterion = plugins.grasp_criteria().get(criterion_id)

@@ -248,6 +248,13 @@ def capture_view_data(part, poses, regions):
                         for r in regions]}
 
 
+def _check(token) -> None:
+    from planner.types import Cancelled
+
+    if token.is_set():
+        raise Cancelled()
+
+
 def _capturing(service: Service, request: p.CapturingRequest) -> None:
     import planner
     from planner import capture, capturing
@@ -268,8 +275,13 @@ def _capturing(service: Service, request: p.CapturingRequest) -> None:
         try:
             poses, _removed = planned_poses(part, request.options)
             if not service.state.get(("capture", job)):
+                # Between steps too: regions and basins take seconds on a big part and
+                # cannot stop inside; they are cached, so a step done is never redone.
+                _check(token)
                 regions = capture.capture_regions(part)
+                _check(token)
                 probabilities = capture.basin_probabilities(part)
+                _check(token)
                 service.send(p.CaptureReady(job, dict(probabilities),
                                             capture_view_data(part, poses, regions)))
                 service.state[("capture", job)] = True

@@ -138,3 +138,16 @@ def test_a_crashing_capturing_planner_is_a_failure_reply(monkeypatch):
     final = service._out.sent[-1]
     assert isinstance(final, p.CapturingFailed) and not final.cancelled
     assert "ValueError: no good" in final.message
+
+
+def test_capturing_waits_behind_work_already_queued(monkeypatch):
+    part = planner.load_part(sample_part())
+    monkeypatch.setattr(capturing_module, "capturing_cells",
+                        lambda *_a, **_k: pytest.fail("ran before the queued work"))
+    service = _service_with(part)
+    service.tasks.put("an edit")
+    request = p.CapturingRequest(5, part.key, planner.GripperOptions())
+    process._capturing(service, request)
+    assert service._out.sent == []
+    assert service.tasks.get_nowait() == "an edit"
+    assert service.tasks.get_nowait() is request

@@ -118,7 +118,7 @@ class FrictionLegend(QWidget):
         p.setPen(QPen(QColor("#444")))
         p.drawText(int(box.right()) + 4, int(box.top()) + fm.ascent(), "needs > μ")
         # The capturing mark, as the cells draw it (cell_delegate.CAPTURING_MARK).
-        x0, y0 = bar.right() + 16, 22.0
+        x0, y0 = bar.right() + 16 + fm.horizontalAdvance("≥") / 2 + 4, 22.0
         p.setPen(Qt.NoPen)
         p.setBrush(QColor(112, 72, 232))
         p.drawPolygon([QPointF(x0, y0), QPointF(x0 + 14, y0), QPointF(x0, y0 + 14)])

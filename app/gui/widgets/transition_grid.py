@@ -12,7 +12,7 @@ from __future__ import annotations
 from PySide6.QtCore import (QItemSelectionModel, QObject, QRunnable, QSignalBlocker, QSize, Qt,
                             QThreadPool, Signal)
 from PySide6.QtWidgets import (QAbstractItemView, QButtonGroup, QCheckBox, QComboBox,
-                               QHBoxLayout, QHeaderView, QTableView, QToolButton, QVBoxLayout,
+                               QHBoxLayout, QHeaderView, QLabel, QTableView, QToolButton, QVBoxLayout,
                                QWidget)
 
 from planner.groups import known_pose_groups, pose_groups
@@ -114,6 +114,7 @@ class TransitionGrid(QWidget):
             button.setCheckable(True)
             button.setToolTip(tips[mode])
             button.setAutoRaise(False)
+            button.setStyleSheet("QToolButton:checked { font-weight: bold; }")
             self.mode_buttons.addButton(button, k)
             self._mode_button[mode] = button
         self._mode_button[model.mode].setChecked(True)
@@ -150,13 +151,17 @@ class TransitionGrid(QWidget):
         top.addWidget(self.criterion)
         top.addWidget(self.pictures)
         layout.addLayout(top)
-        second = QHBoxLayout()
         modes = QHBoxLayout()
         modes.setSpacing(0)
+        shown = QLabel("Pivots:", self)
+        shown.setToolTip("which pivot grasps the cells' numbers and colours are of")
+        modes.addWidget(shown)
+        modes.addSpacing(6)
         for mode in MODES:
             modes.addWidget(self._mode_button[mode])
-        second.addLayout(modes)
-        second.addSpacing(8)
+        modes.addStretch(1)
+        layout.addLayout(modes)
+        second = QHBoxLayout()
         for box in (self.grouping, self.sort, self.fit):
             second.addWidget(box)
         second.addStretch(1)
