@@ -26,12 +26,14 @@ from planner import GripperOptions, Part
 from app.service import protocol as p
 
 __all__ = ["PlannerClient", "PlanScheduler", "AutosaveJob", "Autosaving", "PLANNER", "RENDER_LANE",
-           "CaptureResult", "reply_signals"]
+           "CAPTURE_LANE", "CaptureResult", "reply_signals"]
 
 PLANNER = "app.service.process"
 """Entry module of the planner's process (edits and plans)."""
 RENDER_LANE = "app.gui.render_lane"
 """Entry module of the render lane (pictures and reports)."""
+CAPTURE_LANE = "app.service.capture_lane"
+"""Entry module of the capture lane (capture regions, basins, capturing cells)."""
 
 
 def reply_signals(client) -> dict:
@@ -194,7 +196,7 @@ class PlannerClient(QObject):
 
     @property
     def _name(self) -> str:
-        return "planner" if self.entry == PLANNER else "render"
+        return {PLANNER: "planner", CAPTURE_LANE: "capture"}.get(self.entry, "render")
 
     def _read(self, incoming, generation, proc) -> None:
         try:
@@ -412,7 +414,7 @@ class PlanScheduler(QObject):
     capturing_failed = Signal(int, str)          # revision, message
 
     def __init__(self, document, *, debounce_ms: int = 100, client: PlannerClient | None = None,
-                 criterion: str = p.DEFAULT_CRITERION, parent=None):
+                 criterion: str = p.DEFAULT_CRITERION, capture_client=None, parent=None):
         super().__init__(parent)
         self.document = document
         self.debounce_ms = debounce_ms
@@ -427,6 +429,10 @@ class PlanScheduler(QObject):
         c.plan_finished.connect(self._on_client_plan_finished)
         c.plan_cancelled.connect(self._on_client_plan_cancelled)
         c.plan_failed.connect(self._on_client_plan_failed)
+        # Capturing runs in a lane of its own (default: the capture lane, started
+        # with the first request), killed when the part changes.
+        self.capture_client = capture_client or PlannerClient.instance(CAPTURE_LANE)
+        c = self.capture_client
         c.capture_ready.connect(self._on_client_capture_ready)
         c.capturing_rows.connect(self._on_client_capturing_rows)
         c.capturing_finished.connect(self._on_client_capturing_finished)
@@ -460,9 +466,14 @@ class PlanScheduler(QObject):
         if self._current_job is not None:
             self.client.cancel(self._current_job)
             self._current_job = None
-        if self._current_capture is not None:
-            self.client.cancel(self._current_capture)
-            self._current_capture = None
+        self._cancel_capturing()
+
+    def _cancel_capturing(self) -> None:
+        # Kill the lane if this job is all it has: its regions and basins cannot stop
+        # inside, and the new part's exact cells want the CPU now.
+        job, self._current_capture = self._current_capture, None
+        if job is not None and not self.capture_client.kill_for([job]):
+            self.capture_client.cancel(job)
 
     def set_criterion(self, criterion: str, uses_mu: bool, mu: float | None) -> None:
         """Plan with grasp criterion ``criterion`` (an id) at friction ``mu`` from now on.
@@ -572,16 +583,14 @@ class PlanScheduler(QObject):
         doc = self.document
         if not self.capturing or not self._current(revision) or matrix.part is not doc.part:
             return
-        if self._current_capture is not None:
-            self.client.cancel(self._current_capture)
-            self._current_capture = None
+        self._cancel_capturing()
         self.capturing_started.emit(revision)
         cached = doc.cached_capture()
         if cached is not None:
             self.capture_ready.emit(revision, cached.probabilities, cached.view)
             self.capturing_finished.emit(revision, cached)
             return
-        job = self.client.capturing(doc.part, doc.options)
+        job = self.capture_client.capturing(doc.part, doc.options)
         self._capture_jobs[job] = {"revision": revision, "part": doc.part,
                                    "options": doc.options, "poses": tuple(matrix.poses),
                                    "cells": {}, "probabilities": {}, "view": None}

@@ -70,6 +70,8 @@ class MainWindow(QMainWindow):
         tests pass a synchronous fake.
     render_client : PlannerClient, optional
         Pictures and reports (default: the application's render lane).
+        Capturing cells go to ``client`` when one is given, else to the
+        application's capture lane (:data:`app.gui.jobs.CAPTURE_LANE`).
     """
 
     grid_completed = Signal(int)
@@ -86,8 +88,10 @@ class MainWindow(QMainWindow):
         self.document = PartDocument(self)
         self.planner = client or PlannerClient.instance()
         self.render_client = render_client or PlannerClient.instance(RENDER_LANE)
+        # A test's fake client answers capturing too; else the capture lane does.
         self.scheduler = PlanScheduler(self.document, debounce_ms=debounce_ms,
-                                       client=self.planner, parent=self)
+                                       client=self.planner, capture_client=client,
+                                       parent=self)
         self.numbering = PoseNumbering()
         self.model = TransitionModel(self)
         mu = self.settings.mu

@@ -8,7 +8,7 @@ import math
 import pytest
 
 import planner
-from app.gui.jobs import PlannerClient
+from app.gui.jobs import CAPTURE_LANE, PLANNER, PlannerClient
 from app.resources import sample_part
 from app.service import process
 from app.service import protocol as p
@@ -20,9 +20,9 @@ from tests.capture_fixtures import from_exact
 from .test_planner_process import collect
 
 
-@pytest.fixture
-def client(qtbot):
-    c = PlannerClient()
+@pytest.fixture(params=[PLANNER, CAPTURE_LANE])
+def client(qtbot, request):
+    c = PlannerClient(entry=request.param, start=False)
     yield c
     c.close()
 
@@ -54,9 +54,31 @@ def test_the_process_sends_regions_and_basins_then_rows_or_a_clear_failure(qtbot
         rows = [r for r in replies if isinstance(r, p.CapturingRows)]
         poses = planner.transition_matrix(part, options).poses
         assert sorted(r.source for r in rows) == sorted(q.id for q in poses)
-    # The process still plans.
-    done = collect(qtbot, client, client.plan(part, options))
-    assert isinstance(done[-1], p.PlanFinished)
+    if client.entry == PLANNER:  # the planner's process still plans
+        done = collect(qtbot, client, client.plan(part, options))
+        assert isinstance(done[-1], p.PlanFinished)
+
+
+def test_the_capture_lane_is_killed_for_a_new_part_and_comes_back(qtbot):
+    from tests.generated import plate_with_holes
+
+    lane = PlannerClient(entry=CAPTURE_LANE, start=False)
+    try:
+        big = planner.make_part(*plate_with_holes(20000))
+        replies = []
+        lane.replied.connect(replies.append)
+        job = lane.capturing(big, planner.GripperOptions())
+        assert lane.kill_for([job]) and not lane.alive
+        qtbot.waitUntil(lambda: any(p.job_of(r) == job for r in replies), timeout=5000)
+        final = [r for r in replies if p.job_of(r) == job]
+        assert len(final) == 1 and isinstance(final[0], p.CapturingFailed)
+        assert final[0].cancelled
+        part = planner.load_part(sample_part())
+        again = collect(qtbot, lane, lane.capturing(part, planner.GripperOptions()),
+                        timeout=120000)
+        assert lane.starts == 2 and isinstance(again[0], p.CaptureReady)
+    finally:
+        lane.close()
 
 
 class _Out:
