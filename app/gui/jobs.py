@@ -468,6 +468,16 @@ class PlanScheduler(QObject):
             self._current_job = None
         self._cancel_capturing()
 
+    def pause_capturing(self) -> None:
+        """Stop capturing work now (an edit is on its way: the boolean wants the CPU);
+        :meth:`resume_capturing` asks again if the part stays."""
+        self._cancel_capturing()
+
+    def resume_capturing(self, matrix) -> None:
+        """Capturing cells of ``matrix`` (the document's current one) again, after a pause."""
+        if matrix is not None and self._current_capture is None:
+            self._launch_capturing(self.document.revision, matrix)
+
     def _cancel_capturing(self) -> None:
         # Kill the lane if this job is all it has: its regions and basins cannot stop
         # inside, and the new part's exact cells want the CPU now.

@@ -368,6 +368,7 @@ class MainWindow(QMainWindow):
         # Pictures of the part as it is would compete with the boolean and the
         # first answers for the CPU: stopped now, redone if the edit fails.
         self.pictures.cancel()
+        self.scheduler.pause_capturing()  # likewise the capture lane
         ticket = self.planner.edit(part, edit, meshes)
         self._edits[ticket] = part
         self.status(f"Applying: {describe_edit(edit)}…")
@@ -494,6 +495,8 @@ class MainWindow(QMainWindow):
             return
         self.show_error("The edit failed", reply.message, reply.hint)
         self._resume_pictures()
+        if self.matrix is not None and self.matrix.part is self.document.part:
+            self.scheduler.resume_capturing(self.matrix)
 
     def _on_pose_filter_changed(self, _degrees) -> None:
         self._on_part_panel_options_changed(self.part_panel.options())

@@ -297,3 +297,26 @@ def test_a_failing_capturing_planner_is_said_not_fatal(qtbot, make_window, fake_
     assert "boom" in index.data(Qt.ToolTipRole)
     w.grid._mode_button["exact"].click()
     assert index.data(Qt.DisplayRole) == "0.67"  # exact pivots are unaffected
+
+
+def test_an_edit_pauses_capturing_and_a_failed_one_resumes_it(qtbot, make_window, fake_client,
+                                                              capturing):
+    w = make_window(client=fake_client, render_client=fake_client)
+    fake_client.capturing_paused = True
+    open_and_wait(qtbot, w, PART)
+    first = w.scheduler._current_capture
+    assert first is not None
+    miss = {"op": "difference", "tool": {"kind": "box", "size": [1.0, 1.0, 1.0],
+                                         "center": [500.0, 500.0, 500.0]}}
+    part = w.document.part
+    with qtbot.waitSignal(fake_client.edit_failed, timeout=10000):
+        w.apply_edit(miss)
+        assert first in fake_client._cancelled  # the boolean does not share the CPU
+    assert w.document.part is part
+    again = w.scheduler._current_capture
+    assert again is not None and again != first
+    fake_client.capturing_paused = False
+    with qtbot.waitSignal(w.scheduler.capturing_finished, timeout=10000):
+        while fake_client.step_capturing():
+            pass
+    assert w.model.capturing_status == "done"
