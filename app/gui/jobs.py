@@ -393,8 +393,8 @@ class PlanScheduler(QObject):
     results of the document's current revision: ``cells_ready`` each chunk as
     it is computed, ``row_ready`` each row once complete, in order.
 
-    Once a revision's exact matrix is in (planned or from the cache), its
-    capturing job starts (:class:`~app.service.protocol.CapturingRequest`):
+    Once a revision's exact matrix is on screen, :meth:`start_capturing`
+    starts its capturing job (:class:`~app.service.protocol.CapturingRequest`):
     ``capture_ready`` (basin probabilities, sphere view), ``capturing_rows``
     per source pose, then ``capturing_finished`` (a :class:`CaptureResult`)
     or ``capturing_failed``. The next change cancels it like a plan.
@@ -473,6 +473,13 @@ class PlanScheduler(QObject):
         :meth:`resume_capturing` asks again if the part stays."""
         self._cancel_capturing()
 
+    def start_capturing(self, revision: int, matrix) -> None:
+        """Capturing cells of ``matrix``, the current revision's (the window asks once its
+        grid is complete: a process start or a part sent beside the last exact cells
+        would delay them)."""
+        if matrix is not None:
+            self._launch_capturing(revision, matrix)
+
     def resume_capturing(self, matrix) -> None:
         """Capturing cells of ``matrix`` (the document's current one) again, after a pause."""
         if matrix is not None and self._current_capture is None:
@@ -516,7 +523,6 @@ class PlanScheduler(QObject):
         if cached is not None:
             self.cache_hits += 1
             self.finished.emit(revision, cached, time.perf_counter() - self._changed_at)
-            self._launch_capturing(revision, cached)
             return
         # Leading-edge debounce: a lone change (an Apply, an undo) plans at once;
         # a burst of changes (spin box dragging) plans once it pauses.
@@ -585,7 +591,6 @@ class PlanScheduler(QObject):
         self.document.store_matrix(matrix, job["criterion"])
         if self._current(job["revision"]):
             self.finished.emit(job["revision"], matrix, time.perf_counter() - self._changed_at)
-            self._launch_capturing(job["revision"], matrix)
 
     # -- capturing ------------------------------------------------------------
     def _launch_capturing(self, revision: int, matrix) -> None:

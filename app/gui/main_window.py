@@ -650,6 +650,7 @@ class MainWindow(QMainWindow):
             lambda: self.plan_panel.set_matrix(matrix, self.labels, self.mu),
             lambda: self._finish_strip(matrix),
             lambda: (self._request_pictures(matrix), self.autosaving.save_if_due(),
+                     self.scheduler.start_capturing(revision, matrix),
                      self.grid_completed.emit(revision)),
         ])
 

@@ -164,6 +164,7 @@ def test_rows_stream_as_pending_and_an_edit_cancels_them(qtbot, make_window, fak
     assert w.model.capturing_status == "pending"
     states = {cell_index(w, 1, t).data(StateRole) for t in (2, 3, 4)}
     assert states == {"pending"}
+    fake_client.flush()  # the capturing request, asked as the grid completed
     fake_client.step_capturing(2)  # regions and probabilities, then pose 1's row
     first = w.scheduler._current_capture
     assert cell_index(w, 1, 5).data(Qt.DisplayRole) == "0.30"
@@ -177,6 +178,7 @@ def test_rows_stream_as_pending_and_an_edit_cancels_them(qtbot, make_window, fak
     assert first in fake_client._cancelled
     rows = []
     w.scheduler.capturing_rows.connect(lambda rev, source, cells: rows.append(rev))
+    fake_client.flush()
     while fake_client.step_capturing():
         pass
     assert rows and set(rows) == {w.document.revision}  # nothing of the old job
@@ -304,6 +306,7 @@ def test_an_edit_pauses_capturing_and_a_failed_one_resumes_it(qtbot, make_window
     w = make_window(client=fake_client, render_client=fake_client)
     fake_client.capturing_paused = True
     open_and_wait(qtbot, w, PART)
+    fake_client.flush()
     first = w.scheduler._current_capture
     assert first is not None
     miss = {"op": "difference", "tool": {"kind": "box", "size": [1.0, 1.0, 1.0],
