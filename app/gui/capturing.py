@@ -110,8 +110,9 @@ class CapturingPresenter(QObject):
 
     # -- scheduler ----------------------------------------------------------------
     def _on_scheduler_started(self, _revision: int) -> None:
+        # The figure stays until the new one is known: a label that changes width
+        # relayouts the status bar, a repaint of the window on software GL.
         self.result, self._rows, self.error = None, {}, None
-        self.label.setText("feedability: planning…")
 
     def _on_scheduler_capturing_started(self, _revision: int) -> None:
         w = self.window

@@ -671,7 +671,7 @@ class TransitionModel(QAbstractTableModel):
     def set_capturing_pending(self) -> None:
         """Capturing cells of these poses are being computed."""
         self._cap_status, self._cap_error = "pending", ""
-        self._emit_all()
+        self._emit_if_shown()
 
     def set_capturing_cells(self, cells) -> None:
         """Capturing cells as they are computed (a source pose's row at a time)."""
@@ -700,13 +700,25 @@ class TransitionModel(QAbstractTableModel):
         """The capturing planner failed: capturing mode shows "?", the tooltip says why."""
         self._cap_status, self._cap_error = "failed", message
         self._view = None
-        self._emit_all()
+        self._emit_if_shown()
+
+    def _emit_if_shown(self) -> None:
+        # In exact mode the status changes no paint (pending marks and "?" are of the
+        # other modes; tooltips are asked afresh): a grid repaint costs tens of ms.
+        if self._mode != "exact":
+            self._emit_all()
 
     def capturing_only_ids(self) -> set[tuple[int, int]]:
         """(source id, target id) of the cells only a capturing pivot makes feasible now."""
-        m = len(self._poses)
-        return {(self._poses[r].id, self._poses[c].id) for r in range(m) for c in range(m)
-                if self._capturing_only(r, c)}
+        # Vectorised: an 80-tooth gear has 58,322 cells, and this runs on every mu change.
+        def feasible(mu):
+            ok = np.isfinite(mu)
+            return ok if self._mu is None else ok & (mu <= self._mu)
+
+        only = (self._cap_known & self._known & feasible(self._cap_mu)
+                & ~feasible(self._min_mu))
+        np.fill_diagonal(only, False)
+        return {(self._poses[r].id, self._poses[c].id) for r, c in np.argwhere(only)}
 
     def _feasible(self, mu: float) -> bool:
         return math.isfinite(mu) and (self._mu is None or mu <= self._mu)
