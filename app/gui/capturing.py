@@ -15,7 +15,7 @@ from PySide6.QtCore import QObject, QTimer, Signal
 from PySide6.QtWidgets import QLabel
 
 from app.service.feedability import feedability_summary
-from planner.capturing import CapturingMatrix
+from planner.capturing import DEFAULT_MARGIN, DEFAULT_RESOLUTION, CapturingMatrix
 from planner.types import CapturingCell
 
 __all__ = ["CapturingPresenter"]
@@ -67,13 +67,20 @@ class CapturingPresenter(QObject):
     def capturing_matrix(self):
         """The capturing cells known for the matrix on screen (complete, or the rows so far
         with the others as "no grasp": a lower bound of what capturing adds), or None."""
-        if self.result is not None:
-            return self.result.matrix
-        if not self._rows or not self._poses:
+        matrix = self.window.matrix
+        if matrix is None:
+            return None
+        result = self.result
+        if result is not None:
+            # Of the matrix on screen only (an undo shows a cached matrix before its
+            # capturing result comes).
+            ok = (result.part_key, result.options) == (matrix.part.key, matrix.options)
+            return result.matrix if ok else None
+        if not self._rows or self._poses != tuple(matrix.poses):
             return None
         cells = {(s.id, t.id): self._rows.get((s.id, t.id)) or CapturingCell(s.id, t.id, None, None)
                  for s in self._poses for t in self._poses if s.id != t.id}
-        return CapturingMatrix(self._poses, cells, 0.0, 0.0)
+        return CapturingMatrix(self._poses, cells, DEFAULT_RESOLUTION, DEFAULT_MARGIN)
 
     def update_feedability(self) -> None:
         """The status area's figure for the matrix on screen at the current friction."""
@@ -124,8 +131,8 @@ class CapturingPresenter(QObject):
         w = self.window
         w.poses.set_basins(probabilities)
         self._view = view
-        show = getattr(w.viewport, "show_capture_regions", None)  # helper "sphere"'s view
-        if show is not None:
+        show = getattr(w.viewport, "set_capture_view", None)  # the capture-region view
+        if show is not None and not isinstance(view, dict):  # a dict: arcs only (no view)
             show(view)
 
     def _on_scheduler_capturing_rows(self, _revision: int, _source: int, cells) -> None:

@@ -547,7 +547,7 @@ class MainWindow(QMainWindow):
                    f"of pose {b}, then settles), needs μ ≥ {cell.min_mu:.3f}")
         show = getattr(self.viewport, "show_capturing_grasp", None)  # the capture view's
         if show is not None and cell.grasp is not None:
-            show(self.document.part, self.model.poses, cell, caption)
+            show(self.document.part, self.model.poses, cell, f"pose {a} to pose {b}")
         else:
             self.viewport.set_caption(caption)  # the exact cell's drawing stays
 

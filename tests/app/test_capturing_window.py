@@ -267,12 +267,12 @@ def test_poses_strip_shows_basin_probabilities(qtbot, window):
 def test_selecting_a_capturing_cell_asks_the_viewport_for_its_grasp(qtbot, window):
     w = window
     calls = []
-    w.viewport.show_capturing_grasp = lambda part, poses, cell, caption: calls.append(
-        (part, cell, caption))
+    w.viewport.show_capturing_grasp = lambda part, poses, cell, label="": calls.append(
+        (part, cell, label))
     w.grid._mode_button["capturing"].click()
     w.grid.select_pose_cell(1, 5)
     assert calls and calls[-1][1].min_mu == pytest.approx(0.3)
-    assert calls[-1][0] is w.document.part and "capturing pivot" in calls[-1][2]
+    assert calls[-1][0] is w.document.part and calls[-1][2] == "pose 1 to pose 5"
     calls.clear()
     w.grid._mode_button["exact"].click()  # re-shows the selected cell: the exact grasp
     w.grid.select_pose_cell(2, 1)
