@@ -84,7 +84,7 @@ def test_the_grasp_panel_prints_units(qtbot, metres_window):
     tip = m.index(r, c).data(Qt.ToolTipRole)
     assert "jaw opening" in tip and tip.split("jaw opening", 1)[1].split("\n")[0].endswith(" m")
     assert m.headerData(0, Qt.Vertical, Qt.ToolTipRole).endswith(" m")
-    assert w.poses.item(0).toolTip().endswith(" m")  # the COG height, in the units
+    assert w.poses.item(0).toolTip().splitlines()[0].endswith(" m")  # the COG height, in the units
 
 
 def test_units_travel_to_the_json_the_pdf_and_the_project(qtbot, metres_window, tmp_path):
