@@ -15,7 +15,7 @@ import sys
 from app.service import process
 from app.service import protocol as p
 
-__all__ = ["main", "HANDLERS"]
+__all__ = ["HANDLERS", "main"]
 
 HANDLERS = {p.CapturingRequest: process._capturing}
 
