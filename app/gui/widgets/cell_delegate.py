@@ -5,7 +5,7 @@ thinner, and drop the number where it would not fit. A collapsed group's cell
 (it stands for several pose cells) has a dark corner mark. A cell that only a
 capturing pivot makes feasible at the current friction has a violet "C" triangle
 in its top-left corner; in "best of both" mode, a cell whose capturing pivot is
-still being planned has a hollow grey one there.
+still being planned has a grey one there.
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ __all__ = ["CellDelegate"]
 _RED = QColor(200, 0, 0)
 _CHANGED = QColor(255, 140, 0)
 CAPTURING_MARK = QColor(112, 72, 232)  # violet: apart from the friction scale and the red hatch
-_PENDING_MARK = QColor(120, 120, 120)
+_PENDING_MARK = QColor(128, 128, 128, 150)
 
 
 class CellDelegate(QStyledItemDelegate):
@@ -103,7 +103,9 @@ def _corner_mark(painter, rect, mark: str, small: int, font) -> None:
             painter.setPen(QPen(QColor(255, 255, 255)))
             painter.drawText(corner.x() + 1, corner.y() + 1, k // 2, k // 2, Qt.AlignCenter, "C")
     else:
-        painter.setPen(QPen(_PENDING_MARK, 1, Qt.DotLine))
-        painter.setBrush(Qt.NoBrush)
+        # Half-transparent grey with a light edge: seen on the darkest and the lightest
+        # colours of the scale alike.
+        painter.setPen(QPen(QColor(255, 255, 255, 200), 1))
+        painter.setBrush(_PENDING_MARK)
         painter.drawPolygon(triangle)
     painter.setBrush(Qt.NoBrush)
