@@ -27,12 +27,13 @@ from planner import GripperOptions
 from app.editing import EditError, describe_edit
 from planner.identity import PoseNumbering, cell_changes, match_poses
 
+from app.gui.capturing import CapturingPresenter
 from app.gui.commands import BooleanCommand
 from app.gui.document import PartDocument
 from app.gui.file_actions import PROJECT_FILTER, FileActions
 from app.gui.frame_pacing import FramePacer
 from app.gui.jobs import RENDER_LANE, Autosaving, PlannerClient, PlanScheduler
-from app.gui.models.transition_model import TransitionModel
+from app.gui.models.transition_model import CapturingRole, TransitionModel
 from app.gui.pictures import Pictures
 from app.gui.selection import Selection
 from app import plugins  # the registry: importers, exporters, edit tools, criteria
@@ -69,6 +70,8 @@ class MainWindow(QMainWindow):
         tests pass a synchronous fake.
     render_client : PlannerClient, optional
         Pictures and reports (default: the application's render lane).
+        Capturing cells go to ``client`` when one is given, else to the
+        application's capture lane (:data:`app.gui.jobs.CAPTURE_LANE`).
     """
 
     grid_completed = Signal(int)
@@ -85,8 +88,10 @@ class MainWindow(QMainWindow):
         self.document = PartDocument(self)
         self.planner = client or PlannerClient.instance()
         self.render_client = render_client or PlannerClient.instance(RENDER_LANE)
+        # A test's fake client answers capturing too; else the capture lane does.
         self.scheduler = PlanScheduler(self.document, debounce_ms=debounce_ms,
-                                       client=self.planner, parent=self)
+                                       client=self.planner, capture_client=client,
+                                       parent=self)
         self.numbering = PoseNumbering()
         self.model = TransitionModel(self)
         mu = self.settings.mu
@@ -171,7 +176,10 @@ class MainWindow(QMainWindow):
         self._progress_timer.setSingleShot(True)
         self._progress_timer.setInterval(250)
         self.timing_label = QLabel("", self)
+        self.capturing = CapturingPresenter(self, self)  # capturing cells, feedability
+        self.grid.set_mode(self.settings.grid_mode)
         self.statusBar().addWidget(self.status_label, 1)
+        self.statusBar().addPermanentWidget(self.capturing.label)
         self.statusBar().addPermanentWidget(self.progress)
         self.statusBar().addPermanentWidget(self.timing_label)
         self._create_actions()
@@ -252,6 +260,8 @@ class MainWindow(QMainWindow):
         self._progress_timer.timeout.connect(self._on_progress_timer_timeout)
         self.grid.friction.mu_changed.connect(self._on_friction_mu_changed)
         self.grid.cell_selected.connect(self.selection.on_grid_cell_selected)
+        self.grid.cell_selected.connect(self._on_grid_cell_selected)
+        self.grid.mode_changed.connect(self._on_grid_mode_changed)
         self.grid.pictures.toggled.connect(self._on_grid_pictures_toggled)
         self.grid.criterion_changed.connect(self._on_grid_criterion_changed)
         self.poses.pose_selected.connect(self.selection.on_poses_pose_selected)
@@ -359,6 +369,7 @@ class MainWindow(QMainWindow):
         # Pictures of the part as it is would compete with the boolean and the
         # first answers for the CPU: stopped now, redone if the edit fails.
         self.pictures.cancel()
+        self.scheduler.pause_capturing()  # likewise the capture lane
         ticket = self.planner.edit(part, edit, meshes)
         self._edits[ticket] = part
         self.status(f"Applying: {describe_edit(edit)}…")
@@ -485,6 +496,8 @@ class MainWindow(QMainWindow):
             return
         self.show_error("The edit failed", reply.message, reply.hint)
         self._resume_pictures()
+        if self.matrix is not None and self.matrix.part is self.document.part:
+            self.scheduler.resume_capturing(self.matrix)
 
     def _on_pose_filter_changed(self, _degrees) -> None:
         self._on_part_panel_options_changed(self.part_panel.options())
@@ -514,7 +527,30 @@ class MainWindow(QMainWindow):
         self.model.set_mu(mu)
         self.settings.mu = mu
         self.plan_panel.set_mu(mu)
+        self.capturing.update_feedability()
         self.scheduler.set_mu(mu)  # replans only for a criterion that depends on mu
+
+    def _on_grid_mode_changed(self, mode: str) -> None:
+        self.settings.grid_mode = mode
+        index = self.grid.view.currentIndex()
+        if index.isValid() and self.grid.view.selectionModel().isSelected(index):
+            self.selection.on_grid_cell_selected(index.row(), index.column())
+            self._on_grid_cell_selected(index.row(), index.column())
+
+    def _on_grid_cell_selected(self, row: int, col: int) -> None:
+        """A cell showing a capturing pivot: the viewport draws that grasp (after the
+        exact cell, which :class:`Selection` showed) and the orientation after the swing."""
+        cell = self.model.index(row, col).data(CapturingRole)
+        if cell is None or cell.min_mu is None:
+            return
+        a, b = self.labels.get(cell.source), self.labels.get(cell.target)
+        caption = (f"pose {a} to pose {b}: capturing pivot (swings into the capture region "
+                   f"of pose {b}, then settles), needs μ ≥ {cell.min_mu:.3f}")
+        show = getattr(self.viewport, "show_capturing_grasp", None)  # the capture view's
+        if show is not None and cell.grasp is not None:
+            show(self.document.part, self.model.poses, cell, f"pose {a} to pose {b}")
+        else:
+            self.viewport.set_caption(caption)  # the exact cell's drawing stays
 
     def _on_grid_criterion_changed(self, criterion_id: str) -> None:
         criterion = plugins.grasp_criteria().get(criterion_id)
@@ -610,10 +646,12 @@ class MainWindow(QMainWindow):
         doc = self.document
         self.pacer.finish_in_turns(revision, [
             lambda: (self.part_panel.set_part(doc.part, doc.path, compute=True),
-                     self.part_panel.set_n_poses(matrix.n_poses)),
+                     self.part_panel.set_n_poses(matrix.n_poses),
+                     self.capturing.update_feedability()),
             lambda: self.plan_panel.set_matrix(matrix, self.labels, self.mu),
             lambda: self._finish_strip(matrix),
             lambda: (self._request_pictures(matrix), self.autosaving.save_if_due(),
+                     self.scheduler.start_capturing(revision, matrix),
                      self.grid_completed.emit(revision)),
         ])
 
