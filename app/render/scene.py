@@ -34,7 +34,7 @@ from types import MappingProxyType
 import numpy as np
 import pyvista as pv
 
-from app.render.capture_view import pose_color  # one colour per pose, in every picture
+from planner.capture_view import pose_color  # one colour per pose, in every picture
 
 __all__ = [
     "pose_transform", "part_polydata", "table_polydata", "cog_marker", "cell_overlay",

@@ -235,17 +235,10 @@ class _Yielding:
 
 
 def capture_view_data(part, poses, regions):
-    """The sphere view's data: ``app.render.capture_view`` where it exists, else the arcs
-    as point arrays (plain data, picklable without the planner's classes)."""
-    try:
-        from app.render.capture_view import capture_view
-    except ImportError:
-        capture_view = None
-    if capture_view is not None:
-        return capture_view(part, poses, regions)
-    return {"regions": [{"pose": int(r.pose), "level": float(r.level), "area": float(r.area),
-                         "arcs": [np.asarray(a.points(24), float) for a in r.arcs]}
-                        for r in regions]}
+    """The sphere view's data (:func:`planner.capture_view.capture_view`: plain arrays)."""
+    from planner.capture_view import capture_view
+
+    return capture_view(part, poses, regions)
 
 
 def _check(token) -> None:

@@ -279,7 +279,7 @@ class CaptureReady:
     """Capture regions and basin probabilities of a :class:`CapturingRequest`'s part.
 
     ``probabilities``: {pose id: basin probability}; ``view``: the sphere
-    view's data, ``app.render.capture_view.capture_view(part, poses, regions)``
+    view's data, ``planner.capture_view.capture_view(part, poses, regions)``
     where it exists, else ``{"regions": [{"pose", "level", "area", "arcs":
     [(k, 3) float points]}]}`` (plain, picklable, no planner objects).
     """

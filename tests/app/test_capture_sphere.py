@@ -13,7 +13,7 @@ import pytest
 
 import planner
 from app.render import scene
-from app.render.capture_view import capture_view
+from planner.capture_view import capture_view
 from app.resources import sample_part
 from planner import capture
 from tests.capture_grasps import capture_grasp

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import planner
-from app.render.capture_view import POSE_COLORS, capture_view, pose_color
+from planner.capture_view import POSE_COLORS, capture_view, pose_color
 from app.resources import sample_part
 from planner import capture
 from tests import capture_reference as reference
@@ -174,7 +174,7 @@ def test_plain_picklable_data(case):
 def test_capture_view_imports_no_qt_or_vtk():
     import subprocess
     import sys
-    code = ("import sys, app.render.capture_view as m; "
+    code = ("import sys, planner.capture_view as m; "
             "bad = [k for k in ('PySide6', 'vtkmodules', 'pyvista') if k in sys.modules]; "
             "print(bad); sys.exit(1 if bad else 0)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

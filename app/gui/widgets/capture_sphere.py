@@ -3,8 +3,8 @@
 A small second renderer in the viewport's own render window (not a second
 ``QtInteractor``: a second GL widget would compose and render on its own, and
 on software GL every widget's frame costs tens of milliseconds). It draws a
-:class:`app.render.capture_view.CaptureView`: the sphere coloured by basin (the
-poses' colours, :func:`app.render.capture_view.pose_color`), the capture
+:class:`planner.capture_view.CaptureView`: the sphere coloured by basin (the
+poses' colours, :func:`planner.capture_view.pose_color`), the capture
 regions' boundary arcs in black, the stable poses as points labelled with their
 ids and probabilities (as many as fit without overlapping), the saddles as small white
 points, and for a selected capturing grasp the configuration ``q`` after the
@@ -195,7 +195,7 @@ class CaptureSphere:
         return self.enabled and self.view is not None
 
     def set_view(self, view) -> None:
-        """Draw ``view`` (a :class:`~app.render.capture_view.CaptureView`; None: nothing)."""
+        """Draw ``view`` (a :class:`~planner.capture_view.CaptureView`; None: nothing)."""
         self.view = view
         self.set_marks()
         if view is None:

@@ -365,7 +365,7 @@ class Viewport(QWidget):
             rep.SetShaftResolution(6)
 
     def set_capture_view(self, view, render: bool = True) -> None:
-        """The capture-region view's data (:func:`app.render.capture_view.capture_view`).
+        """The capture-region view's data (:func:`planner.capture_view.capture_view`).
 
         Shown over its own part only (``view.part_key``): one that arrives before
         its part is kept and shown when the part is (the last few are kept, so undo

@@ -27,8 +27,8 @@ from .formatting import tint
 __all__ = ["POSE_COLORS", "VIEW", "SphereViews", "pose_color", "sphere_raster", "view_basis"]
 
 try:  # the window's sphere view defines the pose colours (issue #10, helper "sphere")
-    from ..capture_view import POSE_COLORS, pose_color
-    from ..capture_view import UNSETTLED_COLOR as UNSETTLED
+    from planner.capture_view import POSE_COLORS, pose_color
+    from planner.capture_view import UNSETTLED_COLOR as UNSETTLED
 except ModuleNotFoundError:  # not merged yet: the same rule, Tableau's ten strong colours
     POSE_COLORS = (
         (0.122, 0.467, 0.706), (1.0, 0.498, 0.055), (0.173, 0.627, 0.173),
