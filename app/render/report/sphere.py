@@ -22,27 +22,12 @@ import math
 
 import numpy as np
 
+from planner.capture_view import POSE_COLORS, pose_color
+from planner.capture_view import UNSETTLED_COLOR as UNSETTLED
+
 from .formatting import tint
 
 __all__ = ["POSE_COLORS", "VIEW", "SphereViews", "pose_color", "sphere_raster", "view_basis"]
-
-try:  # the window's sphere view defines the pose colours (issue #10, helper "sphere")
-    from planner.capture_view import POSE_COLORS, pose_color
-    from planner.capture_view import UNSETTLED_COLOR as UNSETTLED
-except ModuleNotFoundError:  # not merged yet: the same rule, Tableau's ten strong colours
-    POSE_COLORS = (
-        (0.122, 0.467, 0.706), (1.0, 0.498, 0.055), (0.173, 0.627, 0.173),
-        (0.839, 0.153, 0.157), (0.580, 0.404, 0.741), (0.549, 0.337, 0.294),
-        (0.890, 0.467, 0.761), (0.498, 0.498, 0.498), (0.737, 0.741, 0.133),
-        (0.090, 0.745, 0.812),
-    )
-    UNSETTLED = (0.35, 0.35, 0.35)
-
-    def pose_color(pose_id: int) -> tuple[float, float, float]:
-        """RGB of pose ``pose_id`` on the sphere (cycling past the palette)."""
-        if int(pose_id) < 0:
-            return UNSETTLED
-        return POSE_COLORS[(int(pose_id) - 1) % len(POSE_COLORS)]
 
 
 VIEW = np.array([1.0, -1.3, 0.9]) / np.linalg.norm([1.0, -1.3, 0.9])
