@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 import types
 from concurrent.futures import ThreadPoolExecutor
@@ -141,35 +140,17 @@ class TransitionMatrix:
         return dict(cache[mu])
 
     def _plans(self, mu: float | None) -> dict:
-        m = self.n_poses
-        ok = self.feasible(mu)
-        cost = np.where(ok, self.min_mu, np.inf)
+        # The search of the feeding plans (one implementation: planner.feeding).
+        from .feeding import _paths
+
+        ids = [p.id for p in self.poses]
+        paths = _paths(self, None, mu)
         out = {}
-        for start in range(m):
-            best = np.full(m, np.inf)  # bottleneck friction at the current depth
-            parent = np.full(m, -1)
-            best[start] = 0.0
-            frontier = np.zeros(m, bool)
-            frontier[start] = True
-            reached = frontier.copy()
-            while frontier.any():
-                # Candidate bottleneck via each frontier node, then the best one.
-                via = np.where(frontier[:, None], np.maximum(best[:, None], cost), np.inf)
-                via[:, reached] = np.inf
-                choice = np.argmin(via, axis=0)
-                value = via[choice, np.arange(m)]
-                new = np.isfinite(value)
-                best[new], parent[new] = value[new], choice[new]
-                reached |= new
-                frontier = new
-            for goal in np.flatnonzero(reached):
-                steps, node = [], goal
-                while node != start:
-                    steps.append(self.cells[(self.poses[parent[node]].id, self.poses[node].id)])
-                    node = parent[node]
-                out[(self.poses[start].id, self.poses[goal].id)] = Plan(
-                    self.poses[start].id, self.poses[goal].id, tuple(reversed(steps)),
-                    float(best[goal]))
+        for i, plans in enumerate(paths.all_steps()):
+            need = paths.mu[i].tolist()
+            for j, steps in plans.items():
+                out[(ids[i], ids[j])] = Plan(ids[i], ids[j], tuple(
+                    self.cells[(ids[u], ids[v])] for u, v, _ in steps), need[j])
         return out
 
     def plan(self, start: int, goal: int, mu: float | None) -> Plan | None:
@@ -188,7 +169,9 @@ class TransitionMatrix:
         target pose, best first: ``target``, ``reachable`` (probability that an
         arriving part can be brought to the target), ``expected_grasps``
         (mean plan length over the reachable ones), ``worst_mu`` (the friction
-        the plans need). Computed once per ``mu``; each call returns lists and
+        the plans need): :meth:`planner.feeding.FeedingPlan.summary` of
+        :func:`planner.feeding.feedability` with exact pivots only, weighted by
+        ``Pose.probability``. Computed once per ``mu``; each call returns lists and
         dicts of its own.
         """
         cache = self.__dict__.setdefault("_feeding_cache", {})
@@ -197,23 +180,9 @@ class TransitionMatrix:
         return [dict(d) for d in cache[mu]]
 
     def _feeding(self, mu: float | None) -> list[dict]:
-        plans = self.plans(mu)
-        out = []
-        for goal in self.poses:
-            reach, grasps, worst = 0.0, 0.0, 0.0
-            for start in self.poses:
-                plan = plans.get((start.id, goal.id))
-                weight = (start.probability if start.probability is not None
-                          else 1 / (self.n_poses + len(self.removed_poses)))
-                if plan is not None:
-                    reach += weight
-                    grasps += weight * len(plan.steps)
-                    worst = max(worst, plan.mu)
-            out.append({"target": goal.id, "reachable": reach,
-                        "expected_grasps": grasps / reach if reach else math.inf,
-                        "worst_mu": worst})
-        out.sort(key=lambda d: (-round(d["reachable"], 9), d["expected_grasps"], d["target"]))
-        return out
+        from .feeding import feeding_summaries
+
+        return feeding_summaries(self, mu)
 
 
 def transition_matrix(part: Part, options: GripperOptions = GripperOptions(), *,
