@@ -45,6 +45,25 @@ def _mu(text: str):
     return None if math.isinf(value) else value
 
 
+def _positive_mu(text: str):
+    """``feed --mu``: a pad's coefficient, more than zero, or 'inf'."""
+    value = _mu(text)
+    if value is not None and not value > 0:
+        raise argparse.ArgumentTypeError(f"friction must be a positive number or 'inf', got "
+                                         f"{text!r}")
+    return value
+
+
+def _target(text: str):
+    if text.lower() == "auto":
+        return "auto"
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a pose number or 'auto', got {text!r}")
+    return value
+
+
 def _angle(text: str):
     try:
         value = float(text)
@@ -88,8 +107,9 @@ _MU_UNSET = object()  # --mu not given: the project's, else planner.types.DEFAUL
 DEFAULT_MU_TEXT = "0.5"  # planner.types.DEFAULT_MU, without importing the planner for --help
 
 
-def _add_mu(p: argparse.ArgumentParser, what: str = "static friction coefficient of the fingers") -> None:
-    p.add_argument("--mu", type=_mu, default=_MU_UNSET, metavar="MU",
+def _add_mu(p: argparse.ArgumentParser, what: str = "static friction coefficient of the fingers",
+            kind=_mu) -> None:
+    p.add_argument("--mu", type=kind, default=_MU_UNSET, metavar="MU",
                    help=f"{what} (default: {DEFAULT_MU_TEXT}, what a rubber pad reaches, or a "
                         f"project's own; 'inf' for infinite friction, every accessible grasp)")
 
@@ -142,8 +162,29 @@ def build_parser() -> argparse.ArgumentParser:
     _add_mu(plan)
     plan.add_argument("--json", type=Path, metavar="OUT", help="write the plan report (JSON)")
     plan.add_argument("--csv", type=Path, metavar="OUT", help="write the matrix (CSV)")
+    plan.add_argument("--capture", action="store_true",
+                      help="also capturing pivots (the part swings into the target's capture "
+                           "region and settles there), capture regions and the feeding plan "
+                           "they give")
     _add_criterion(plan)
     _add_part_options(plan)
+
+    feed = sub.add_parser(
+        "feed", help="feeding plan: every dropped part to one target pose",
+        description="The shortest plan from every stable pose to one target pose (fewest "
+                    "grasps, then least friction, exact before capturing), the expected "
+                    "number of grasps per dropped part and the share of parts that can be fed.")
+    _add_part(feed)
+    feed.add_argument("--target", type=_target, default="auto", metavar="K|auto",
+                      help="target pose number, or auto (default): the best target")
+    _add_mu(feed, kind=_positive_mu)
+    feed.add_argument("--capture", action=argparse.BooleanOptionalAction, default=True,
+                      help="with capturing pivots (default; --no-capture: exact pivots only, "
+                           "much faster)")
+    feed.add_argument("--estimator", choices=("basin", "solid_angle"), default="basin",
+                      help="pose probabilities: gradient-flow basins (default) or solid angles")
+    feed.add_argument("--json", type=Path, metavar="OUT", help="write the feeding plan (JSON)")
+    _add_part_options(feed)
 
     report = sub.add_parser("report", help="PDF grasp report (no display needed)",
                             description="Write the PDF grasp report of a part (no display needed).")
@@ -276,8 +317,17 @@ def _matrix(args, part, options):
     from planner.types import UserError
 
     project = getattr(args, "project", None)
-    number = project.relabel if project is not None else (lambda matrix: matrix)
-    if args.criterion == "least-friction":
+    args.labels = None  # {planner pose id: number shown}: the capturing cells' too
+
+    def number(matrix):
+        if project is None:
+            return matrix
+        numbering = project.numbering()
+        matrix = numbering.relabel(matrix)
+        args.labels = dict(numbering.labels)
+        return matrix
+
+    if getattr(args, "criterion", "least-friction") == "least-friction":
         return number(transition_matrix(part, options))
     from app import plugins
 
@@ -287,6 +337,28 @@ def _matrix(args, part, options):
         _say_error(f"cannot plan {args.part}", err)
         return None
     return number(transition_matrix(part, options, criterion=criterion, mu=args.mu))
+
+
+def _capturing(args, part, options):
+    """``(capturing cells, capture regions)`` numbered as the matrix, or an exit code.
+
+    Looked up on the module at each call (tests stand a fake in for the planner)."""
+    import planner.capturing
+    from planner.capture import capture_regions
+    from planner.identity import relabel_capturing, relabel_regions
+
+    start = time.perf_counter()
+    try:
+        capturing = planner.capturing.capturing_cells(part, options)
+    except NotImplementedError:
+        print(f"pivotfeed: cannot plan capturing pivots for {args.part}: this build of "
+              "PivotFeed has no capturing pivot planner yet.", file=sys.stderr)
+        print("  Leave out --capture (plan) or pass --no-capture (feed) for exact pivots only.",
+              file=sys.stderr)
+        return 2
+    regions = capture_regions(part)
+    print(f"(capturing pivots planned in {time.perf_counter() - start:.3f} s)")
+    return relabel_capturing(capturing, args.labels), relabel_regions(regions, args.labels)
 
 
 # --------------------------------------------------------------------------- subcommands
@@ -319,12 +391,24 @@ def _plan_matrix(args, part, options) -> int:
         return 2
     print(format_table(matrix, args.mu, mu_default=args.mu_default), end="")
     print(f"(planned in {matrix.seconds:.3f} s)")
+    capture = None
+    if args.capture:
+        from planner.feeding import feeding_plan
+        from planner.report import Capture, format_capture
+
+        found = _capturing(args, part, options)
+        if isinstance(found, int):
+            return found
+        capturing, regions = found
+        plan = feeding_plan(matrix, capturing, args.mu) if matrix.n_poses else None
+        capture = Capture(capturing, tuple(regions), plan)
+        print(format_capture(matrix, capture, args.mu), end="")
     target = None
     try:
         if args.json:
             target = args.json
             start = time.perf_counter()
-            size = write_json(matrix, args.mu, args.json)
+            size = write_json(matrix, args.mu, args.json, capture)
             print(f"wrote {args.json}: {_size(size)} in {time.perf_counter() - start:.1f} s")
         if args.csv:
             target = args.csv
@@ -337,6 +421,108 @@ def _plan_matrix(args, part, options) -> int:
               file=sys.stderr)
         return 2
     return 0
+
+
+def _feed(args) -> int:
+    """0: the plan printed (and written); 2: bad input, or the JSON cannot be written."""
+    from planner.feeding import feedability, feeding_plan
+    from planner.types import UserError
+
+    part, options = _load(args, "feed")
+    if isinstance(part, int):
+        return part
+    matrix = _matrix(args, part, options)
+    if matrix is None:
+        return 2
+    capturing = None
+    if args.capture:
+        found = _capturing(args, part, options)
+        if isinstance(found, int):
+            return found
+        capturing = found[0]
+    try:
+        if args.target == "auto":
+            ranked = feedability(matrix, capturing, args.mu, estimator=args.estimator)
+            if not ranked:
+                raise UserError("the part has no planned stable pose to feed to.",
+                                "Check the part, its centre of gravity and --min-tip-angle.")
+            plan, others = ranked[0], ranked[1:]
+        else:
+            plan = feeding_plan(matrix, capturing, args.mu, target=args.target,
+                                estimator=args.estimator)
+            others = []
+    except UserError as err:
+        return _say_error(f"cannot feed {args.part}", err)
+    print(_feed_text(args, matrix, plan, others, capturing), end="")
+    if args.json:
+        from planner.fileio import atomic_write
+        from planner.report import dumps_report
+
+        out = {"format": "pivotfeed.feed/1", "units": part.units,
+               "part": {"source": part.summary()["source"]}, **plan.as_dict(),
+               "removed_poses": [p.id for p in matrix.removed_poses],
+               "runners_up": [p.summary() for p in others]}
+        for entry in out["runners_up"]:
+            if not math.isfinite(entry["expected_grasps"]):
+                entry["expected_grasps"] = None
+        try:
+            atomic_write(args.json, dumps_report(out))
+        except OSError as err:
+            print(f"pivotfeed: cannot write {args.json}: {err.strerror or err}", file=sys.stderr)
+            print("  Check that the folder exists and is writable, or choose another path.",
+                  file=sys.stderr)
+            return 2
+        print(f"wrote {args.json}")
+    return 0
+
+
+_ESTIMATOR_WORDS = {"basin": "quasi-static basins", "solid_angle": "solid angles",
+                    "uniform": "every pose alike (no estimate)"}
+
+
+def _feed_text(args, matrix, plan, others, capturing) -> str:
+    from planner.report import format_mu
+
+    part = matrix.part
+    by_id = {p.id: p for p in matrix.poses}
+    name = by_id[plan.target].name
+    lines = [f"part      {part.summary()['source'] or '(in memory)'}",
+             f"friction  μ = {format_mu(args.mu)}"
+             + (" (default; --mu to change)" if args.mu_default else ""),
+             "pivots    " + ("exact and capturing" if capturing is not None else
+                            "exact only (--capture for capturing pivots too)"),
+             f"target    pose {plan.target}" + (f" ({name})" if name else "")
+             + (f", the best of {matrix.n_poses}" if args.target == "auto" else "")]
+    grasps = (f"{plan.expected_grasps:.2f}" if math.isfinite(plan.expected_grasps) else "–")
+    lines.append(f"fed       {100 * plan.share_fed:.1f} % of dropped parts, {grasps} grasps "
+                 f"each on average; {100 * plan.share_unfed:.1f} % cannot be fed"
+                 + (" (with the poses --min-tip-angle removed)" if matrix.removed_poses else ""))
+    lines.append(f"          needs μ ≥ {plan.worst_mu:.3f}; probabilities: "
+                 f"{_ESTIMATOR_WORDS.get(plan.estimator, plan.estimator)}")
+    lines.append("")
+    lines.append("  start  probability  grasps  plan (each grasp: kind, friction needed)")
+    for start in plan.starts:
+        if start.steps is None:
+            count, text = "-", f"cannot be fed at μ = {format_mu(args.mu)}"
+        elif not start.steps:
+            count, text = "0", "already on the target"
+        else:
+            count = str(len(start.steps))
+            text = "; ".join(f"{s.source} -> {s.target} {s.kind} μ {s.mu:.3f}"
+                             for s in start.steps)
+        lines.append(f"  {start.pose.id:5d}  {100 * start.probability:9.1f} %  {count:>6s}  "
+                     f"{text}")
+    if others:
+        lines.append("")
+        lines.append("runner-up targets:")
+        for p in others[:5]:
+            g = f"{p.expected_grasps:.2f}" if math.isfinite(p.expected_grasps) else "–"
+            n = by_id[p.target].name
+            lines.append(f"  pose {p.target}{f' ({n})' if n else ''}: {100 * p.share_fed:.1f} % "
+                         f"fed, {g} grasps on average")
+        if len(others) > 5:
+            lines.append(f"  ({len(others) - 5} more; --target K for another target's plan)")
+    return "\n".join(lines) + "\n"
 
 
 def _report(args) -> int:
@@ -495,6 +681,8 @@ def main(argv=None) -> int:
         return run_gui(args)
     if args.command == "plan":
         return _plan(args)
+    if args.command == "feed":
+        return _feed(args)
     if args.command == "report":
         return _report(args)
     if args.command == "export":

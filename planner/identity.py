@@ -5,12 +5,21 @@ numbers a designer has seen survive the edit. Nothing here imports Qt.
 """
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["match_poses", "stable_order", "changed_cells", "cell_changes", "VISIBLE_MU",
-           "PoseNumbering", "relabel"]
+__all__ = [
+    "VISIBLE_MU",
+    "PoseNumbering",
+    "cell_changes",
+    "changed_cells",
+    "match_poses",
+    "relabel",
+    "relabel_capturing",
+    "relabel_regions",
+    "stable_order",
+]
 
 
 def _angles(a, b) -> np.ndarray:
@@ -270,3 +279,43 @@ def relabel(matrix, labels: Mapping[int, int] | None):
     return dataclasses.replace(matrix, poses=poses, cells=pytypes.MappingProxyType(cells),
                                min_mu=readonly(np.asarray(matrix.min_mu)[grid]), values=values,
                                removed_poses=removed)
+
+
+def _check_labels(ids, labels) -> None:
+    numbers = [int(labels[i]) for i in ids if i in labels]
+    if len(numbers) != len(ids) or len(set(numbers)) != len(numbers):
+        raise ValueError(f"labels {dict(labels)} do not number poses {list(ids)} one to one")
+
+
+def relabel_capturing(capturing, labels: Mapping[int, int] | None):
+    """A :class:`planner.capturing.CapturingMatrix` with its poses' display numbers as ids.
+
+    As :func:`relabel` for the exact matrix (the same ``labels``: give both the
+    numbers of one :class:`PoseNumbering`): poses ordered by number, cells
+    re-keyed, their ``source`` / ``target`` renumbered. None: ``capturing`` itself.
+    """
+    import dataclasses
+
+    if labels is None or all(labels.get(p.id, p.id) == p.id for p in capturing.poses):
+        return capturing
+    ids = [p.id for p in capturing.poses]
+    _check_labels(ids, labels)
+    poses = tuple(sorted((dataclasses.replace(p, id=int(labels[p.id])) for p in capturing.poses),
+                         key=lambda p: p.id))
+    cells = {(int(labels[s]), int(labels[t])): dataclasses.replace(
+        c, source=int(labels[s]), target=int(labels[t])) for (s, t), c in capturing.cells.items()}
+    return dataclasses.replace(capturing, poses=poses, cells=cells)
+
+
+def relabel_regions(regions: Sequence, labels: Mapping[int, int] | None) -> list:
+    """Capture regions (:func:`planner.capture.capture_regions`) with their ``pose`` a
+    display number, ordered by it; a region of a pose ``labels`` does not number keeps
+    its id. None: the regions as they are."""
+    import dataclasses
+
+    if labels is None:
+        return list(regions)
+    out = [dataclasses.replace(r, pose=int(labels.get(r.pose, r.pose))) for r in regions]
+    if len({r.pose for r in out}) != len(out):
+        raise ValueError(f"labels {dict(labels)} give two capture regions one number")
+    return sorted(out, key=lambda r: r.pose)

@@ -10,6 +10,7 @@ import math
 import os
 import textwrap
 import types
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -19,13 +20,35 @@ from .frames import REFERENCE, grasps_in_table, to_table
 from .pivot import ZERO_LENGTH
 from .transitions import TransitionMatrix
 
-__all__ = ["dumps_report", "format_mu", "format_table", "id_ranges", "plan_report", "report_fields",
-           "write_csv", "write_json", "write_report"]
+__all__ = ["Capture", "capture_region_dict", "dumps_report", "format_capture", "format_mu",
+           "format_table", "id_ranges", "plan_report", "report_fields", "write_csv", "write_json",
+           "write_report"]
 
 FORMAT = "pivotfeed.plan/1"
 
 
-def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
+@dataclass(frozen=True)
+class Capture:
+    """What ``plan --capture`` adds to a report (``CONTRACT-capture-json.md``).
+
+    ``capturing``: the :class:`planner.capturing.CapturingMatrix` of the
+    matrix's poses; ``regions``: :func:`planner.capture.capture_regions` (at least
+    the planned poses'), numbered as the matrix (:func:`planner.identity.relabel_regions`);
+    ``feeding``: the :class:`planner.feeding.FeedingPlan` to report (None: none).
+    """
+
+    capturing: object
+    regions: tuple
+    feeding: object = None
+
+    def region_of(self, pose_id: int):
+        for r in self.regions:
+            if r.pose == pose_id:
+                return r
+        return None
+
+
+def plan_report(matrix: TransitionMatrix, mu: float | None, capture: Capture | None = None) -> dict:
     """The report of ``CONTRACT-plan-json.md``, plus a few extra fields, as one dict.
 
     Extra fields: ``units`` (of every length and coordinate, also ``part.units``:
@@ -49,14 +72,23 @@ def plan_report(matrix: TransitionMatrix, mu: float | None) -> dict:
     criterion other than least friction a cell's ``grasp`` is null where no
     interval is feasible at the criterion's ``mu``, though it is accessible.
 
+    With ``capture`` (:class:`Capture`), the fields of ``CONTRACT-capture-json.md``:
+    per pose ``probability_solid_angle`` and ``capture_region`` (each arc also with
+    its ``sweep``, radians clockwise about ``vertex - com`` seen from outside, which of
+    the circle's two arcs between ``from`` and ``to`` it is), ``capturing_cells``
+    after ``cells``, ``tolerances.capture_angular_resolution`` and ``capture_margin``;
+    and beyond the contract ``feeding_plan``
+    (:meth:`planner.feeding.FeedingPlan.as_dict`, exact and capturing pivots).
+
     :func:`write_json` writes the same fields without building this dict (a
     part with hundreds of poses has tens of thousands of cells).
     """
     return {key: list(value) if isinstance(value, types.GeneratorType) else value
-            for key, value in report_fields(matrix, mu).items()}
+            for key, value in report_fields(matrix, mu, capture=capture).items()}
 
 
-def report_fields(matrix: TransitionMatrix, mu: float | None, *, encoded: bool = False) -> dict:
+def report_fields(matrix: TransitionMatrix, mu: float | None, *, encoded: bool = False,
+                  capture: Capture | None = None) -> dict:
     """The report's top-level fields, in order; ``cells`` is a generator, row by row.
 
     One line per field: a new top-level field is one line here, a new pose field one
@@ -68,15 +100,17 @@ def report_fields(matrix: TransitionMatrix, mu: float | None, *, encoded: bool =
     labels = matrix.components(mu)
     tables = {p.id: to_table(part, p) for p in matrix.poses}
     summary = {**part.summary(), "com_given": part.com_given, "notes": list(part.notes)}
-    return {
+    poses = [_pose(p, tables[p.id]) for p in matrix.poses]
+    tolerances = {**part.tol.as_dict(), "zero_length": ZERO_LENGTH}
+    out = {
         "format": FORMAT,
         "units": part.units,
         "part": summary,
         "mu": mu,
-        "stable_poses": [_pose(p, tables[p.id]) for p in matrix.poses],
+        "stable_poses": poses,
         "cells": _cells(matrix, mu, tables, encoded=encoded),
         "table_frame": REFERENCE,
-        "tolerances": {**part.tol.as_dict(), "zero_length": ZERO_LENGTH},
+        "tolerances": tolerances,
         "assumptions": assumptions(matrix.options),
         "marginal_poses": [p.as_dict() for p in matrix.marginal],
         "removed_poses": [p.as_dict() for p in matrix.removed_poses],
@@ -88,6 +122,48 @@ def report_fields(matrix: TransitionMatrix, mu: float | None, *, encoded: bool =
         "generator": "pivotfeed",
         "criterion": matrix.criterion_info.as_dict(),
     }
+    if capture is None:
+        return out
+    for entry, pose in zip(poses, matrix.poses):
+        entry["probability_solid_angle"] = pose.probability_solid_angle
+        region = capture.region_of(pose.id)
+        entry["capture_region"] = None if region is None else capture_region_dict(region)
+    tolerances["capture_angular_resolution"] = float(capture.capturing.resolution)
+    tolerances["capture_margin"] = float(capture.capturing.margin)
+    # capturing_cells right after cells: the contract's order, the streamed file's too.
+    keys = list(out)
+    at = keys.index("cells") + 1
+    out = {**{k: out[k] for k in keys[:at]},
+           "capturing_cells": _capturing_cells(matrix, capture.capturing, mu, encoded=encoded),
+           **{k: out[k] for k in keys[at:]}}
+    if capture.feeding is not None:
+        out["feeding_plan"] = capture.feeding.as_dict()
+    return out
+
+
+def capture_region_dict(region) -> dict:
+    """A :class:`planner.capture.CaptureRegion` as the contract's ``capture_region``."""
+    return {"level": None if region.level is None else float(region.level),
+            "area": float(region.area),
+            "saddle": None if region.saddle is None else np.asarray(region.saddle, float).tolist(),
+            "arcs": [{"vertex": np.asarray(a.vertex, float).tolist(),
+                      "from": np.asarray(a.start, float).tolist(),
+                      "to": np.asarray(a.end, float).tolist(), "sweep": float(a.sweep)}
+                     for a in region.arcs]}
+
+
+def _capturing_cells(matrix, capturing, mu, *, encoded: bool = False):
+    """The contract's ``capturing_cells``, every ordered pair of the matrix's poses, row by row."""
+    from .types import CapturingCell
+
+    cells = capturing.cells
+    for s in matrix.poses:
+        for f in matrix.poses:
+            if f is s:
+                continue
+            cell = cells.get((s.id, f.id)) or CapturingCell(s.id, f.id)
+            d = cell.as_dict(mu)
+            yield _Encoded(_compact(d)) if encoded else d
 
 
 def _pose(pose, table: np.ndarray) -> dict:
@@ -146,15 +222,17 @@ def _intervals_json(intervals, memo: dict) -> str:
     return text
 
 
-def write_json(matrix: TransitionMatrix, mu: float | None, path) -> int:
+def write_json(matrix: TransitionMatrix, mu: float | None, path,
+               capture: Capture | None = None) -> int:
     """Write the report of :func:`plan_report` as JSON, atomically, streamed.
 
     The cells go to the file a row at a time, never all in memory as dicts or
-    as text. Returns the file's size in bytes.
+    as text (the capturing cells too, with ``capture``). Returns the file's size
+    in bytes.
     """
     with atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8", newline="\n") as fh, _gc_paused():
-            write_report(report_fields(matrix, mu, encoded=True), fh)
+            write_report(report_fields(matrix, mu, encoded=True, capture=capture), fh)
         size = os.path.getsize(tmp)
     return size
 
@@ -364,13 +442,17 @@ TABLE_COLUMNS = 12
 """Matrix columns per block of the terminal table (12 x 7 characters fit 100 columns)."""
 
 
-def _matrix_blocks(matrix: TransitionMatrix, feasible: np.ndarray) -> list[str]:
+def _matrix_blocks(matrix: TransitionMatrix, feasible: np.ndarray, values=None,
+                   marks=None) -> list[str]:
     """The matrix as text, in blocks of :data:`TABLE_COLUMNS` target poses.
 
     A part with tens of poses (a disc on its rim) would otherwise print lines of
     hundreds of characters; the CSV (``--csv``) has the whole matrix in one table.
+    ``values``: other (m, m) frictions to print (default ``matrix.min_mu``);
+    ``marks``: (m, m) bool, cells to mark with ``+``.
     """
     width, m = 7, len(matrix.poses)
+    values = matrix.min_mu if values is None else values
     lines = []
     blocks = range(0, m, TABLE_COLUMNS)
     if len(blocks) > 1:
@@ -382,15 +464,78 @@ def _matrix_blocks(matrix: TransitionMatrix, feasible: np.ndarray) -> list[str]:
         for i, p in enumerate(matrix.poses):
             cells = []
             for j in cols:
-                value = matrix.min_mu[i, j]
+                value = values[i, j]
                 if i == j:
                     text = "."
                 elif not math.isfinite(value):
                     text = "-"
                 else:
                     text = f"{value:.3f}" + ("" if feasible[i, j] else "*")
+                    if marks is not None and marks[i, j]:
+                        text += "+"
                 cells.append(f"{text:>{width}s}")
             lines.append(f" {p.id:7d} " + "".join(cells))
         if start + TABLE_COLUMNS < m:
             lines.append("")
     return lines
+
+
+def _capturing_min_mu(matrix: TransitionMatrix, capturing) -> np.ndarray:
+    """The capturing cells' least friction in the matrix's pose order (inf: none)."""
+    ids = [p.id for p in matrix.poses]
+    out = np.full((len(ids), len(ids)), np.inf)
+    np.fill_diagonal(out, np.nan)
+    for i, s in enumerate(ids):
+        for j, t in enumerate(ids):
+            cell = capturing.cells.get((s, t)) if i != j else None
+            if cell is not None and cell.min_mu is not None:
+                out[i, j] = cell.min_mu
+    return out
+
+
+def format_capture(matrix: TransitionMatrix, capture: Capture, mu: float | None) -> str:
+    """What ``plan --capture`` adds to the terminal: capturing cells, regions, feeding."""
+    m, u = len(matrix.poses), matrix.part.units
+    capturing = capture.capturing
+    values = _capturing_min_mu(matrix, capturing)
+    with np.errstate(invalid="ignore"):  # nan on the diagonal
+        by_capture = np.isfinite(values) if mu is None else values <= mu
+    exact = matrix.feasible(mu).copy()
+    np.fill_diagonal(exact, False)
+    np.fill_diagonal(by_capture, False)
+    only = by_capture & ~exact
+    lines = ["", ("capturing pivots (the part swings into the target's capture region and "
+                  f"settles; angular resolution {math.degrees(capturing.resolution):.3g}°, grasp "
+                  f"margin {math.degrees(capturing.margin):.3g}°)")]
+    lines.append(f"  at μ = {format_mu(mu)}: {int((exact | by_capture).sum())} of {m * (m - 1)} "
+                 f"transitions in one grasp: {int(exact.sum())} exact, {int(by_capture.sum())} "
+                 f"capturing, {int(only.sum())} only by capturing")
+    if m and m <= WIDE_POSES:
+        lines.append("")
+        lines.append("least friction of a capturing pivot from pose (row) to pose (column)")
+        lines.append("  '-' none; '*' needs more friction than μ; '+' possible at μ only by "
+                     "capturing")
+        lines += _matrix_blocks(matrix, by_capture | np.eye(m, dtype=bool), values, only)
+        lines.append("")
+        lines.append(f"capture regions (probability of landing in each pose: quasi-static basins "
+                     f"and solid angles; region C(f) in steradians; level: COG height in {u})")
+        lines.append("  pose       basin  solid angle  region sr  of sphere  level")
+        for p in matrix.poses:
+            r = capture.region_of(p.id)
+            basin = "" if p.probability is None else f"{100 * p.probability:.1f} %"
+            solid = "" if p.probability_solid_angle is None else \
+                f"{100 * p.probability_solid_angle:.1f} %"
+            area = "" if r is None else f"{r.area:9.4f}  {100 * r.area / (4 * math.pi):7.1f} %"
+            level = "" if r is None else "whole sphere" if r.level is None else f"{r.level:.5g}"
+            lines.append(f"  {p.id:4d}  {basin:>10s}  {solid:>11s}  {area:20s}  {level}".rstrip())
+    elif m:
+        lines.append("  (--json OUT writes every capturing cell and capture region)")
+    plan = capture.feeding
+    if plan is not None:
+        grasps = (f"{plan.expected_grasps:.2f}" if math.isfinite(plan.expected_grasps)
+                  else "no")
+        lines.append(f"best feeding target with capturing pivots: pose {plan.target} — "
+                     f"{100 * plan.share_fed:.1f} % of dropped parts reach it, {grasps} grasps on "
+                     f"average ({plan.n_capturing} capturing grasps in its plans; "
+                     f"pivotfeed feed for the plan)")
+    return "\n".join(lines) + "\n"
