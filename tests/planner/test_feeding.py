@@ -375,3 +375,27 @@ def test_capturing_cells_of_other_poses_are_refused(box_matrix):
     other = relabel(box_matrix, {p.id: 7 - p.id for p in box_matrix.poses})
     with pytest.raises(ValueError, match="other poses"):
         feedability(box_matrix, from_exact(other), 0.5)
+
+
+def test_relabelled_matrices_feed_alike(box_matrix):
+    """planner.identity: the exact and capturing matrices renumbered by one labelling
+    give the same plans under the new numbers."""
+    from planner.identity import relabel, relabel_capturing
+
+    a = box_matrix.poses[2]
+    capturing = from_exact(box_matrix, lower={(a.id, _anti(box_matrix, a).id): 0.1})
+    labels = {p.id: 40 - 3 * p.id for p in box_matrix.poses}  # reversed, with gaps
+    matrix, cap = relabel(box_matrix, labels), relabel_capturing(capturing, labels)
+    assert [p.id for p in cap.poses] == sorted(labels.values()) == [p.id for p in matrix.poses]
+    for (s, t), cell in capturing.cells.items():
+        moved = cap.cell(labels[s], labels[t])
+        assert (moved.source, moved.target, moved.min_mu) == (labels[s], labels[t], cell.min_mu)
+    before = {p.target: p for p in feedability(box_matrix, capturing, 0.3)}
+    for plan in feedability(matrix, cap, 0.3):
+        old = before[next(k for k, v in labels.items() if v == plan.target)]
+        assert plan.expected_grasps == pytest.approx(old.expected_grasps)
+        for start in plan.starts:
+            was = old.start(next(k for k, v in labels.items() if v == start.pose.id))
+            assert start.grasps == was.grasps
+            assert [st.kind for st in start.steps] == [st.kind for st in was.steps]
+    assert relabel_capturing(capturing, None) is capturing
