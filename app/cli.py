@@ -339,7 +339,7 @@ def _matrix(args, part, options):
     return number(transition_matrix(part, options, criterion=criterion, mu=args.mu))
 
 
-def _capturing(args, part, options):
+def _capturing(args, part, options, n_poses: int):
     """``(capturing cells, capture regions)`` numbered as the matrix, or an exit code.
 
     Looked up on the module at each call (tests stand a fake in for the planner)."""
@@ -347,6 +347,8 @@ def _capturing(args, part, options):
     from planner.capture import capture_regions
     from planner.identity import relabel_capturing, relabel_regions
 
+    # Seconds for a small part, minutes for a big one: say so before the wait.
+    print(f"planning capturing pivots: {n_poses * (n_poses - 1)} cells …", flush=True)
     start = time.perf_counter()
     try:
         capturing = planner.capturing.capturing_cells(part, options)
@@ -396,7 +398,7 @@ def _plan_matrix(args, part, options) -> int:
         from planner.feeding import feeding_plan
         from planner.report import Capture, format_capture
 
-        found = _capturing(args, part, options)
+        found = _capturing(args, part, options, matrix.n_poses)
         if isinstance(found, int):
             return found
         capturing, regions = found
@@ -436,7 +438,7 @@ def _feed(args) -> int:
         return 2
     capturing = None
     if args.capture:
-        found = _capturing(args, part, options)
+        found = _capturing(args, part, options, matrix.n_poses)
         if isinstance(found, int):
             return found
         capturing = found[0]
