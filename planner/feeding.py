@@ -391,7 +391,7 @@ def _order(ids, share, expected) -> list[int]:
         round(float(expected[j]), _TIE) if math.isfinite(expected[j]) else math.inf, ids[j]))
 
 
-def _plan_to(matrix, mu, paths, figures, weights, estimator, j) -> FeedingPlan:
+def _plan_to(matrix, mu, paths, figures, weights, estimator, j, capturing) -> FeedingPlan:
     ids = [p.id for p in matrix.poses]
     share, unfed, expected, _ = figures
     starts = []
@@ -403,7 +403,7 @@ def _plan_to(matrix, mu, paths, figures, weights, estimator, j) -> FeedingPlan:
             for u, v, captured in found)
         starts.append(FeedStart(pose, weights[i], steps))
     return FeedingPlan(ids[j], mu, tuple(starts), float(expected[j]), float(share[j]),
-                       float(unfed[j]), estimator, paths.capturing is not None)
+                       float(unfed[j]), estimator, capturing is not None)
 
 
 def feeding_summaries(matrix, mu: float | None) -> list[dict]:
@@ -441,7 +441,7 @@ def feedability(matrix, capturing=None, mu: float | None = None, *,
     paths = _paths(matrix, capturing, mu)
     figures = _figures(paths, weights, removed)
     ids = [p.id for p in matrix.poses]
-    return [_plan_to(matrix, mu, paths, figures, weights, name, j)
+    return [_plan_to(matrix, mu, paths, figures, weights, name, j, capturing)
             for j in _order(ids, figures[0], figures[2])]
 
 
@@ -471,7 +471,7 @@ def feeding_plan(matrix, capturing=None, mu: float | None = None, *, target="aut
     weights, removed, name = _weights(matrix, estimator)
     paths = _paths(matrix, capturing, mu)
     return _plan_to(matrix, mu, paths, _figures(paths, weights, removed), weights, name,
-                    ids.index(int(target)))
+                    ids.index(int(target)), capturing)
 
 
 def _ranges(ids) -> str:

@@ -399,3 +399,10 @@ def test_relabelled_matrices_feed_alike(box_matrix):
             assert start.grasps == was.grasps
             assert [st.kind for st in start.steps] == [st.kind for st in was.steps]
     assert relabel_capturing(capturing, None) is capturing
+
+
+def test_a_plan_says_capturing_was_considered_even_when_none_is_feasible(box_matrix):
+    capturing = from_exact(box_matrix, lower={key: 0.9 for key in box_matrix.cells})
+    plan = feeding_plan(box_matrix, capturing, 0.5, target=1)  # no capturing cell at 0.5
+    assert plan.capturing and plan.as_dict()["capturing"] is True and plan.n_capturing == 0
+    assert not feeding_plan(box_matrix, None, 0.5, target=1).capturing
