@@ -204,8 +204,25 @@ class Paths:
             r, v = row[r][v], u
         return tuple(reversed(out))
 
+    def tree(self, i: int):
+        """``(order, parent)`` of the plans from ``i`` with exact steps only (``capturing``
+        None): the poses reached, nearest first, and each one's previous pose (lists)."""
+        if self.capturing is not None:
+            raise ValueError("a search with capturing steps has no single tree per root")
+        lengths = self.length[i]
+        reached = np.flatnonzero(lengths >= 0)
+        order = reached[np.argsort(lengths[reached], kind="stable")].tolist()
+        return order, self._parents[i][0][0]
+
     def steps_from(self, i: int) -> dict:
         """``{j: steps}`` of every plan from ``i`` (shared prefixes built once)."""
+        if self.capturing is None:  # one label per pose: a tree, nearest poses first
+            order, parent = self.tree(i)
+            out = {i: ()}
+            for v in order[1:]:
+                u = parent[v]
+                out[v] = out[u] + ((u, v, False),)
+            return out
         node, row, cap = self._parents[i]
         memo = {}
 

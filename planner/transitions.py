@@ -145,12 +145,16 @@ class TransitionMatrix:
 
         ids = [p.id for p in self.poses]
         paths = _paths(self, None, mu)
-        out = {}
-        for i, plans in enumerate(paths.all_steps()):
+        cells, out = self.cells, {}
+        for i, start in enumerate(ids):
+            order, parent = paths.tree(i)  # nearest first: a plan extends its parent's
             need = paths.mu[i].tolist()
-            for j, steps in plans.items():
-                out[(ids[i], ids[j])] = Plan(ids[i], ids[j], tuple(
-                    self.cells[(ids[u], ids[v])] for u, v, _ in steps), need[j])
+            chain = {i: ()}
+            for v in order[1:]:
+                u = parent[v]
+                chain[v] = chain[u] + (cells[(ids[u], ids[v])],)
+            for v in sorted(chain):  # goals in pose order, as the plans always came
+                out[(start, ids[v])] = Plan(start, ids[v], chain[v], need[v])
         return out
 
     def plan(self, start: int, goal: int, mu: float | None) -> Plan | None:
