@@ -343,7 +343,7 @@ def _matrix(args, part, options):
 
 
 def _capturing(args, part, options, n_poses: int):
-    """``(capturing cells, capture regions)`` numbered as the matrix, or an exit code.
+    """``(capturing cells, capture regions)`` numbered as the matrix.
 
     Looked up on the module at each call (tests stand a fake in for the planner)."""
     import planner.capturing
@@ -353,14 +353,7 @@ def _capturing(args, part, options, n_poses: int):
     # Seconds for a small part, minutes for a big one: say so before the wait.
     print(f"planning capturing pivots: {n_poses * (n_poses - 1)} cells …", flush=True)
     start = time.perf_counter()
-    try:
-        capturing = planner.capturing.capturing_cells(part, options)
-    except NotImplementedError:
-        print(f"pivotfeed: cannot plan capturing pivots for {args.part}: this build of "
-              "PivotFeed has no capturing pivot planner yet.", file=sys.stderr)
-        print("  Leave out --capture (plan) or pass --no-capture (feed) for exact pivots only.",
-              file=sys.stderr)
-        return 2
+    capturing = planner.capturing.capturing_cells(part, options)
     regions = capture_regions(part)
     print(f"(capturing pivots planned in {time.perf_counter() - start:.3f} s)")
     return relabel_capturing(capturing, args.labels), relabel_regions(regions, args.labels)
@@ -401,10 +394,7 @@ def _plan_matrix(args, part, options) -> int:
         from planner.feeding import feeding_plan
         from planner.report import Capture, format_capture
 
-        found = _capturing(args, part, options, matrix.n_poses)
-        if isinstance(found, int):
-            return found
-        capturing, regions = found
+        capturing, regions = _capturing(args, part, options, matrix.n_poses)
         plan = feeding_plan(matrix, capturing, args.mu) if matrix.n_poses else None
         capture = Capture(capturing, tuple(regions), plan)
         print(format_capture(matrix, capture, args.mu), end="")
@@ -441,10 +431,7 @@ def _feed(args) -> int:
         return 2
     capturing = None
     if args.capture:
-        found = _capturing(args, part, options, matrix.n_poses)
-        if isinstance(found, int):
-            return found
-        capturing = found[0]
+        capturing = _capturing(args, part, options, matrix.n_poses)[0]
     try:
         if args.target == "auto":
             ranked = feedability(matrix, capturing, args.mu, estimator=args.estimator)
@@ -552,12 +539,8 @@ def _report(args) -> int:
               file=sys.stderr)
     elif args.capture:
         import planner.capturing
-        try:  # in the planner's numbering (its regions are), then numbered as the matrix
-            capturing = planner.capturing.capturing_cells(part, options)
-        except NotImplementedError as err:
-            print(f"pivotfeed: cannot plan capturing pivot grasps: {err}", file=sys.stderr)
-            print("  Write the report without --capture.", file=sys.stderr)
-            return 2
+        # In the planner's numbering (its regions are), then numbered as the matrix.
+        capturing = planner.capturing.capturing_cells(part, options)
         project = getattr(args, "project", None)
         if project is not None:
             labels = getattr(args, "labels", None)  # {planner id: number shown}, if recorded

@@ -131,9 +131,7 @@ class CapturingPresenter(QObject):
         w = self.window
         w.poses.set_basins(probabilities)
         self._view = view
-        show = getattr(w.viewport, "set_capture_view", None)  # the capture-region view
-        if show is not None and not isinstance(view, dict):  # a dict: arcs only (no view)
-            show(view)
+        w.viewport.set_capture_view(view)
 
     def _on_scheduler_capturing_rows(self, _revision: int, _source: int, cells) -> None:
         for c in cells:

@@ -546,9 +546,9 @@ class MainWindow(QMainWindow):
         a, b = self.labels.get(cell.source), self.labels.get(cell.target)
         caption = (f"pose {a} to pose {b}: capturing pivot (swings into the capture region "
                    f"of pose {b}, then settles), needs μ ≥ {cell.min_mu:.3f}")
-        show = getattr(self.viewport, "show_capturing_grasp", None)  # the capture view's
-        if show is not None and cell.grasp is not None:
-            show(self.document.part, self.model.poses, cell, f"pose {a} to pose {b}")
+        if cell.grasp is not None:
+            self.viewport.show_capturing_grasp(self.document.part, self.model.poses, cell,
+                                               f"pose {a} to pose {b}")
         else:
             self.viewport.set_caption(caption)  # the exact cell's drawing stays
 

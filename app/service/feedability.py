@@ -37,14 +37,6 @@ class Feedability:
                 f"{100 * self.share_fed:.0f} % fed")
 
 
-def _feeding_module():
-    try:
-        from planner import feeding
-    except ImportError:
-        return None
-    return feeding if hasattr(feeding, "feedability") else None
-
-
 def feedability_summary(matrix, capturing=None, mu: float | None = None) -> Feedability | None:
     """The best target of ``matrix`` at friction ``mu`` (None: unlimited), or None (no poses).
 
@@ -53,18 +45,11 @@ def feedability_summary(matrix, capturing=None, mu: float | None = None) -> Feed
     """
     if matrix is None or not matrix.poses:
         return None
-    feeding = _feeding_module()
-    if feeding is not None:
-        plans = feeding.feedability(matrix, capturing, mu)
-        if not plans:
-            return None
-        best = plans[0]
-        return Feedability(int(best.target), float(best.expected_grasps),
-                           float(best.share_fed), capturing is not None)
-    # Exact pivots only until planner.feeding exists (capturing cells are not counted).
-    rows = matrix.feeding(mu)
-    if not rows:
+    from planner.feeding import feedability
+
+    plans = feedability(matrix, capturing, mu)
+    if not plans:
         return None
-    best = rows[0]
-    return Feedability(int(best["target"]), float(best["expected_grasps"]),
-                       float(best["reachable"]), False)
+    best = plans[0]
+    return Feedability(int(best.target), float(best.expected_grasps),
+                       float(best.share_fed), capturing is not None)

@@ -24,7 +24,6 @@ import threading
 import time
 import traceback
 
-import numpy as np
 
 from planner.caching import LRU
 
@@ -289,9 +288,6 @@ def _capturing(service: Service, request: p.CapturingRequest) -> None:
                 finished = False
                 return
             service.send(p.CapturingFailed(job, "cancelled", cancelled=True))
-        except NotImplementedError as exc:
-            service.send(p.CapturingFailed(job, f"The capturing planner is not available "
-                                                f"in this version ({exc})."))
         except Exception as exc:  # noqa: BLE001 - said in the window, never fatal
             traceback.print_exc()
             service.send(p.CapturingFailed(job, f"{type(exc).__name__}: {exc}"))

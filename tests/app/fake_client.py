@@ -222,11 +222,6 @@ class FakeClient(QObject):
                 part, request.options, poses=tuple(poses),
                 on_row=lambda source, cells: rows.append(
                     p.CapturingRows(job, int(source), tuple(cells))))
-        except NotImplementedError as exc:
-            yield from rows
-            yield p.CapturingFailed(job, f"The capturing planner is not available in this "
-                                         f"version ({exc}).")
-            return
         except Exception as exc:  # noqa: BLE001 - as the process does
             yield from rows
             yield p.CapturingFailed(job, f"{type(exc).__name__}: {exc}")

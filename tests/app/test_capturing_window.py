@@ -280,7 +280,7 @@ def test_selecting_a_capturing_cell_asks_the_viewport_for_its_grasp(qtbot, windo
 
 
 def test_a_failing_capturing_planner_is_said_not_fatal(qtbot, make_window, fake_client):
-    # The real capturing_cells (NotImplementedError until it is written) or a crash.
+    # A crash in the capturing planner.
     def broken(*_args, **_kwargs):
         raise RuntimeError("boom in the capturing planner")
 

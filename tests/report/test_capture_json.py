@@ -291,18 +291,6 @@ def test_plan_without_capture_has_no_capture_fields(tmp_path, capsys, monkeypatc
     assert "capturing pivots" not in capsys.readouterr().out
 
 
-def test_plan_capture_without_a_capturing_planner_says_so(tmp_path, capsys, monkeypatch):
-    def missing(*a, **k):
-        raise NotImplementedError("capturing pivot grasps: issue #10, in progress")
-
-    monkeypatch.setattr(planner.capturing, "capturing_cells", missing)
-    out = tmp_path / "never.json"
-    assert cli(["plan", str(SAMPLE), "--capture", "--json", str(out)]) == 2
-    err = capsys.readouterr().err
-    assert "no capturing pivot planner" in err and "Traceback" not in err
-    assert not out.exists()
-
-
 def test_checker_catches_a_wrong_report(fake_planner, tmp_path, capsys):
     """The checks above can fail: a few wrong reports, each caught."""
     report, _ = run_plan(tmp_path, capsys, SAMPLE)

@@ -381,10 +381,6 @@ class Viewport(QWidget):
         else:
             self._dirty = True
 
-    def show_capture_regions(self, view) -> None:
-        """:meth:`set_capture_view` under the name the capturing controller calls."""
-        self.set_capture_view(view)
-
     def _show_capture_view(self, view) -> None:
         self.capture_sphere.set_view(view)
         self.sphere_action.setEnabled(view is not None)
