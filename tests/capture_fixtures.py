@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.capturing import CapturingMatrix
-from planner.types import CaptureGrasp, CapturingCell
+from planner.types import Cancelled, CaptureGrasp, CapturingCell
 
 
 def from_exact(matrix, *, resolution: float = np.pi / 120, margin: float = 1e-3,
@@ -36,3 +36,22 @@ def from_exact(matrix, *, resolution: float = np.pi / 120, margin: float = 1e-3,
             mu = lower[(s, t)]
         cells[(s, t)] = CapturingCell(s, t, mu, grasp)
     return CapturingMatrix(tuple(matrix.poses), cells, resolution, margin)
+
+
+def fake_capturing_cells(lower: dict | None = None):
+    """A stand-in for :func:`planner.capturing.capturing_cells` (same interface):
+    :func:`from_exact` of the part's exact matrix, rows streamed to ``on_row``."""
+    def capturing_cells(part, options=None, *, poses=None, resolution=np.pi / 120,
+                        margin=1e-3, cancel=None, on_row=None, workers=2):
+        from planner.transitions import transition_matrix
+
+        args = () if options is None else (options,)
+        matrix = from_exact(transition_matrix(part, *args), lower=lower,
+                            resolution=resolution, margin=margin)
+        for s in matrix.poses:
+            if cancel is not None and cancel.is_set():
+                raise Cancelled()
+            if on_row is not None:
+                on_row(s.id, [c for (a, _b), c in sorted(matrix.cells.items()) if a == s.id])
+        return matrix
+    return capturing_cells

@@ -23,6 +23,18 @@ def _temporary_qsettings(tmp_path_factory):
     yield folder
 
 
+@pytest.fixture(autouse=True)
+def _quick_capturing(request, monkeypatch):
+    """Windows ask for capturing cells once their exact grid is complete; in this
+    process (the fake client) they come from the exact grasps
+    (:func:`tests.capture_fixtures.fake_capturing_cells`), not the planner's
+    seconds of work per part. ``@pytest.mark.real_capturing``: the real planner."""
+    if request.node.get_closest_marker("real_capturing") is None:
+        import planner.capturing
+        from tests.capture_fixtures import fake_capturing_cells
+        monkeypatch.setattr(planner.capturing, "capturing_cells", fake_capturing_cells())
+
+
 @pytest.fixture
 def settings(tmp_path):
     from app.gui.settings import Settings

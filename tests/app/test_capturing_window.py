@@ -25,8 +25,7 @@ from app.gui.models.transition_model import (
 )
 from app.service import protocol as p
 from planner import capturing as capturing_module
-from planner.types import Cancelled
-from tests.capture_fixtures import from_exact
+from tests.capture_fixtures import fake_capturing_cells
 
 from .conftest import open_and_wait
 
@@ -34,20 +33,6 @@ PART = Path(__file__).resolve().parents[1] / "data" / "parts" / "7_8ths_cube.stl
 # (source id, target id) -> capturing friction. Exact: 1->5 0.667, 3->4 none (anti-parallel),
 # 7->1 and 1->7 1.0.
 LOWER = {(1, 5): 0.3, (3, 4): 0.2, (7, 1): 0.45, (1, 7): 0.6}
-
-
-def fake_capturing_cells(lower):
-    """A stand-in for ``planner.capturing.capturing_cells`` with its interface."""
-    def capturing_cells(part, options=None, *, poses=None, resolution=math.pi / 120,
-                        margin=1e-3, cancel=None, on_row=None):
-        matrix = from_exact(planner.transition_matrix(part, options), lower=lower)
-        for s in matrix.poses:
-            if cancel is not None and cancel.is_set():
-                raise Cancelled()
-            if on_row is not None:
-                on_row(s.id, [c for (a, _b), c in sorted(matrix.cells.items()) if a == s.id])
-        return matrix
-    return capturing_cells
 
 
 @pytest.fixture
