@@ -43,8 +43,12 @@ def assumptions(options=None) -> list[dict]:
                          "set down onto the target face without bouncing."),
         ("stable-poses", "A pose is stable when the COG projects strictly inside a face of "
                          "the convex hull; the part settles into the pose whose face it is "
-                         "set down on. Pose probabilities are quasi-static estimates (solid "
-                         "angles), not measured drops."),
+                         "set down on. Pose probabilities are quasi-static estimates (the area "
+                         "of each pose's gradient-flow basin: the part rolls without inertia "
+                         "from a random orientation), not measured drops. A capturing pivot "
+                         "relies on the same model: released inside the target's capture "
+                         "region, the part settles on the target under any dissipative "
+                         "motion."),
         ("pad-margin", f"The advice to choose pads with friction >= {MARGIN:g} x the number "
                        f"comes from rigid-body simulation (MuJoCo, 14 parts) at a squeeze "
                        f"force of 20 x the part's weight: at {MARGIN:g} x the planned "

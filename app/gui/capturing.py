@@ -64,6 +64,14 @@ class CapturingPresenter(QObject):
     def busy(self) -> bool:
         return self.window.scheduler.capturing_busy
 
+    def complete_matrix(self):
+        """The complete capturing matrix of the matrix on screen, or None (not all in yet)."""
+        matrix, result = self.window.matrix, self.result
+        if matrix is None or result is None:
+            return None
+        ok = (result.part_key, result.options) == (matrix.part.key, matrix.options)
+        return result.matrix if ok else None
+
     def capturing_matrix(self):
         """The capturing cells known for the matrix on screen (complete, or the rows so far
         with the others as "no grasp": a lower bound of what capturing adds), or None."""

@@ -203,9 +203,15 @@ class FileActions(QObject):
         path = Path(path)
         name = self.document.path.name if self.document.path else None
         self._report_path = path
-        self.report_job = self.render_client.report(self.numbered_matrix(), self.window.mu, path,
+        numbered = self.numbered_matrix()
+        capturing = self.window.capturing.complete_matrix()  # None until all rows are in
+        if capturing is not None:
+            from planner.identity import relabel_capturing
+            capturing = relabel_capturing(capturing, self.window.numbering.labels)
+        self.report_job = self.render_client.report(numbered, self.window.mu, path,
                                                     paper="a4", part_name=name,
-                                                    units=self.document.units)
+                                                    units=self.document.units,
+                                                    capturing=capturing)
         dialog = QProgressDialog("Writing the report…", "Cancel", 0, 100, self.window)
         dialog.setWindowTitle("Export report")
         dialog.setWindowModality(Qt.NonModal)  # the window stays usable meanwhile

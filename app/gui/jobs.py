@@ -306,11 +306,13 @@ class PlannerClient(QObject):
             rid, matrix.part.key, data, tuple(int(s) for s in size)))
 
     def report(self, matrix, mu, path, *, paper: str = "a4", part_name=None,
-               units=None) -> int:
-        """Write the PDF report of ``matrix`` (render lane); progress replies, then done or failed."""
+               units=None, capturing=None) -> int:
+        """Write the PDF report of ``matrix`` (render lane); progress replies, then done or failed.
+
+        ``capturing``: the capturing cells of ``matrix``'s poses (same ids), or None."""
         data = p.MatrixData.of(matrix)
         return self._request(matrix.part, lambda rid: p.ReportRequest(
-            rid, matrix.part.key, data, mu, str(path), paper, part_name, units))
+            rid, matrix.part.key, data, mu, str(path), paper, part_name, units, capturing))
 
     def cancel(self, job: int) -> None:
         """Stop job ``job`` (the worker checks between chunks or pictures)."""

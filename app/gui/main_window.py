@@ -549,6 +549,8 @@ class MainWindow(QMainWindow):
         if cell.grasp is not None:
             self.viewport.show_capturing_grasp(self.document.part, self.model.poses, cell,
                                                f"pose {a} to pose {b}")
+            self.grasp_panel.set_capturing_cell(self.document.part, self.model.poses, cell,
+                                                self.labels)
         else:
             self.viewport.set_caption(caption)  # the exact cell's drawing stays
 

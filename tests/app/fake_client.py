@@ -78,10 +78,11 @@ class FakeClient(QObject):
         return self._request(matrix.part, lambda rid: p.CellPicturesRequest(
             rid, matrix.part.key, p.MatrixData.of(matrix), tuple(size)))
 
-    def report(self, matrix, mu, path, *, paper="a4", part_name=None, units=None) -> int:
+    def report(self, matrix, mu, path, *, paper="a4", part_name=None, units=None,
+               capturing=None) -> int:
         return self._request(matrix.part, lambda rid: p.ReportRequest(
             rid, matrix.part.key, p.MatrixData.of(matrix), mu, str(path), paper, part_name,
-            units))
+            units, capturing))
 
     def cancel(self, job: int) -> None:
         self._cancelled.add(job)
@@ -195,7 +196,7 @@ class FakeClient(QObject):
                     part = part.with_units(request.units)
                 info = build_report(request.matrix.matrix(part), request.mu, Path(request.path),
                                     paper=request.paper, part_name=request.part_name,
-                                    pictures=False)
+                                    pictures=False, capturing=request.capturing)
             except Exception as exc:
                 yield p.ReportFailed(job, f"{type(exc).__name__}: {exc}")
                 return

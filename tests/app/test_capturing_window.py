@@ -8,6 +8,7 @@ makes feasible; every expectation is computed here from the exact matrix and
 """
 from __future__ import annotations
 
+import json
 import math
 from collections import deque
 from pathlib import Path
@@ -258,6 +259,12 @@ def test_selecting_a_capturing_cell_asks_the_viewport_for_its_grasp(qtbot, windo
     w.grid.select_pose_cell(1, 5)
     assert calls and calls[-1][1].min_mu == pytest.approx(0.3)
     assert calls[-1][0] is w.document.part and calls[-1][2] == "pose 1 to pose 5"
+    # The grasp dock says it is a capturing pivot, with its own numbers.
+    data = json.loads(w.grasp_panel.copy())
+    cell = calls[-1][1]
+    assert data["kind"] == "capturing" and data["q"] == pytest.approx(list(cell.grasp.q))
+    assert data["mu_required"] == pytest.approx(cell.grasp.mu)
+    assert "capturing pivot" in w.grasp_panel.text.text()
     calls.clear()
     w.grid._mode_button["exact"].click()  # re-shows the selected cell: the exact grasp
     w.grid.select_pose_cell(2, 1)
@@ -308,3 +315,23 @@ def test_an_edit_pauses_capturing_and_a_failed_one_resumes_it(qtbot, make_window
         while fake_client.step_capturing():
             pass
     assert w.model.capturing_status == "done"
+
+
+def test_the_windows_report_carries_its_capturing_cells(qtbot, window, tmp_path):
+    """Once the capturing rows are in, Export report writes them (numbered as the window)."""
+    import shutil
+    import subprocess
+
+    w = window
+    with qtbot.waitSignal(w.files.report_finished, timeout=60000) as finished:
+        assert w.export_report(tmp_path / "r.pdf")
+    assert finished.args[1]
+    if shutil.which("pdftotext"):
+        text = subprocess.run(["pdftotext", "-layout", str(tmp_path / "r.pdf"), "-"],
+                              capture_output=True, text=True, check=True).stdout
+    else:
+        import pypdf
+        text = "\n".join(page.extract_text()
+                         for page in pypdf.PdfReader(str(tmp_path / "r.pdf")).pages)
+    assert "Capturing pivot grasps" in text
+    assert "were not computed" not in text

@@ -232,6 +232,24 @@ def test_sample_plan_capture_json_follows_the_contract(fake_planner, tmp_path, c
     assert "capture regions" in printed and "0.200+" in printed
 
 
+@pytest.mark.parametrize("which", ["sample", "bracket"])
+def test_the_real_capturing_planner_follows_the_contract(which, tmp_path, capsys, bracket_file):
+    """No stand-in: planner.capturing itself, through the CLI, checked as above."""
+    part = SAMPLE if which == "sample" else bracket_file
+    report, printed = run_plan(tmp_path, capsys, part)
+    cells = check_capture_report(report, np.asarray(trimesh.load(part).vertices, float))
+    check_feeding_plan(report, cells)
+    exact = {(e["from"], e["to"]): e for e in report["cells"]}
+    for k, c in cells.items():  # exact pivots are capturing ones (q = f)
+        if exact[k]["min_mu"] is not None:
+            assert c["min_mu"] is not None and c["min_mu"] <= exact[k]["min_mu"] + 1e-12
+    if which == "sample":
+        # Its opposite faces have no exact pivot (no axis); capturing pivots turn it over.
+        inversions = [k for k, e in exact.items() if e["min_mu"] is None]
+        assert inversions and any(cells[k]["feasible"] for k in inversions)
+    assert "only by capturing" in printed
+
+
 def test_generated_bracket_and_low_friction(fake_planner, tmp_path, capsys, bracket_file):
     report, _ = run_plan(tmp_path, capsys, bracket_file, "--mu", "0.1")
     vertices = np.asarray(trimesh.load(bracket_file).vertices, float)

@@ -82,6 +82,46 @@ class GraspPanel(QWidget):
             f"<br>axis {_vec(g.axis, 3)} (unit), λ = {g.lam:.{d}f} {u}")
         self.copy_button.setEnabled(True)
 
+    def set_capturing_cell(self, part, poses, cell, labels: dict) -> None:
+        """The capturing grasp of ``cell`` (a :class:`planner.types.CapturingCell`)."""
+        import dataclasses
+
+        import numpy as np
+
+        self._shown = None  # set_units re-shows exact cells only; this one is re-selected
+        u = self._units
+        by_id = {p.id: p for p in poses}
+        a, b = labels.get(cell.source, cell.source), labels.get(cell.target, cell.target)
+        g = cell.grasp
+        if g is None:
+            self._data = None
+            self.copy_button.setEnabled(False)
+            self.text.setText(f"<b>Pose {a} → pose {b}</b>: no capturing pivot grasp.")
+            return
+        target = by_id[cell.target]
+        # Right after the swing the part hangs with gravity along q, not the target's normal.
+        hanging = dataclasses.replace(target, normal=np.asarray(g.q, float))
+        table = grasp_in_table(part, by_id[cell.source], hanging, g)
+        off = float(np.degrees(np.arccos(np.clip(np.dot(g.q, target.normal), -1.0, 1.0))))
+        self._data = {"from": a, "to": b, "kind": "capturing", "units": u,
+                      "table_frame": REFERENCE, "min_mu": cell.min_mu, **g.as_dict(),
+                      "table": {**table, "lands_on": b}}
+        axis = table["axis"]
+        d = decimals(part.scale)
+        self.text.setText(
+            f"<b>Pose {a} → pose {b}</b>, capturing pivot: needs μ ≥ {g.mu:.3f} "
+            f"(the cell's least {cell.min_mu:.3f})<br>"
+            f"<b>Table frame of pose {a}</b> (origin under the COG, z up; {u}):<br>"
+            f"p1 {_vec(table['p1'], d)} {u}<br>p2 {_vec(table['p2'], d)} {u}<br>"
+            f"axis at height {axis['height']:.{d}f} {u}, angle {axis['angle_deg']:.1f}° about "
+            f"z<br>jaw opening {table['opening']:.{d}f} {u}; swing {table['swing_deg']:+.1f}° "
+            f"about the axis: it hangs {off:.1f}° from pose {b}, inside its capture region, "
+            f"and once set down settles on pose {b} by itself<br>"
+            f"<b>Part file frame</b> ({u}):<br>p1 {_vec(g.p1, d)} {u}<br>p2 {_vec(g.p2, d)} {u}"
+            f"<br>axis {_vec(g.axis, 3)} (unit), λ = {g.lam:.{d}f} {u}<br>"
+            f"gravity after the swing q = {_vec(g.q, 4)}")
+        self.copy_button.setEnabled(True)
+
     def clear(self) -> None:
         self._data = None
         self._shown = None
