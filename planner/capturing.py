@@ -104,16 +104,17 @@ class CapturingMatrix:
     def cell(self, source: int, target: int) -> CapturingCell:
         return self.cells[(source, target)]
 
-    def min_mu(self) -> np.ndarray:
-        """``(m, m)`` least friction per cell in pose order, as the exact matrix's
-        ``min_mu``: ``inf`` where no capturing grasp exists, ``nan`` on the diagonal."""
-        ids = [p.id for p in self.poses]
+    def min_mu(self, poses=None) -> np.ndarray:
+        """``(m, m)`` least friction per cell in the order of ``poses`` (default: its
+        own), as the exact matrix's ``min_mu``: ``inf`` where no capturing grasp
+        exists (or the pair is not among the cells), ``nan`` on the diagonal."""
+        ids = [p.id for p in (self.poses if poses is None else poses)]
         out = np.full((len(ids), len(ids)), np.inf)
         np.fill_diagonal(out, np.nan)
         for i, s in enumerate(ids):
             for j, t in enumerate(ids):
                 c = self.cells.get((s, t))
-                if c is not None and c.min_mu is not None:
+                if i != j and c is not None and c.min_mu is not None:
                     out[i, j] = c.min_mu
         return out
 

@@ -166,6 +166,20 @@ def _file_axes(part):
 _SYMBOLS = {}
 
 
+def _legend_entries(part, cell, overlay, swing_deg: float) -> list:
+    """The overlay legend's (symbol, label) of each piece of ``overlay`` drawn."""
+    entries = []
+    for name, label, _ in scene.OVERLAY_LEGEND:
+        if name not in overlay or not overlay[name].n_points:
+            continue
+        if name == "swing":
+            label = f"swing {abs(swing_deg):.0f}\u00b0 about the axis"
+        elif name == "jaws":
+            label = f"jaws (opening {cell.grasp.opening:.3g} {part.units})"
+        entries.append((_legend_symbol(name), label))
+    return entries
+
+
 def _legend_symbol(name: str):
     """The legend's swatch of an overlay part, coloured by RGB cell scalars (the
     legend's text is drawn in the entry colour, black; the swatch in its own)."""
@@ -576,15 +590,7 @@ class Viewport(QWidget):
 
     def _show_capture_legend(self, part, by_id, cell, overlay) -> None:
         _, angle = scene.capture_swing(by_id[cell.source], cell.grasp)
-        entries = []
-        for name, label, _ in scene.OVERLAY_LEGEND:
-            if name not in overlay or not overlay[name].n_points:
-                continue
-            if name == "swing":
-                label = f"swing {abs(np.degrees(angle)):.0f}\u00b0 about the axis"
-            elif name == "jaws":
-                label = f"jaws (opening {cell.grasp.opening:.3g} {part.units})"
-            entries.append((_legend_symbol(name), label))
+        entries = _legend_entries(part, cell, overlay, np.degrees(angle))
         entries.append((_legend_symbol("swing"), "after the swing (ghost), then it rolls"))
         self._fill_legend(entries)
 
@@ -697,16 +703,7 @@ class Viewport(QWidget):
         from planner.frames import grasp_in_table
 
         swing = grasp_in_table(part, by_id[cell.source], by_id[cell.target], cell.grasp)
-        entries = []
-        for name, label, _ in scene.OVERLAY_LEGEND:
-            if name not in overlay or not overlay[name].n_points:
-                continue
-            if name == "swing":
-                label = f"swing {abs(swing['swing_deg']):.0f}\u00b0 about the axis"
-            elif name == "jaws":
-                label = f"jaws (opening {cell.grasp.opening:.3g} {part.units})"
-            entries.append((_legend_symbol(name), label))
-        self._fill_legend(entries)
+        self._fill_legend(_legend_entries(part, cell, overlay, swing["swing_deg"]))
 
     def _fill_legend(self, entries) -> None:
         legend = self._legend

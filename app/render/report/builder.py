@@ -12,8 +12,8 @@ from planner.summary import FRAGILE_TIP_DEG, MARGIN, chosen_interval, summarize
 from planner.types import DEFAULT_MU
 
 from .. import scene
-from .formatting import (decimals, esc, fmt_mu, hex_color, length, ranges, tint, unit_vector,
-                         vec, volume)
+from .formatting import (decimals, esc, fmt_mu, hex_color, length, mu_cell, ranges, tint,
+                         unit_vector, vec, volume)
 from .pictures import PictureFactory
 
 __all__ = ["Builder", "numbered_canvas", "MM"]
@@ -465,12 +465,7 @@ class Builder:
                         row.append("")
                         style.append(("BACKGROUND", (c + 1, r + 1), (c + 1, r + 1), "#ffffff"))
                         continue
-                    finite = math.isfinite(value)
-                    rgb = scene.friction_color(value if finite else None)
-                    text = fmt_mu(value) if finite else F.dash
-                    if finite and not feasible[r, j]:
-                        text += "*"
-                        rgb = tint(rgb)
+                    text, rgb = mu_cell(value, feasible[r, j], F.dash)
                     row.append(text)
                     style.append(("BACKGROUND", (c + 1, r + 1), (c + 1, r + 1), hex_color(rgb)))
                     style.append(("TEXTCOLOR", (c + 1, r + 1), (c + 1, r + 1),

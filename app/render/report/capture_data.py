@@ -66,15 +66,7 @@ def number_capturing(capturing, labels: dict):
 def capture_min_mu(matrix, capturing) -> np.ndarray:
     """``(m, m)`` least friction of the capturing cells in ``matrix``'s pose order (as its
     ``min_mu``: inf where none, nan on the diagonal)."""
-    ids = [p.id for p in matrix.poses]
-    out = np.full((len(ids), len(ids)), np.inf)
-    np.fill_diagonal(out, np.nan)
-    for i, s in enumerate(ids):
-        for j, t in enumerate(ids):
-            cell = capturing.cells.get((s, t))
-            if i != j and cell is not None and cell.min_mu is not None:
-                out[i, j] = cell.min_mu
-    return out
+    return capturing.min_mu(matrix.poses)
 
 
 def only_capturing(matrix, capturing, mu) -> np.ndarray:

@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import scene
 from .capture_data import capture_facts, capture_min_mu, only_capturing
-from .formatting import esc, fmt_mu, hex_color, percent, ranges, tint, unit_vector, vec
+from .formatting import esc, fmt_mu, hex_color, mu_cell, percent, ranges, tint, unit_vector, vec
 from .sphere import (
     POSE_COLORS,
     VIEW,
@@ -337,13 +337,7 @@ def _capture_matrix(b, cap_mu, cap_ok, new) -> list:
                     row.append("")
                     style.append(("BACKGROUND", at, at, "#ffffff"))
                     continue
-                value = cap_mu[r, j]
-                finite = math.isfinite(value)
-                rgb = scene.friction_color(value if finite else None)
-                text = fmt_mu(value) if finite else F.dash
-                if finite and not cap_ok[r, j]:
-                    text += "*"
-                    rgb = tint(rgb)
+                text, rgb = mu_cell(cap_mu[r, j], cap_ok[r, j], F.dash)
                 if new[r, j]:
                     text += f" {_mark(F)}"
                     boxes.append(("BOX", at, at, 1.4, "#d62728"))

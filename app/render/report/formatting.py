@@ -85,3 +85,17 @@ def ranges(ids) -> str:
 def esc(text) -> str:
     """Escape text for a reportlab Paragraph (its mini-markup is XML)."""
     return (str(text).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;"))
+
+
+def mu_cell(value, feasible: bool, dash: str) -> tuple[str, tuple]:
+    """A matrix cell's text and colour: the friction it needs (``dash`` where none),
+    starred and paler where the report's friction is not enough."""
+    from .. import scene
+
+    finite = math.isfinite(value)
+    rgb = scene.friction_color(value if finite else None)
+    text = fmt_mu(value) if finite else dash
+    if finite and not feasible:
+        text += "*"
+        rgb = tint(rgb)
+    return text, rgb
