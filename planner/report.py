@@ -385,8 +385,8 @@ def format_table(matrix: TransitionMatrix, mu: float | None, *, mu_default: bool
         if wide:  # the row's and the column's feasible cells (the diagonal is nan: False)
             line += f"  {int(feasible[k].sum()):4d} {int(feasible[:, k].sum()):4d}"
         lines.append(f"{line}  {p.name}".rstrip())
-    lines.append("  (probability: quasi-static estimate of how often a dropped part lands in the "
-                 "pose, its gradient-flow basin's share of all orientations)")
+    lines.append("  (probability: quasi-static estimate of how often a dropped part lands in the pose:")
+    lines.append("   the share of all orientations its gradient-flow basin covers)")
     lines.append("  (name: the side of the part file it rests on; base = -Z)")
     for p in matrix.marginal:
         n = " ".join(f"{x:+.4f}" for x in p.normal)
