@@ -539,17 +539,12 @@ def _report(args) -> int:
               file=sys.stderr)
     elif args.capture:
         import planner.capturing
-        # In the planner's numbering (its regions are), then numbered as the matrix.
-        capturing = planner.capturing.capturing_cells(part, options)
-        project = getattr(args, "project", None)
-        if project is not None:
-            labels = getattr(args, "labels", None)  # {planner id: number shown}, if recorded
-            if labels is None:
-                from planner.transitions import planned_poses
-                planned, removed = planned_poses(part, options)
-                labels = project.numbering().number(tuple(planned) + tuple(removed))
-            from app.render.report.capture_data import number_capturing
-            capturing = number_capturing(capturing, labels)
+        from planner.identity import relabel_capturing
+
+        # In the planner's numbering (its regions are), then numbered as the matrix
+        # (args.labels: a project's numbers, set by _matrix; None for a mesh file).
+        capturing = relabel_capturing(planner.capturing.capturing_cells(part, options),
+                                      args.labels)
         extra["capturing"] = capturing
     try:
         info = exporter.export(matrix, out, mu=args.mu, paper=args.paper,

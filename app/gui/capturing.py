@@ -65,7 +65,10 @@ class CapturingPresenter(QObject):
         return self.window.scheduler.capturing_busy
 
     def complete_matrix(self):
-        """The complete capturing matrix of the matrix on screen, or None (not all in yet)."""
+        """The complete capturing matrix of the matrix on screen, or None (not all in yet).
+
+        Of the matrix on screen only: an undo shows a cached matrix before its
+        capturing result comes."""
         matrix, result = self.window.matrix, self.result
         if matrix is None or result is None:
             return None
@@ -78,12 +81,8 @@ class CapturingPresenter(QObject):
         matrix = self.window.matrix
         if matrix is None:
             return None
-        result = self.result
-        if result is not None:
-            # Of the matrix on screen only (an undo shows a cached matrix before its
-            # capturing result comes).
-            ok = (result.part_key, result.options) == (matrix.part.key, matrix.options)
-            return result.matrix if ok else None
+        if self.result is not None:
+            return self.complete_matrix()
         if not self._rows or self._poses != tuple(matrix.poses):
             return None
         cells = {(s.id, t.id): self._rows.get((s.id, t.id)) or CapturingCell(s.id, t.id, None, None)
@@ -135,9 +134,8 @@ class CapturingPresenter(QObject):
         self._poses = tuple(w.matrix.poses) if w.matrix is not None else ()
         w.model.set_capturing_pending()
 
-    def _on_scheduler_capture_ready(self, _revision: int, probabilities, view) -> None:
+    def _on_scheduler_capture_ready(self, _revision: int, _probabilities, view) -> None:
         w = self.window
-        w.poses.set_basins(probabilities)
         self._view = view
         w.viewport.set_capture_view(view)
 

@@ -72,7 +72,6 @@ class PosesStrip(QListWidget):
         self._groups: dict[int, object] = {}   # first member id -> PoseGroup (2+ members)
         self._expanded: set[int] = set()        # first member ids of open groups
         self._icons: dict[int, QIcon] = {}
-        self._basins: dict[int, float] = {}  # pose id -> basin probability (capture regions)
         self.currentItemChanged.connect(self._on_current_item_changed)
         self.itemDoubleClicked.connect(self._on_item_double_clicked)
 
@@ -81,42 +80,19 @@ class PosesStrip(QListWidget):
         ids = {p.id for p in poses}
         if {p.id for p in self._poses} != ids:
             self._groups, self._expanded = {}, set()
-        if {p.id: p.normal.tobytes() for p in self._poses} != {
-                p.id: p.normal.tobytes() for p in poses}:
-            self._basins = {}  # of other poses
         self._poses, self._labels, self._placeholder = tuple(poses), dict(labels), placeholder
         self._icons = {}
         self._rebuild()
 
-    def set_basins(self, probabilities: dict) -> None:
-        """Drop probabilities from the gradient-flow basins ({pose id: p}), shown from now on."""
-        probabilities = {int(k): float(v) for k, v in (probabilities or {}).items()}
-        if probabilities == self._basins:
-            return
-        self._basins = probabilities
-        current = self.currentItem()
-        keep = None if current is None else int(current.data(Qt.UserRole))
-        self._rebuild()
-        if keep is not None:
-            self.select_pose(keep)
-
-    def probability(self, pose) -> float | None:
-        """The drop probability shown: the basin estimate where known, else the pose's own."""
-        return self._basins.get(pose.id, pose.probability)
-
     def _chances(self, pose) -> str:
         """Both estimators, for a tooltip."""
-        basin = self._basins.get(pose.id)
-        solid = pose.probability_solid_angle
-        if solid is None:
-            solid = pose.probability  # a planner without basins: the solid-angle estimate
-        elif basin is None:
-            basin = pose.probability  # the planner's basin estimate
         parts = []
-        if basin is not None:
-            parts.append(f"{100 * basin:.1f} % by its gradient-flow basin (quasi-static roll)")
-        if solid is not None:
-            parts.append(f"{100 * solid:.1f} % by the solid angle of its contact face's cone")
+        if pose.probability is not None:
+            parts.append(f"{100 * pose.probability:.1f} % by its gradient-flow basin "
+                         f"(quasi-static roll)")
+        if pose.probability_solid_angle is not None:
+            parts.append(f"{100 * pose.probability_solid_angle:.1f} % by the solid angle of "
+                         f"its contact face's cone")
         return ("\ndrop probability: " + "; ".join(parts)) if parts else ""
 
     def set_groups(self, groups) -> None:
@@ -167,7 +143,7 @@ class PosesStrip(QListWidget):
         labels = self._labels
         n = pose.normal
         number = labels.get(pose.id, pose.id)
-        p = self.probability(pose)
+        p = pose.probability
         chance = "" if p is None else f"  {100 * p:.0f}%"
         group = self._group_of(pose.id)
         mark = "▾ " if group is not None else ""
@@ -187,7 +163,7 @@ class PosesStrip(QListWidget):
     def _group_item(self, group) -> QListWidgetItem:
         by_id = {p.id: p for p in self._poses}
         first = by_id[group.ids[0]]
-        total = sum(self.probability(by_id[i]) or 0.0 for i in group.ids)
+        total = sum(by_id[i].probability or 0.0 for i in group.ids)
         numbers = sorted(self._labels.get(i, i) for i in group.ids)
         item = QListWidgetItem(f"{group.label()}\ntip {math.degrees(first.tip_angle):.2f}°"
                                f"  {100 * total:.2g}%")

@@ -907,6 +907,10 @@ class Viewport(QWidget):
                 actor = self.plotter.renderer.actors.get(name)
                 if actor is not None:
                     actor.SetVisibility(False)
+        self._next_frame(a)
+
+    def _next_frame(self, a) -> None:
+        """Show the frame just placed; after the last, stop and offer a replay."""
         self.plotter.render()
         a["step"] += 1
         if a["step"] > a["n"]:
@@ -936,12 +940,7 @@ class Viewport(QWidget):
         T[:3, :3] = R
         T[:3, 3] = a["c_world"] + np.array([0, 0, up]) - R @ a["centre"]
         self._place(T)
-        self.plotter.render()
-        a["step"] += 1
-        if a["step"] > a["n"]:
-            self._stop_animation()
-            self._set_play_state("replay", True)
-            self.animation_finished.emit()
+        self._next_frame(a)
 
     def stop(self) -> None:
         """Stop the animation playing: the selected grasp drawn again, from its start."""

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CaptureFacts", "capture_facts", "capture_min_mu", "feedability", "number_capturing",
+__all__ = ["CaptureFacts", "capture_facts", "capture_min_mu", "feedability",
            "only_capturing", "probabilities"]
 
 
@@ -53,14 +53,6 @@ def probabilities(matrix) -> tuple[dict, dict]:
         return {}, {}
     return ({p.id: float(p.probability) for p in poses},
             {p.id: float(p.probability_solid_angle) for p in poses})
-
-
-def number_capturing(capturing, labels: dict):
-    """``capturing`` with ``labels`` ({planner pose id: number shown}) as its pose ids, as
-    a project numbers its matrix (:func:`planner.identity.relabel_capturing`)."""
-    from planner.identity import relabel_capturing
-
-    return relabel_capturing(capturing, labels)
 
 
 def capture_min_mu(matrix, capturing) -> np.ndarray:
